@@ -1,0 +1,35 @@
+//! Small process helpers shared by the xtask commands.
+
+use anyhow::{Context, Result, bail};
+use std::path::Path;
+use std::process::Command;
+
+/// The cargo that runs this xtask (so that the same toolchain is used throughout).
+pub fn cargo() -> String {
+    std::env::var("CARGO").unwrap_or_else(|_| "cargo".to_string())
+}
+
+/// Runs a command in `dir`, echoing it, and fails when it exits non-zero.
+pub fn run(dir: &Path, program: &str, args: &[&str]) -> Result<()> {
+    run_with_env(dir, program, args, &[])
+}
+
+/// Like [`run`], with extra environment variables.
+pub fn run_with_env(
+    dir: &Path,
+    program: &str,
+    args: &[&str],
+    env: &[(String, String)],
+) -> Result<()> {
+    eprintln!("xtask: $ {program} {}", args.join(" "));
+    let status = Command::new(program)
+        .args(args)
+        .current_dir(dir)
+        .envs(env.iter().map(|(k, v)| (k.as_str(), v.as_str())))
+        .status()
+        .with_context(|| format!("could not start `{program}`"))?;
+    if !status.success() {
+        bail!("`{program} {}` failed with {status}", args.join(" "));
+    }
+    Ok(())
+}
