@@ -1,1 +1,24 @@
-//! placeholder
+//! RGS operational profiles.
+//!
+//! A profile (YAML, `version: 1`) fixes every choice for one vessel and one programme:
+//! labeling scheme, classifier and its model, cameras, fusion, decision policy and α,
+//! dispenser and outputs. This crate reads profiles ([`load`]), checks what they mean
+//! ([`semantic`]), describes them as a JSON Schema ([`schema`]) and reports problems as
+//! [`Diagnostic`]s that name the file, line, column and key path.
+
+pub mod diagnostic;
+pub mod load;
+pub mod model;
+pub mod newtypes;
+pub mod schema;
+pub mod semantic;
+pub mod yaml;
+
+pub use diagnostic::{Diagnostic, Pass, Position, Severity};
+pub use load::{ParsedProfile, ReadError, SourceText, parse, read_file, read_stream};
+pub use model::*;
+pub use newtypes::{
+    CORAL_CLASS, ClassList, DEPLOY_CLASS, Id, Label, NonNegative, PROFILE_VERSION, Positive,
+    RelPath, Sha256, UnitInterval, Version,
+};
+pub use semantic::{SemanticOptions, SemanticReport, check, sha256_file};

@@ -1,0 +1,438 @@
+//! Validating newtypes: a wrong value fails while the profile is parsed, with its key path
+//! and position, instead of surfacing later on the boat.
+//!
+//! Each type checks its invariant in `TryFrom` (used by serde) and declares the same
+//! constraint in its JSON Schema, so that an editor and `rgs validate` agree.
+
+use schemars::{JsonSchema, Schema, SchemaGenerator, json_schema};
+use serde::{Deserialize, Serialize};
+use std::borrow::Cow;
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+/// The profile format version this runtime reads.
+pub const PROFILE_VERSION: u64 = 1;
+
+macro_rules! schema_impl {
+    ($ty:ty, $name:literal, $schema:tt) => {
+        impl JsonSchema for $ty {
+            fn schema_name() -> Cow<'static, str> {
+                Cow::Borrowed($name)
+            }
+            fn json_schema(_: &mut SchemaGenerator) -> Schema {
+                json_schema!($schema)
+            }
+        }
+    };
+}
+
+/// `version: 1`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(try_from = "u64", into = "u64")]
+pub struct Version;
+
+impl TryFrom<u64> for Version {
+    type Error = String;
+    fn try_from(v: u64) -> Result<Self, String> {
+        if v == PROFILE_VERSION {
+            Ok(Version)
+        } else {
+            Err(format!(
+                "unsupported profile version {v}: this runtime reads version {PROFILE_VERSION}"
+            ))
+        }
+    }
+}
+impl From<Version> for u64 {
+    fn from(_: Version) -> u64 {
+        PROFILE_VERSION
+    }
+}
+schema_impl!(Version, "Version", {
+    "description": "Profile format version. Only 1 exists.",
+    "const": 1
+});
+
+/// A real number in [0, 1] (α, normalization means).
+#[derive(Debug, Clone, Copy, PartialEq, PartialOrd, Serialize, Deserialize)]
+#[serde(try_from = "f64", into = "f64")]
+pub struct UnitInterval(f64);
+
+impl UnitInterval {
+    /// For constants known to be in range (defaults in this crate).
+    pub(crate) const fn known(v: f64) -> Self {
+        UnitInterval(v)
+    }
+    /// The value.
+    pub fn get(self) -> f64 {
+        self.0
+    }
+}
+impl TryFrom<f64> for UnitInterval {
+    type Error = String;
+    fn try_from(v: f64) -> Result<Self, String> {
+        if (0.0..=1.0).contains(&v) {
+            Ok(UnitInterval(v))
+        } else {
+            Err(format!("must be between 0 and 1, got {v}"))
+        }
+    }
+}
+impl From<UnitInterval> for f64 {
+    fn from(v: UnitInterval) -> f64 {
+        v.0
+    }
+}
+schema_impl!(UnitInterval, "UnitInterval", {
+    "type": "number", "minimum": 0, "maximum": 1
+});
+
+/// A finite real number > 0 (speeds, lengths, durations).
+#[derive(Debug, Clone, Copy, PartialEq, PartialOrd, Serialize, Deserialize)]
+#[serde(try_from = "f64", into = "f64")]
+pub struct Positive(f64);
+
+impl Positive {
+    /// For constants known to be in range (defaults in this crate).
+    pub(crate) const fn known(v: f64) -> Self {
+        Positive(v)
+    }
+    /// The value.
+    pub fn get(self) -> f64 {
+        self.0
+    }
+}
+impl TryFrom<f64> for Positive {
+    type Error = String;
+    fn try_from(v: f64) -> Result<Self, String> {
+        if v.is_finite() && v > 0.0 {
+            Ok(Positive(v))
+        } else {
+            Err(format!("must be greater than 0, got {v}"))
+        }
+    }
+}
+impl From<Positive> for f64 {
+    fn from(v: Positive) -> f64 {
+        v.0
+    }
+}
+schema_impl!(Positive, "Positive", {
+    "type": "number", "exclusiveMinimum": 0
+});
+
+/// A finite real number >= 0.
+#[derive(Debug, Clone, Copy, PartialEq, PartialOrd, Serialize, Deserialize)]
+#[serde(try_from = "f64", into = "f64")]
+pub struct NonNegative(f64);
+
+impl NonNegative {
+    /// The value.
+    pub fn get(self) -> f64 {
+        self.0
+    }
+}
+impl TryFrom<f64> for NonNegative {
+    type Error = String;
+    fn try_from(v: f64) -> Result<Self, String> {
+        if v.is_finite() && v >= 0.0 {
+            Ok(NonNegative(v))
+        } else {
+            Err(format!("must be 0 or more, got {v}"))
+        }
+    }
+}
+impl From<NonNegative> for f64 {
+    fn from(v: NonNegative) -> f64 {
+        v.0
+    }
+}
+schema_impl!(NonNegative, "NonNegative", {
+    "type": "number", "minimum": 0
+});
+
+fn is_id(s: &str) -> bool {
+    let b = s.as_bytes();
+    !b.is_empty()
+        && b.len() <= 64
+        && (b[0].is_ascii_lowercase() || b[0].is_ascii_digit())
+        && b.iter()
+            .all(|c| c.is_ascii_lowercase() || c.is_ascii_digit() || *c == b'-' || *c == b'_')
+}
+
+/// An identifier: camera ids, asset names, shadow policy names. Lowercase letters, digits,
+/// `-` and `_`, starting with a letter or digit, at most 64 characters.
+#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[serde(try_from = "String", into = "String")]
+pub struct Id(String);
+
+impl Id {
+    /// The identifier text.
+    pub fn as_str(&self) -> &str {
+        &self.0
+    }
+}
+impl TryFrom<String> for Id {
+    type Error = String;
+    fn try_from(v: String) -> Result<Self, String> {
+        if is_id(&v) {
+            Ok(Id(v))
+        } else {
+            Err(format!(
+                "`{}` is not a valid id: use 1-64 lowercase letters, digits, `-` or `_`, starting with a letter or digit",
+                v.escape_debug()
+            ))
+        }
+    }
+}
+impl From<Id> for String {
+    fn from(v: Id) -> String {
+        v.0
+    }
+}
+impl fmt::Display for Id {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+schema_impl!(Id, "Id", {
+    "type": "string", "pattern": "^[a-z0-9][a-z0-9_-]{0,63}$"
+});
+
+/// The class that means "drop a device here".
+pub const DEPLOY_CLASS: &str = "deploy";
+/// The class that counts towards coral coverage.
+pub const CORAL_CLASS: &str = "coral";
+
+fn is_class_name(s: &str) -> bool {
+    let b = s.as_bytes();
+    !b.is_empty()
+        && b.len() <= 64
+        && b[0].is_ascii_lowercase()
+        && b.iter()
+            .all(|c| c.is_ascii_lowercase() || c.is_ascii_digit() || *c == b'_')
+}
+
+/// The model's class names in output order: non-empty, unique, snake_case, with exactly
+/// one `deploy`.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(try_from = "Vec<String>", into = "Vec<String>")]
+pub struct ClassList(Vec<String>);
+
+impl ClassList {
+    /// Class names in output order.
+    pub fn names(&self) -> &[String] {
+        &self.0
+    }
+    /// Index of `deploy` in the output.
+    pub fn deploy_index(&self) -> usize {
+        self.0.iter().position(|c| c == DEPLOY_CLASS).unwrap_or(0)
+    }
+}
+impl TryFrom<Vec<String>> for ClassList {
+    type Error = String;
+    fn try_from(v: Vec<String>) -> Result<Self, String> {
+        if v.len() < 2 {
+            return Err(format!(
+                "needs at least 2 class names in model output order, got {}",
+                v.len()
+            ));
+        }
+        for (i, c) in v.iter().enumerate() {
+            if !is_class_name(c) {
+                return Err(format!(
+                    "class `{}` is not a valid class name: use snake_case (lowercase letters, digits, `_`)",
+                    c.escape_debug()
+                ));
+            }
+            if v[..i].contains(c) {
+                return Err(format!("class `{c}` is listed twice"));
+            }
+        }
+        let deploys = v.iter().filter(|c| *c == DEPLOY_CLASS).count();
+        if deploys != 1 {
+            return Err(format!(
+                "exactly one class must be `{DEPLOY_CLASS}` (the class that triggers a drop), found {deploys}"
+            ));
+        }
+        Ok(ClassList(v))
+    }
+}
+impl From<ClassList> for Vec<String> {
+    fn from(v: ClassList) -> Vec<String> {
+        v.0
+    }
+}
+schema_impl!(ClassList, "ClassList", {
+    "description": "Class names in the model's output order; exactly one must be `deploy`.",
+    "type": "array",
+    "minItems": 2,
+    "uniqueItems": true,
+    "items": { "type": "string", "pattern": "^[a-z][a-z0-9_]{0,63}$" },
+    "contains": { "const": "deploy" },
+    "minContains": 1,
+    "maxContains": 1
+});
+
+/// A SHA-256 digest: 64 lowercase hexadecimal characters.
+#[derive(Debug, Clone, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(try_from = "String", into = "String")]
+pub struct Sha256(String);
+
+impl Sha256 {
+    /// The digest as lowercase hex.
+    pub fn as_str(&self) -> &str {
+        &self.0
+    }
+}
+impl TryFrom<String> for Sha256 {
+    type Error = String;
+    fn try_from(v: String) -> Result<Self, String> {
+        if v.len() == 64
+            && v.bytes()
+                .all(|c| c.is_ascii_digit() || (b'a'..=b'f').contains(&c))
+        {
+            Ok(Sha256(v))
+        } else {
+            Err(format!(
+                "`{}` is not a sha256: expected 64 lowercase hex characters (`sha256sum FILE`)",
+                v.escape_debug()
+            ))
+        }
+    }
+}
+impl From<Sha256> for String {
+    fn from(v: Sha256) -> String {
+        v.0
+    }
+}
+impl fmt::Display for Sha256 {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+schema_impl!(Sha256, "Sha256", {
+    "type": "string", "pattern": "^[0-9a-f]{64}$"
+});
+
+/// A file or directory path as written in the profile: relative paths are relative to the
+/// profile file's directory.
+#[derive(Debug, Clone, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(try_from = "String", into = "String")]
+pub struct RelPath(String);
+
+impl RelPath {
+    /// The path as written.
+    pub fn as_str(&self) -> &str {
+        &self.0
+    }
+    /// The path resolved against the profile's directory.
+    pub fn resolve(&self, base: &Path) -> PathBuf {
+        let p = Path::new(&self.0);
+        if p.is_absolute() {
+            p.to_path_buf()
+        } else {
+            base.join(p)
+        }
+    }
+}
+impl TryFrom<String> for RelPath {
+    type Error = String;
+    fn try_from(v: String) -> Result<Self, String> {
+        if v.trim().is_empty() {
+            Err("path is empty".to_string())
+        } else if v.contains('\0') {
+            Err("path contains a NUL character".to_string())
+        } else {
+            Ok(RelPath(v))
+        }
+    }
+}
+impl From<RelPath> for String {
+    fn from(v: RelPath) -> String {
+        v.0
+    }
+}
+impl fmt::Display for RelPath {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+schema_impl!(RelPath, "RelPath", {
+    "description": "A path; relative paths are relative to the profile file's directory.",
+    "type": "string", "minLength": 1, "pattern": "\\S"
+});
+
+/// A non-empty line of text (names shown to the crew).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(try_from = "String", into = "String")]
+pub struct Label(String);
+
+impl Label {
+    /// The text.
+    pub fn as_str(&self) -> &str {
+        &self.0
+    }
+}
+impl TryFrom<String> for Label {
+    type Error = String;
+    fn try_from(v: String) -> Result<Self, String> {
+        if v.trim().is_empty() {
+            Err("must not be empty".to_string())
+        } else if v.chars().count() > 200 {
+            Err(format!(
+                "is {} characters long; at most 200",
+                v.chars().count()
+            ))
+        } else if v.contains(['\n', '\r']) {
+            Err("must be a single line".to_string())
+        } else {
+            Ok(Label(v))
+        }
+    }
+}
+impl From<Label> for String {
+    fn from(v: Label) -> String {
+        v.0
+    }
+}
+impl fmt::Display for Label {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+schema_impl!(Label, "Label", {
+    "type": "string", "minLength": 1, "maxLength": 200, "pattern": "^[^\\r\\n]*\\S[^\\r\\n]*$"
+});
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn class_list_needs_exactly_one_deploy() {
+        let ok = ClassList::try_from(vec!["no_deploy".into(), "coral".into(), "deploy".into()]);
+        assert_eq!(ok.map(|c| c.deploy_index()), Ok(2));
+        assert!(ClassList::try_from(vec!["a".into(), "b".into()]).is_err());
+        assert!(ClassList::try_from(vec!["deploy".into(), "deploy".into()]).is_err());
+        assert!(ClassList::try_from(vec!["Deploy".into(), "deploy".into()]).is_err());
+    }
+
+    #[test]
+    fn ranges() {
+        assert!(UnitInterval::try_from(1.0).is_ok());
+        assert!(UnitInterval::try_from(1.0001).is_err());
+        assert!(Positive::try_from(0.0).is_err());
+        assert!(Positive::try_from(f64::INFINITY).is_err());
+        assert!(NonNegative::try_from(0.0).is_ok());
+    }
+
+    #[test]
+    fn ids_and_hashes() {
+        assert!(Id::try_from("port-1".to_string()).is_ok());
+        assert!(Id::try_from("Port".to_string()).is_err());
+        assert!(Id::try_from("-x".to_string()).is_err());
+        assert!(Sha256::try_from("a".repeat(64)).is_ok());
+        assert!(Sha256::try_from("A".repeat(64)).is_err());
+    }
+}

@@ -1,0 +1,378 @@
+//! Pass 2: what the profile means. References exist and match their hashes, sections agree
+//! with each other, and the numbers make sense for a boat. Every finding names its key path
+//! and the line it is on; all findings are collected, not just the first.
+
+use crate::diagnostic::{Diagnostic, Pass};
+use crate::model::{FileRef, Fusion, Level, Profile, Side};
+use crate::yaml::Document;
+use sha2::{Digest, Sha256};
+use std::collections::{BTreeMap, BTreeSet};
+use std::io::Read;
+use std::path::{Path, PathBuf};
+
+/// What pass 2 may look at.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SemanticOptions {
+    /// Check that referenced files exist and match their sha256 (off for schema-only runs).
+    pub check_files: bool,
+}
+
+impl Default for SemanticOptions {
+    fn default() -> Self {
+        SemanticOptions { check_files: true }
+    }
+}
+
+/// A referenced file that exists and matched its hash.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ResolvedFile {
+    /// The key path of the reference (`classifier.model`).
+    pub key: String,
+    /// The resolved path on disk.
+    pub path: PathBuf,
+}
+
+/// The result of pass 2.
+#[derive(Debug, Default, Clone)]
+pub struct SemanticReport {
+    /// Errors and warnings.
+    pub diagnostics: Vec<Diagnostic>,
+    /// Files that exist and match (later passes load these).
+    pub verified_files: Vec<ResolvedFile>,
+}
+
+/// Runs every semantic check.
+pub fn check(
+    profile: &Profile,
+    doc: &Document,
+    base_dir: &Path,
+    opts: SemanticOptions,
+) -> SemanticReport {
+    let mut c = Checker {
+        doc,
+        base_dir,
+        report: SemanticReport::default(),
+    };
+    c.labeling_and_level(profile);
+    c.grid(profile);
+    c.latency(profile);
+    c.providers(profile);
+    c.cameras(profile);
+    c.fusion(profile);
+    c.decision(profile);
+    c.dispenser_and_outputs(profile);
+    if opts.check_files {
+        c.files(profile);
+    }
+    c.report
+}
+
+struct Checker<'a> {
+    doc: &'a Document,
+    base_dir: &'a Path,
+    report: SemanticReport,
+}
+
+impl Checker<'_> {
+    fn error(&mut self, code: &'static str, path: &str, message: String) {
+        let pos = self.doc.position_of(path);
+        self.report
+            .diagnostics
+            .push(Diagnostic::error(Pass::Semantic, code, path, message).at(pos));
+    }
+
+    fn warning(&mut self, code: &'static str, path: &str, message: String) {
+        let pos = self.doc.position_of(path);
+        self.report
+            .diagnostics
+            .push(Diagnostic::warning(Pass::Semantic, code, path, message).at(pos));
+    }
+
+    fn labeling_and_level(&mut self, p: &Profile) {
+        let scheme = p.labeling_scheme;
+        if scheme.level() != p.classifier.level {
+            self.error(
+                "level-mismatch",
+                "classifier.level",
+                format!(
+                    "labeling scheme `{}` produces {} model, but `classifier.level` is `{}`",
+                    scheme.as_str(),
+                    match scheme.level() {
+                        Level::Image => "an image-level",
+                        Level::Patch => "a patch-level",
+                    },
+                    p.classifier.level.as_str()
+                ),
+            );
+        }
+    }
+
+    fn grid(&mut self, p: &Profile) {
+        let c = &p.classifier;
+        if c.level == Level::Image && c.grid.is_some() {
+            self.error(
+                "grid-at-image-level",
+                "classifier.grid",
+                "an image-level classifier sees the whole frame: remove `classifier.grid` or set `classifier.level: patch`".to_string(),
+            );
+        }
+        if let Some(g) = c.grid
+            && g.cells() > 1024
+        {
+            self.error(
+                "grid-too-large",
+                "classifier.grid",
+                format!(
+                    "a {} x {} grid is {} patches per frame; at most 1024",
+                    g.rows,
+                    g.cols,
+                    g.cells()
+                ),
+            );
+        }
+    }
+
+    fn latency(&mut self, p: &Profile) {
+        let v = &p.vessel;
+        match (v.time_in_view_ms(), v.latency_budget_ms) {
+            (None, None) => self.error(
+                "no-latency-budget",
+                "vessel",
+                "give `vessel.footprint_along_track_m` (the budget is derived from it and the speed) or `vessel.latency_budget_ms`".to_string(),
+            ),
+            (Some(in_view), Some(budget)) if budget.get() > in_view => self.error(
+                "budget-exceeds-time-in-view",
+                "vessel.latency_budget_ms",
+                format!(
+                    "a budget of {} ms is longer than the {:.0} ms a spot stays in view ({} m footprint at {} m/s): the boat would pass the spot before deciding",
+                    budget.get(),
+                    in_view,
+                    v.footprint_along_track_m.map(|f| f.get()).unwrap_or_default(),
+                    v.speed_mps.get()
+                ),
+            ),
+            _ => {}
+        }
+        if v.speed_mps.get() > 10.0 {
+            self.warning(
+                "fast-vessel",
+                "vessel.speed_mps",
+                format!(
+                    "{} m/s is fast for a survey (the paper: about 1 m/s); check the unit is metres per second",
+                    v.speed_mps.get()
+                ),
+            );
+        }
+    }
+
+    fn providers(&mut self, p: &Profile) {
+        let mut seen = BTreeSet::new();
+        for (i, ep) in p.classifier.execution_providers.iter().enumerate() {
+            if !seen.insert(ep.name()) {
+                self.error(
+                    "duplicate-provider",
+                    &format!("classifier.execution_providers[{i}]"),
+                    format!("execution provider `{}` is listed twice", ep.name()),
+                );
+            }
+        }
+    }
+
+    fn cameras(&mut self, p: &Profile) {
+        let mut seen: BTreeMap<&str, usize> = BTreeMap::new();
+        for (i, cam) in p.cameras.iter().enumerate() {
+            if let Some(first) = seen.insert(cam.id.as_str(), i) {
+                self.error(
+                    "duplicate-camera-id",
+                    &format!("cameras[{i}].id"),
+                    format!("camera id `{}` is already used by cameras[{first}]", cam.id),
+                );
+            }
+        }
+    }
+
+    fn fusion(&mut self, p: &Profile) {
+        let Fusion::PerSide(sides) = &p.fusion else {
+            return;
+        };
+        if sides.is_empty() {
+            self.error(
+                "per-side-without-sides",
+                "fusion.per-side",
+                "per-side fusion needs the sides that have a dispenser, e.g. `[port, starboard]`"
+                    .to_string(),
+            );
+        }
+        let mut seen = BTreeSet::new();
+        for (i, side) in sides.iter().enumerate() {
+            let path = format!("fusion.per-side[{i}]");
+            if !seen.insert(*side) {
+                self.error(
+                    "duplicate-side",
+                    &path,
+                    format!("side `{}` is listed twice", side.as_str()),
+                );
+            }
+            if *side == Side::Centre {
+                self.error(
+                    "centre-dispenser",
+                    &path,
+                    "per-side fusion is for dispensers on `port` and `starboard`; a `centre` camera belongs to unified fusion".to_string(),
+                );
+            } else if !p.cameras.iter().any(|c| c.side == *side) {
+                self.error(
+                    "side-without-camera",
+                    &path,
+                    format!(
+                        "per-side fusion names side `{}` but no camera has `side: {}`",
+                        side.as_str(),
+                        side.as_str()
+                    ),
+                );
+            }
+        }
+        for (i, cam) in p.cameras.iter().enumerate() {
+            if !sides.contains(&cam.side) && cam.side != Side::Centre {
+                self.error(
+                    "camera-side-unused",
+                    &format!("cameras[{i}].side"),
+                    format!(
+                        "camera `{}` looks at side `{}`, which per-side fusion does not name: its frames would never decide anything",
+                        cam.id,
+                        cam.side.as_str()
+                    ),
+                );
+            }
+        }
+    }
+
+    fn decision(&mut self, p: &Profile) {
+        let mut names = BTreeSet::new();
+        for (i, s) in p.decision.shadow.iter().enumerate() {
+            if !names.insert(s.name.as_str()) {
+                self.error(
+                    "duplicate-shadow-name",
+                    &format!("decision.shadow[{i}].name"),
+                    format!("shadow policy name `{}` is used twice", s.name),
+                );
+            }
+        }
+        let budget = p.vessel.effective_latency_budget_ms();
+        let call = f64::from(p.decision.limits.time_per_call_ms.get());
+        if let Some(b) = budget
+            && call > b
+        {
+            self.error(
+                "plugin-time-exceeds-budget",
+                "decision.limits.time_per_call_ms",
+                format!(
+                    "the policy may take {call} ms per call, more than the whole {b:.0} ms frame budget"
+                ),
+            );
+        }
+    }
+
+    fn dispenser_and_outputs(&mut self, p: &Profile) {
+        let o = &p.outputs;
+        if o.overlays.enabled && o.overlays.dir.is_none() {
+            self.error(
+                "overlays-without-dir",
+                "outputs.overlays",
+                "overlays are enabled but `outputs.overlays.dir` is not set".to_string(),
+            );
+        }
+        let mut targets: Vec<(&str, String)> = vec![(
+            "outputs.decision_log",
+            o.decision_log.resolve(self.base_dir).display().to_string(),
+        )];
+        if let Some(g) = &o.geojson {
+            targets.push((
+                "outputs.geojson",
+                g.resolve(self.base_dir).display().to_string(),
+            ));
+        }
+        if let Some(r) = &o.report {
+            targets.push((
+                "outputs.report",
+                r.resolve(self.base_dir).display().to_string(),
+            ));
+        }
+        for i in 0..targets.len() {
+            for j in 0..i {
+                if targets[i].1 == targets[j].1 {
+                    let (a, b) = (targets[j].0, targets[i].0);
+                    self.error(
+                        "output-collision",
+                        b,
+                        format!("`{b}` is the same file as `{a}`: one would overwrite the other"),
+                    );
+                }
+            }
+        }
+        if p.dispenser.inventory == 0 {
+            self.warning(
+                "empty-dispenser",
+                "dispenser.inventory",
+                "the dispenser starts empty: no device will be dropped".to_string(),
+            );
+        }
+    }
+
+    fn files(&mut self, p: &Profile) {
+        let mut refs: Vec<(String, &FileRef)> = vec![
+            ("classifier.model".to_string(), &p.classifier.model),
+            ("decision.policy".to_string(), &p.decision.policy),
+        ];
+        for (name, f) in &p.decision.assets {
+            refs.push((format!("decision.assets.{name}"), f));
+        }
+        for (i, s) in p.decision.shadow.iter().enumerate() {
+            refs.push((format!("decision.shadow[{i}].policy"), &s.policy));
+            for (name, f) in &s.assets {
+                refs.push((format!("decision.shadow[{i}].assets.{name}"), f));
+            }
+        }
+        for (key, f) in refs {
+            let path = f.path.resolve(self.base_dir);
+            match sha256_file(&path) {
+                Err(e) if e.kind() == std::io::ErrorKind::NotFound => self.error(
+                    "missing-file",
+                    &format!("{key}.path"),
+                    format!("`{}` does not exist (resolved to {})", f.path, path.display()),
+                ),
+                Err(e) => self.error(
+                    "unreadable-file",
+                    &format!("{key}.path"),
+                    format!("cannot read `{}` ({}): {e}", f.path, path.display()),
+                ),
+                Ok(actual) if actual != f.sha256.as_str() => self.error(
+                    "sha256-mismatch",
+                    &format!("{key}.sha256"),
+                    format!(
+                        "`{}` has sha256 {actual}, but the profile pins {}: the file changed, or the pin is stale",
+                        f.path, f.sha256
+                    ),
+                ),
+                Ok(_) => self.report.verified_files.push(ResolvedFile { key, path }),
+            }
+        }
+    }
+}
+
+/// The SHA-256 of a file, as lowercase hex, read in blocks.
+pub fn sha256_file(path: &Path) -> std::io::Result<String> {
+    let mut f = std::fs::File::open(path)?;
+    if f.metadata()?.is_dir() {
+        return Err(std::io::Error::other("is a directory, not a file"));
+    }
+    let mut h = Sha256::new();
+    let mut buf = vec![0u8; 1 << 16];
+    loop {
+        let n = f.read(&mut buf)?;
+        if n == 0 {
+            break;
+        }
+        h.update(&buf[..n]);
+    }
+    Ok(hex::encode(h.finalize()))
+}

@@ -1,0 +1,39 @@
+# yaml-language-server: $schema=../schemas/profile.schema.json
+# Patch classifier trained on CLIP pseudo-labels made from image-level labels (patches
+# matching sand/water -> no_deploy, coral -> coral, the rest of a Deploy image -> deploy),
+# with thresholding at alpha = 0.4.
+version: 1
+name: clip-pseudo-threshold-a0.4
+description: >-
+  Patch-level MobileNetV3-small trained on CLIP pseudo-labels (only image labels needed),
+  4 x 7 grid, thresholding with patches at alpha = 0.4 (paper, Table II).
+vessel:
+  name: RV Demo
+  speed_mps: 1.0
+  latency_budget_ms: 1000
+labeling_scheme: clip-pseudo
+classifier:
+  level: patch
+  backbone: mobilenet-v3-small
+  model:
+    path: ../models/mnv3s-clip-pseudo.onnx
+    sha256: "0000000000000000000000000000000000000000000000000000000000000000"
+  classes: [no_deploy, coral, deploy]
+  output: logits
+cameras:
+  - id: down
+    side: centre
+    source: { folder: ../demo/frames/down }
+decision:
+  policy:
+    path: ../plugins/dist/patch-threshold.wasm
+    sha256: "0000000000000000000000000000000000000000000000000000000000000000"
+  alpha: 0.4
+  settings: { ratio: paper }
+dispenser:
+  min_spacing_m: 2.0
+  inventory: 200
+  when_empty: continue-survey
+outputs:
+  decision_log: ../out/clip-pseudo/decisions.jsonl
+  geojson: ../out/clip-pseudo/track.geojson

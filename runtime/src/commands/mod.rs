@@ -1,0 +1,4 @@
+//! One module per `rgs` subcommand.
+
+pub mod schema;
+pub mod validate;

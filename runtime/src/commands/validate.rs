@@ -1,0 +1,77 @@
+//! `rgs validate PROFILE...`: exit 0 when every profile is valid, 1 when one is not, 2 when
+//! the check could not run (unreadable file, bad arguments).
+
+use anyhow::{Context, Result};
+use rgs::report::{self, Format};
+use rgs::validate::{self, ValidateOptions};
+use std::io::{IsTerminal, Write};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+/// When to colour human output.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Color {
+    /// When standard output is a terminal and NO_COLOR is unset.
+    Auto,
+    /// Always.
+    Always,
+    /// Never.
+    Never,
+}
+
+/// Arguments of `rgs validate`.
+#[derive(Debug, clap::Args)]
+pub struct ValidateArgs {
+    /// Profile files or directories (every *.yaml / *.yml under them); `-` reads stdin.
+    #[arg(required = true)]
+    pub paths: Vec<PathBuf>,
+    /// Output format.
+    #[arg(long, short, value_enum, default_value_t = Format::Human)]
+    pub format: Format,
+    /// Colour for the human format.
+    #[arg(long, value_enum, default_value_t = Color::Auto)]
+    pub color: Color,
+    /// Check only YAML and the profile's shape (what the JSON Schema checks); open no
+    /// referenced file.
+    #[arg(long)]
+    pub schema_only: bool,
+}
+
+/// Runs `rgs validate`.
+pub fn run(args: &ValidateArgs) -> Result<ExitCode> {
+    let inputs = match validate::expand_inputs(&args.paths) {
+        Ok(i) => i,
+        Err(e) => {
+            eprintln!("rgs validate: {e}");
+            return Ok(ExitCode::from(2));
+        }
+    };
+    let opts = ValidateOptions {
+        schema_only: args.schema_only,
+    };
+    let mut reports = Vec::with_capacity(inputs.len());
+    for input in &inputs {
+        match validate::read_input(input) {
+            Ok(src) => reports.push(validate::validate_source(src, opts)),
+            Err(e) => {
+                eprintln!("rgs validate: {e}");
+                return Ok(ExitCode::from(2));
+            }
+        }
+    }
+    let color = match args.color {
+        Color::Always => true,
+        Color::Never => false,
+        Color::Auto => std::io::stdout().is_terminal() && std::env::var_os("NO_COLOR").is_none(),
+    };
+    let text = report::render(args.format, &reports, color);
+    std::io::stdout()
+        .lock()
+        .write_all(text.as_bytes())
+        .context("writing the report")?;
+    Ok(if reports.iter().all(|r| r.is_valid()) {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    })
+}

@@ -1,0 +1,247 @@
+//! `rgs validate` as a CI pipeline uses it: every output format, every exit code,
+//! directories and standard input.
+
+mod common;
+
+use common::{repo_root, rgs, run_in};
+use std::io::Write;
+use std::process::Stdio;
+
+fn golden() -> std::path::PathBuf {
+    repo_root().join("tests").join("golden")
+}
+
+#[test]
+fn exit_codes_valid_invalid_and_could_not_run() {
+    let dir = golden();
+    assert_eq!(
+        run_in(&dir, &["validate", "valid/base.yaml"]).status.code(),
+        Some(0)
+    );
+    assert_eq!(
+        run_in(&dir, &["validate", "invalid/alpha-above-one.yaml"])
+            .status
+            .code(),
+        Some(1)
+    );
+    // One invalid file among valid ones still fails the run.
+    assert_eq!(
+        run_in(
+            &dir,
+            &["validate", "valid/base.yaml", "invalid/zero-speed.yaml"]
+        )
+        .status
+        .code(),
+        Some(1)
+    );
+    let missing = run_in(&dir, &["validate", "no/such/profile.yaml"]);
+    assert_eq!(missing.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&missing.stderr);
+    assert!(
+        err.contains("no/such/profile.yaml"),
+        "names the path: {err}"
+    );
+    // Bad arguments.
+    assert_eq!(run_in(&dir, &["validate"]).status.code(), Some(2));
+    assert_eq!(
+        run_in(&dir, &["validate", "--format", "xml", "valid/base.yaml"])
+            .status
+            .code(),
+        Some(2)
+    );
+}
+
+#[test]
+fn json_format_has_the_documented_shape() {
+    let out = run_in(
+        &golden(),
+        &[
+            "validate",
+            "--format",
+            "json",
+            "valid/base.yaml",
+            "invalid/several-semantic-errors.yaml",
+        ],
+    );
+    assert_eq!(out.status.code(), Some(1));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("stdout is JSON");
+    assert_eq!(v["format_version"], 1);
+    assert_eq!(v["valid"], false);
+    assert_eq!(v["summary"]["files"], 2);
+    assert_eq!(v["summary"]["valid"], 1);
+    assert_eq!(v["summary"]["invalid"], 1);
+    let files = v["files"].as_array().expect("files");
+    assert_eq!(files[0]["file"], "valid/base.yaml");
+    assert_eq!(files[0]["valid"], true);
+    assert_eq!(files[0]["profile_name"], "golden-base");
+    let diags = files[1]["diagnostics"].as_array().expect("diagnostics");
+    assert!(
+        diags.len() >= 4,
+        "several semantic errors reported together: {diags:?}"
+    );
+    for d in diags {
+        for key in [
+            "severity", "code", "pass", "path", "line", "column", "message",
+        ] {
+            assert!(d.get(key).is_some(), "diagnostic has `{key}`: {d}");
+        }
+        assert!(d["line"].as_u64().is_some_and(|l| l > 0), "has a line: {d}");
+    }
+    let codes: Vec<&str> = diags.iter().filter_map(|d| d["code"].as_str()).collect();
+    for c in [
+        "duplicate-camera-id",
+        "missing-file",
+        "output-collision",
+        "no-latency-budget",
+    ] {
+        assert!(codes.contains(&c), "{c} in {codes:?}");
+    }
+}
+
+#[test]
+fn github_format_emits_workflow_annotations() {
+    let out = run_in(
+        &golden(),
+        &[
+            "validate",
+            "--format",
+            "github",
+            "invalid/unknown-nested-key.yaml",
+        ],
+    );
+    assert_eq!(out.status.code(), Some(1));
+    let text = String::from_utf8(out.stdout).expect("utf-8");
+    let first = text.lines().next().expect("a line");
+    assert_eq!(
+        first,
+        "::error file=invalid/unknown-nested-key.yaml,line=7,col=3,title=rgs validate%3A unknown-key::vessel.sped_mps: unknown key `sped_mps` (expected one of `name`, `speed_mps`, `footprint_along_track_m`, `latency_budget_ms`)"
+    );
+}
+
+#[test]
+fn sarif_format_is_sarif_2_1_0() {
+    let out = run_in(
+        &golden(),
+        &[
+            "validate",
+            "--format",
+            "sarif",
+            "invalid/sha256-mismatch.yaml",
+        ],
+    );
+    assert_eq!(out.status.code(), Some(1));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    assert_eq!(v["version"], "2.1.0");
+    let run = &v["runs"][0];
+    assert_eq!(run["tool"]["driver"]["name"], "rgs");
+    let res = &run["results"][0];
+    assert_eq!(res["ruleId"], "sha256-mismatch");
+    assert_eq!(res["level"], "error");
+    let loc = &res["locations"][0]["physicalLocation"];
+    assert_eq!(
+        loc["artifactLocation"]["uri"],
+        "invalid/sha256-mismatch.yaml"
+    );
+    assert!(loc["region"]["startLine"].as_u64().is_some_and(|l| l > 1));
+    let rules: Vec<&str> = run["tool"]["driver"]["rules"]
+        .as_array()
+        .expect("rules")
+        .iter()
+        .filter_map(|r| r["id"].as_str())
+        .collect();
+    assert!(rules.contains(&"sha256-mismatch"));
+}
+
+#[test]
+fn human_format_is_coloured_only_when_asked() {
+    let plain = run_in(&golden(), &["validate", "invalid/zero-speed.yaml"]);
+    assert!(
+        !String::from_utf8_lossy(&plain.stdout).contains('\x1b'),
+        "no colour when not a TTY"
+    );
+    let coloured = run_in(
+        &golden(),
+        &["validate", "--color", "always", "invalid/zero-speed.yaml"],
+    );
+    assert!(String::from_utf8_lossy(&coloured.stdout).contains("\x1b[1;31merror"));
+}
+
+#[test]
+fn a_directory_validates_every_yaml_under_it() {
+    let out = run_in(&golden(), &["validate", "--format", "json", "invalid"]);
+    assert_eq!(out.status.code(), Some(1));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    let n = std::fs::read_dir(golden().join("invalid"))
+        .expect("dir")
+        .filter(|e| {
+            e.as_ref()
+                .map(|e| e.path().extension().is_some_and(|x| x == "yaml"))
+                .unwrap_or(false)
+        })
+        .count();
+    assert_eq!(v["summary"]["files"], n);
+    assert_eq!(v["summary"]["invalid"], n);
+    let empty = tempfile::tempdir().expect("tempdir");
+    let out = run_in(empty.path(), &["validate", "."]);
+    assert_eq!(
+        out.status.code(),
+        Some(2),
+        "a directory without profiles cannot be checked"
+    );
+}
+
+#[test]
+fn stdin_is_read_with_paths_relative_to_the_working_directory() {
+    let text = std::fs::read_to_string(golden().join("valid/base.yaml")).expect("read");
+    // base.yaml refers to ../fixtures; from tests/golden/valid that is tests/golden/fixtures.
+    let mut child = rgs()
+        .args(["validate", "--format", "json", "-"])
+        .current_dir(golden().join("valid"))
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .spawn()
+        .expect("spawn");
+    child
+        .stdin
+        .take()
+        .expect("stdin")
+        .write_all(text.as_bytes())
+        .expect("write");
+    let out = child.wait_with_output().expect("wait");
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    assert_eq!(v["files"][0]["file"], "<stdin>");
+    assert_eq!(out.status.code(), Some(0), "{v}");
+}
+
+#[test]
+fn schema_only_skips_file_checks() {
+    let dir = golden();
+    assert_eq!(
+        run_in(&dir, &["validate", "invalid/missing-model-file.yaml"])
+            .status
+            .code(),
+        Some(1)
+    );
+    assert_eq!(
+        run_in(
+            &dir,
+            &[
+                "validate",
+                "--schema-only",
+                "invalid/missing-model-file.yaml"
+            ]
+        )
+        .status
+        .code(),
+        Some(0)
+    );
+    assert_eq!(
+        run_in(
+            &dir,
+            &["validate", "--schema-only", "invalid/alpha-above-one.yaml"]
+        )
+        .status
+        .code(),
+        Some(1)
+    );
+}

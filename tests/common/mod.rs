@@ -1,0 +1,73 @@
+//! Helpers shared by the integration tests.
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+/// The repository root.
+pub fn repo_root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .map(Path::to_path_buf)
+        .unwrap_or_else(|| PathBuf::from(".."))
+}
+
+/// The `rgs` binary built for these tests.
+pub fn rgs() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_rgs"))
+}
+
+/// Runs `rgs` with `args` in `dir`.
+pub fn run_in(dir: &Path, args: &[&str]) -> Output {
+    rgs()
+        .args(args)
+        .current_dir(dir)
+        .env_remove("NO_COLOR")
+        .output()
+        .expect("rgs runs")
+}
+
+/// The project's Python (the venv made by `cargo xtask setup`).
+pub fn python() -> PathBuf {
+    if let Some(p) = std::env::var_os("RGS_PYTHON") {
+        return PathBuf::from(p);
+    }
+    let p = repo_root().join(".venv").join("bin").join("python");
+    assert!(
+        p.exists(),
+        "the project's Python environment is missing ({}): run `cargo xtask setup`",
+        p.display()
+    );
+    p
+}
+
+/// True when golden files should be rewritten instead of compared.
+pub fn blessing() -> bool {
+    std::env::var_os("RGS_BLESS").is_some_and(|v| v == "1")
+}
+
+/// Compares `actual` with the golden file, or rewrites it when blessing.
+/// Returns a description of the difference, if any.
+pub fn check_golden(golden: &Path, actual: &str) -> Option<String> {
+    if blessing() {
+        std::fs::write(golden, actual).expect("write golden");
+        return None;
+    }
+    let expected = match std::fs::read_to_string(golden) {
+        Ok(s) => s,
+        Err(e) => {
+            return Some(format!(
+                "{}: cannot read golden file ({e}); run with RGS_BLESS=1 to create it",
+                golden.display()
+            ));
+        }
+    };
+    if expected == actual {
+        None
+    } else {
+        Some(format!(
+            "{} differs (re-bless with RGS_BLESS=1 if the change is intended)\n--- expected\n{expected}\n--- actual\n{actual}",
+            golden.display()
+        ))
+    }
+}

@@ -1,0 +1,3 @@
+# case: read: only comments
+# nothing here
+# still nothing

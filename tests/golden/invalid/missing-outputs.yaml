@@ -1,0 +1,51 @@
+# case: schema: no outputs section
+version: 1
+name: golden-base
+description: A valid profile that each invalid case breaks in one way.
+vessel:
+  name: RV Golden
+  speed_mps: 1.0
+  footprint_along_track_m: 1.5
+labeling_scheme: human-patch
+classifier:
+  level: patch
+  backbone: mobilenet-v3-small
+  model:
+    path: ../fixtures/model.onnx
+    sha256: "c25e9a6339d40876c752d05fce9a5c1e6dcb66d57ae740caae57e6155e87afb2"
+  classes: [no_deploy, coral, deploy]
+  input: { width: 256, height: 256 }
+  normalization:
+    mean: [0.485, 0.456, 0.406]
+    std: [0.229, 0.224, 0.225]
+  output: logits
+  grid: { rows: 4, cols: 7 }
+  execution_providers:
+    - provider: cuda
+      device_id: 0
+    - provider: cpu
+cameras:
+  - id: port
+    side: port
+    source: { folder: frames/port }
+  - id: starboard
+    side: starboard
+    source: { folder: frames/starboard }
+fusion: unified
+decision:
+  policy:
+    path: ../fixtures/policy.wasm
+    sha256: "fdc08fa739b6799e6048c41918ea77580a18a9e48e91e24c230191b35acee28c"
+  alpha: 0.4
+  settings:
+    ratio: paper
+  assets:
+    weights:
+      path: ../fixtures/weights.bin
+      sha256: "828952d9cad7a0046f7cc2e721abbd561248a6bdc2bdbd76e4d4553e1cb9c9d3"
+  limits: { memory_mib: 16, time_per_call_ms: 20, fuel: 50000000 }
+  fail_safe: no-deploy
+dispenser:
+  min_spacing_m: 2.0
+  inventory: 100
+  when_empty: continue-survey

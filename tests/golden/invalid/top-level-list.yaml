@@ -1,0 +1,3 @@
+# case: schema: a list instead of a mapping
+- version: 1
+- name: x
