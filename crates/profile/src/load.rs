@@ -254,9 +254,7 @@ fn shape_error(doc: &Document, e: serde_path_to_error::Error<serde_json::Error>)
     } else {
         ("invalid-value", tidy(&raw), path.clone())
     };
-    let position = if code == "unknown-key" {
-        doc.position_of(&pos_path)
-    } else if code == "missing-key" {
+    let position = if code == "unknown-key" || code == "missing-key" {
         doc.position_of(&pos_path)
     } else {
         doc.value_position_of(&pos_path)
