@@ -1,0 +1,14 @@
+//! The building blocks of an RGS survey run: where frames come from ([`frames`]), the
+//! durable decision log ([`log`], [`record`]), the dispensers ([`dispenser`]) and their
+//! trigger sinks ([`sink`]), and what people look at afterwards ([`geo`], [`report`]).
+
+pub mod dispenser;
+pub mod frames;
+pub mod geo;
+pub mod log;
+pub mod record;
+pub mod report;
+pub mod sink;
+
+pub use log::{DecisionLog, LogContents, LogError, Resumed, read_log};
+pub use record::*;

@@ -1,0 +1,270 @@
+//! One line of the decision log: everything that happened to one frame set.
+//!
+//! The shape is versioned (`format`), documented in `docs/decision-log.md` and described by
+//! `schemas/decision-log.schema.json` (generated from these types; a test fails on drift).
+
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+
+/// The decision log format this runtime writes and reads.
+pub const LOG_FORMAT: u32 = 1;
+
+/// One frame set: its frames, analysis, every policy's decision, what was actuated.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+#[schemars(title = "RGS decision log record")]
+pub struct DecisionRecord {
+    /// Log format version (1).
+    pub format: u32,
+    /// Frame-set index in the survey, from 0, contiguous across resumes.
+    pub seq: u64,
+    /// Wall-clock time the record was written, ms since the Unix epoch.
+    pub written_at_ms: u64,
+    /// Frame-set time (ms since the Unix epoch, from the frames), when known.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub timestamp_ms: Option<i64>,
+    /// Position of the frame set, when a frame carried GPS.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gps: Option<Gps>,
+    /// The frames of the set, one per camera that delivered one.
+    pub frames: Vec<FrameRef>,
+    /// Cameras that had no frame in this set.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub missing_cameras: Vec<String>,
+    /// Frame sets dropped under backpressure since the previous record.
+    #[serde(default)]
+    pub dropped_before: u64,
+    /// The classifier's analysis (absent when analysis failed).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub analysis: Option<Analysis>,
+    /// Per camera: the argmax class index of each patch, row-major, one digit per patch.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub patch_classes: BTreeMap<String, String>,
+    /// Fraction of patches classified `coral`, over all cameras.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub coverage: Option<f64>,
+    /// The actuating policy's decision.
+    pub decision: PolicyDecision,
+    /// Shadow policies' decisions (never actuate).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub shadow: Vec<PolicyDecision>,
+    /// What each dispenser did.
+    #[serde(default)]
+    pub actuation: Vec<Actuation>,
+    /// Why the fail-safe decision was taken for this set, if it was.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fail_safe_cause: Option<String>,
+    /// The execution provider that ran the model.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub provider: Option<String>,
+    /// SHA-256 of the profile, model and plugin in use.
+    pub hashes: Hashes,
+    /// Latency of each stage, in milliseconds.
+    pub latency_ms: StageLatency,
+}
+
+/// A GPS fix (WGS 84 degrees).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Gps {
+    /// Latitude in degrees, north positive.
+    pub lat: f64,
+    /// Longitude in degrees, east positive.
+    pub lon: f64,
+}
+
+/// A frame of a frame set.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct FrameRef {
+    /// Camera id.
+    pub camera: String,
+    /// Where the frame came from (a file path, or `bag.mcap#topic@index`).
+    pub source: String,
+    /// Frame time (ms since the Unix epoch), when known.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub timestamp_ms: Option<i64>,
+}
+
+/// The classifier's output for a frame set: what a policy decides on, and what
+/// `rgs replay` re-decides from.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Analysis {
+    /// `image` or `patch`.
+    pub level: String,
+    /// Class names in output order.
+    pub classes: Vec<String>,
+    /// One entry per camera.
+    pub cameras: Vec<CameraAnalysis>,
+}
+
+/// One camera's analysis.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct CameraAnalysis {
+    /// Camera id.
+    pub id: String,
+    /// `port`, `starboard` or `centre`.
+    pub side: String,
+    /// Grid rows (1 at image level).
+    pub rows: u32,
+    /// Grid columns (1 at image level).
+    pub cols: u32,
+    /// Probabilities, row-major: patch by patch, class by class (rows x cols x classes).
+    pub probs: Vec<f32>,
+}
+
+impl Analysis {
+    /// Argmax class of each patch of each camera, as one digit string per camera
+    /// (classes beyond 10 use letters).
+    pub fn patch_classes(&self) -> BTreeMap<String, String> {
+        let n = self.classes.len().max(1);
+        self.cameras
+            .iter()
+            .map(|c| {
+                let s: String =
+                    c.probs
+                        .chunks(n)
+                        .map(|p| {
+                            let (best, _) =
+                                p.iter()
+                                    .enumerate()
+                                    .fold((0usize, f32::MIN), |acc, (i, v)| {
+                                        if *v > acc.1 { (i, *v) } else { acc }
+                                    });
+                            char::from_digit(best as u32, 36).unwrap_or('?')
+                        })
+                        .collect();
+                (c.id.clone(), s)
+            })
+            .collect()
+    }
+
+    /// Fraction of patches whose argmax is `coral`, over all cameras.
+    pub fn coral_coverage(&self) -> Option<f64> {
+        let coral = self.classes.iter().position(|c| c == "coral")?;
+        let n = self.classes.len();
+        let (mut hits, mut total) = (0usize, 0usize);
+        for c in &self.cameras {
+            for p in c.probs.chunks(n) {
+                total += 1;
+                let best = p
+                    .iter()
+                    .enumerate()
+                    .fold(
+                        (0usize, f32::MIN),
+                        |acc, (i, v)| if *v > acc.1 { (i, *v) } else { acc },
+                    )
+                    .0;
+                if best == coral {
+                    hits += 1;
+                }
+            }
+        }
+        (total > 0).then(|| hits as f64 / total as f64)
+    }
+}
+
+/// A policy's decision on one frame set.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct PolicyDecision {
+    /// `primary` for the actuating policy, the shadow's name otherwise.
+    pub policy: String,
+    /// Deploy or not (for the boat, or any side with per-side fusion).
+    pub deploy: bool,
+    /// Score in [0, 1].
+    pub score: f32,
+    /// Short reason an operator reads.
+    pub reason: String,
+    /// Per-side decisions, with per-side fusion.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub per_side: Vec<SideDecision>,
+    /// Coral coverage if the policy computed it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub coverage: Option<f32>,
+    /// True when this is the fail-safe decision, taken because the policy failed.
+    #[serde(default)]
+    pub fail_safe: bool,
+    /// What went wrong, when `fail_safe`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cause: Option<String>,
+    /// Time the decision took (µs).
+    #[serde(default)]
+    pub latency_us: u64,
+}
+
+/// A side's own decision.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct SideDecision {
+    /// `port`, `starboard` or `centre`.
+    pub side: String,
+    /// Deploy or not.
+    pub deploy: bool,
+    /// Score in [0, 1].
+    pub score: f32,
+}
+
+/// What one dispenser did for this frame set.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Actuation {
+    /// The dispenser's side (`boat` with unified fusion).
+    pub dispenser: String,
+    /// True when a drop was triggered and the trigger was sent.
+    pub triggered: bool,
+    /// Why (or why not): `deployed`, `no-deploy`, `too-close`, `empty`, `sink-failed`, ...
+    pub outcome: String,
+    /// Devices left after this set.
+    pub inventory_left: u32,
+}
+
+/// Hashes of what produced the record.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Hashes {
+    /// SHA-256 of the profile file.
+    pub profile: String,
+    /// SHA-256 of the model.
+    pub model: String,
+    /// SHA-256 of the actuating plugin.
+    pub plugin: String,
+}
+
+/// Per-stage latency, ms.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct StageLatency {
+    /// Reading the frames' bytes.
+    pub read: f64,
+    /// Decoding.
+    pub decode: f64,
+    /// Tiling, resizing, normalizing.
+    pub preprocess: f64,
+    /// Model inference.
+    pub inference: f64,
+    /// Policy decisions (primary and shadows).
+    pub decide: f64,
+    /// Dispenser and trigger.
+    pub actuate: f64,
+    /// Writing and fsyncing the record (of the previous record: a record cannot time its
+    /// own fsync).
+    pub record: f64,
+    /// The whole frame set, from the first read to the decision.
+    pub total: f64,
+}
+
+/// The JSON Schema of one log line.
+pub fn record_schema() -> serde_json::Value {
+    schemars::schema_for!(DecisionRecord).to_value()
+}
+
+/// The schema as the pretty-printed text that is committed in `schemas/`.
+pub fn record_schema_text() -> String {
+    let mut s = serde_json::to_string_pretty(&record_schema()).unwrap_or_default();
+    s.push('\n');
+    s
+}

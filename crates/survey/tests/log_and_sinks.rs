@@ -1,0 +1,220 @@
+//! The decision log survives a cut write, and triggers reach loopback UDP/TCP endpoints.
+
+use rgs_survey::dispenser::{Dispenser, Outcome, TrackPoint};
+use rgs_survey::sink::{Sink, Trigger};
+use rgs_survey::*;
+use std::io::{BufRead, Read, Write};
+
+fn record(seq: u64) -> DecisionRecord {
+    DecisionRecord {
+        format: LOG_FORMAT,
+        seq,
+        written_at_ms: 1_700_000_000_000 + seq,
+        timestamp_ms: Some(1_700_000_000_000 + seq as i64 * 200),
+        gps: Some(Gps {
+            lat: -17.48 - seq as f64 * 1e-5,
+            lon: -149.83,
+        }),
+        frames: vec![FrameRef {
+            camera: "down".into(),
+            source: format!("frames/{seq:04}.jpg"),
+            timestamp_ms: None,
+        }],
+        missing_cameras: vec![],
+        dropped_before: 0,
+        analysis: Some(Analysis {
+            level: "patch".into(),
+            classes: vec!["no_deploy".into(), "coral".into(), "deploy".into()],
+            cameras: vec![CameraAnalysis {
+                id: "down".into(),
+                side: "centre".into(),
+                rows: 1,
+                cols: 2,
+                probs: vec![0.1, 0.7, 0.2, 0.123_456_79, 0.3, 0.576_543_2],
+            }],
+        }),
+        patch_classes: Default::default(),
+        coverage: Some(0.5),
+        decision: PolicyDecision {
+            policy: "primary".into(),
+            deploy: seq % 2 == 0,
+            score: 0.5,
+            reason: "test".into(),
+            per_side: vec![],
+            coverage: None,
+            fail_safe: false,
+            cause: None,
+            latency_us: 3,
+        },
+        shadow: vec![],
+        actuation: vec![],
+        fail_safe_cause: None,
+        provider: Some("cpu".into()),
+        hashes: Hashes::default(),
+        latency_ms: StageLatency::default(),
+    }
+}
+
+#[test]
+fn torn_last_line_is_dropped_on_resume_and_seq_continues() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let path = dir.path().join("out").join("decisions.jsonl");
+    let (mut log, resumed) = DecisionLog::open(&path, false).expect("open new");
+    assert!(resumed.is_none());
+    for s in 0..3 {
+        log.append(&record(s)).expect("append");
+    }
+    drop(log);
+    // A write cut in the middle (power cut): half a line, no newline.
+    let full = serde_json::to_string(&record(3)).expect("json");
+    std::fs::OpenOptions::new()
+        .append(true)
+        .open(&path)
+        .and_then(|mut f| f.write_all(&full.as_bytes()[..full.len() / 2]))
+        .expect("tear");
+    let c = read_log(&path).expect("reads");
+    assert_eq!(c.records.len(), 3);
+    assert!(c.torn_tail_bytes > 0);
+
+    // Without --resume, an existing log is refused.
+    let err = DecisionLog::open(&path, false).expect_err("exists");
+    assert!(err.to_string().contains("--resume"), "{err}");
+
+    let (mut log, resumed) = DecisionLog::open(&path, true).expect("resume");
+    let resumed = resumed.expect("resumed");
+    assert_eq!(resumed.records, 3);
+    assert_eq!(resumed.dropped_torn_bytes, (full.len() / 2) as u64);
+    assert_eq!(log.next_seq(), 3);
+    log.append(&record(3)).expect("append");
+    let c = read_log(&path).expect("reads");
+    assert_eq!(c.torn_tail_bytes, 0);
+    assert_eq!(
+        c.records.iter().map(|r| r.seq).collect::<Vec<_>>(),
+        vec![0, 1, 2, 3]
+    );
+    // Probabilities come back bit for bit (replay depends on it).
+    assert_eq!(c.records[3], record(3));
+}
+
+#[test]
+fn a_corrupt_line_in_the_middle_is_an_error_naming_the_line() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let path = dir.path().join("decisions.jsonl");
+    let mut text = serde_json::to_string(&record(0)).expect("json");
+    text.push_str("\n{\"format\":1,\"seq\":\n");
+    text.push_str(&serde_json::to_string(&record(2)).expect("json"));
+    text.push('\n');
+    std::fs::write(&path, text).expect("write");
+    let err = read_log(&path).expect_err("corrupt");
+    assert!(err.to_string().contains("decisions.jsonl:2"), "{err}");
+}
+
+#[test]
+fn record_schema_is_committed_and_current() {
+    let committed = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../schemas/decision-log.schema.json");
+    let generated = record_schema_text();
+    if std::env::var_os("RGS_BLESS").is_some_and(|v| v == "1") {
+        std::fs::write(&committed, &generated).expect("write");
+    }
+    let on_disk =
+        std::fs::read_to_string(&committed).expect("schemas/decision-log.schema.json exists");
+    assert!(
+        on_disk == generated,
+        "schemas/decision-log.schema.json is stale: re-bless with RGS_BLESS=1"
+    );
+}
+
+fn trigger(seq: u64) -> Trigger {
+    Trigger {
+        kind: "drop",
+        seq,
+        dispenser: "port".into(),
+        time_ms: 1000 * seq as i64,
+        lat: Some(-17.48),
+        lon: Some(-149.83),
+        inventory_left: 7,
+    }
+}
+
+#[test]
+fn triggers_reach_a_loopback_udp_endpoint() {
+    let rx = std::net::UdpSocket::bind("127.0.0.1:0").expect("bind");
+    rx.set_read_timeout(Some(std::time::Duration::from_secs(5)))
+        .expect("timeout");
+    let addr = rx.local_addr().expect("addr").to_string();
+    let mut sink = Sink::udp(&addr).expect("sink");
+    sink.send(&trigger(4)).expect("send");
+    let mut buf = [0u8; 512];
+    let n = rx.recv(&mut buf).expect("receive");
+    let v: serde_json::Value = serde_json::from_slice(&buf[..n]).expect("JSON line");
+    assert_eq!(v["type"], "drop");
+    assert_eq!(v["seq"], 4);
+    assert_eq!(v["dispenser"], "port");
+    assert!(buf[..n].ends_with(b"\n"));
+}
+
+#[test]
+fn triggers_reach_a_loopback_tcp_endpoint_and_reconnect() {
+    let listener = std::net::TcpListener::bind("127.0.0.1:0").expect("bind");
+    let addr = listener.local_addr().expect("addr").to_string();
+    let server = std::thread::spawn(move || {
+        let mut lines = Vec::new();
+        // First connection: read one line, then hang up.
+        let (s, _) = listener.accept().expect("accept");
+        let mut r = std::io::BufReader::new(s);
+        let mut l = String::new();
+        r.read_line(&mut l).expect("line");
+        lines.push(l);
+        drop(r);
+        // Second connection (the sink reconnects): read the rest.
+        let (mut s, _) = listener.accept().expect("accept again");
+        s.set_read_timeout(Some(std::time::Duration::from_secs(5)))
+            .expect("timeout");
+        let mut rest = String::new();
+        let _ = s.read_to_string(&mut rest);
+        lines.extend(rest.lines().map(|l| format!("{l}\n")));
+        lines
+    });
+    let mut sink = Sink::tcp(&addr).expect("sink");
+    sink.send(&trigger(1)).expect("first");
+    std::thread::sleep(std::time::Duration::from_millis(200));
+    // The peer closed: the first write after that may still "succeed" into the kernel
+    // buffer; keep sending until the sink has reconnected (bounded).
+    for seq in 2..6 {
+        sink.send(&trigger(seq)).expect("send");
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    drop(sink);
+    let lines = server.join().expect("server");
+    assert!(lines[0].contains("\"seq\":1"), "{lines:?}");
+    assert!(
+        lines.iter().any(|l| l.contains("\"seq\":5")),
+        "reconnected and delivered: {lines:?}"
+    );
+}
+
+#[test]
+fn dispenser_spacing_and_inventory_over_a_track() {
+    let mut d = Dispenser::new("boat", 2.0, 1.0, 3);
+    let outcomes: Vec<Outcome> = (0..10)
+        .map(|i| {
+            d.consider(
+                true,
+                TrackPoint {
+                    gps: None,
+                    time_ms: i * 500,
+                },
+            )
+        })
+        .collect();
+    // 1 m/s, 2 m spacing, frames every 0.5 s: a drop every 4th frame until empty.
+    use Outcome::*;
+    assert_eq!(
+        outcomes,
+        vec![
+            Deployed, TooClose, TooClose, TooClose, Deployed, TooClose, TooClose, TooClose,
+            Deployed, Empty
+        ]
+    );
+}
