@@ -37,7 +37,7 @@ fn record(seq: u64) -> DecisionRecord {
         coverage: Some(0.5),
         decision: PolicyDecision {
             policy: "primary".into(),
-            deploy: seq % 2 == 0,
+            deploy: seq.is_multiple_of(2),
             score: 0.5,
             reason: "test".into(),
             per_side: vec![],
