@@ -1,0 +1,534 @@
+//! The engine: one session, reused buffers, frames in, [`FrameAnalysis`] out.
+
+use crate::config::{InferenceConfig, Level, OutputKind, ProviderKind};
+use crate::contract::{self, Finding, ModelInfo};
+use crate::error::InferError;
+use crate::frame::{DecodedFrame, FrameDecoder, FrameExif, Limits, ScaleRequest};
+use crate::preprocess::{Preprocessor, grid_cells};
+use crate::runtime::{self, ProviderAttempt};
+use ort::session::Session;
+use ort::value::TensorRef;
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// Milliseconds spent per stage on one frame.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct StageTimings {
+    /// Reading the file.
+    pub read_ms: f64,
+    /// Decoding to RGB (incl. EXIF and orientation).
+    pub decode_ms: f64,
+    /// Tiling, resizing and normalizing into the input tensor.
+    pub preprocess_ms: f64,
+    /// `session.run` plus softmax and checks.
+    pub inference_ms: f64,
+    /// The frame end to end.
+    pub total_ms: f64,
+}
+
+/// One patch (or the whole image at image level).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PatchResult {
+    /// Grid row (0 at image level).
+    pub row: u32,
+    /// Grid column (0 at image level).
+    pub col: u32,
+    /// Class probabilities in class order.
+    pub probabilities: Vec<f32>,
+    /// Index of the most probable class.
+    pub argmax: usize,
+}
+
+/// The analysis of one frame: per patch, class probabilities.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct FrameAnalysis {
+    /// The frame file.
+    pub file: PathBuf,
+    /// Patch or image level.
+    pub level: Level,
+    /// Class names, in probability order.
+    pub classes: Vec<String>,
+    /// Grid rows (1 at image level).
+    pub rows: u32,
+    /// Grid columns (1 at image level).
+    pub cols: u32,
+    /// Frame width (after EXIF orientation).
+    pub width: u32,
+    /// Frame height (after EXIF orientation).
+    pub height: u32,
+    /// JPEG DCT scale denominator used for decoding (1 = full resolution).
+    pub decode_scale: u32,
+    /// The execution provider that ran the model.
+    pub provider: ProviderKind,
+    /// EXIF orientation, GPS, timestamp.
+    pub exif: FrameExif,
+    /// Row-major patches.
+    pub patches: Vec<PatchResult>,
+    /// Per-stage timings.
+    pub timings: StageTimings,
+}
+
+fn ms(t: Instant) -> f64 {
+    t.elapsed().as_secs_f64() * 1e3
+}
+
+/// Reading, decoding and preprocessing state (one per thread).
+#[derive(Debug)]
+struct Prep {
+    decoder: FrameDecoder,
+    pre: Preprocessor,
+    bytes: Vec<u8>,
+    frame: DecodedFrame,
+}
+
+/// What preparing a frame produced (besides the filled tensor).
+#[derive(Debug, Clone)]
+struct Prepared {
+    path: PathBuf,
+    width: u32,
+    height: u32,
+    scale: u32,
+    exif: FrameExif,
+    timings: StageTimings,
+    started: Instant,
+}
+
+/// Where a frame's pixels come from.
+#[derive(Debug, Clone, Copy)]
+enum FrameInput<'a> {
+    /// Read the file at the frame's path.
+    File,
+    /// Encoded bytes already in memory (a ROS 2 `CompressedImage`).
+    Bytes(&'a [u8]),
+    /// Raw interleaved RGB8 pixels (a ROS 2 `Image`).
+    Rgb {
+        width: u32,
+        height: u32,
+        rgb: &'a [u8],
+    },
+}
+
+impl Prep {
+    fn new(cfg: &InferenceConfig) -> Self {
+        Self {
+            decoder: FrameDecoder::new(),
+            pre: Preprocessor::new(cfg),
+            bytes: Vec::new(),
+            frame: DecodedFrame::default(),
+        }
+    }
+
+    fn prepare(
+        &mut self,
+        path: &Path,
+        cfg: &InferenceConfig,
+        input: &mut [f32],
+    ) -> Result<Prepared, InferError> {
+        self.prepare_input(path, FrameInput::File, cfg, input)
+    }
+
+    /// Reads (or takes) and decodes a frame, then fills `input`. `name` names the frame in
+    /// errors and results.
+    fn prepare_input(
+        &mut self,
+        path: &Path,
+        src: FrameInput<'_>,
+        cfg: &InferenceConfig,
+        input: &mut [f32],
+    ) -> Result<Prepared, InferError> {
+        let started = Instant::now();
+        let limits = Limits {
+            max_pixels: cfg.max_pixels,
+            max_bytes: cfg.max_bytes,
+        };
+        let t = Instant::now();
+        match src {
+            FrameInput::File => crate::frame::read_file(path, &limits, &mut self.bytes)
+                .map_err(|e| InferError::frame(path, e))?,
+            FrameInput::Bytes(b) => {
+                if b.is_empty() {
+                    return Err(InferError::frame(path, crate::error::FrameError::Empty));
+                }
+                if b.len() as u64 > limits.max_bytes {
+                    return Err(InferError::frame(
+                        path,
+                        crate::error::FrameError::TooManyBytes {
+                            bytes: b.len() as u64,
+                            max: limits.max_bytes,
+                        },
+                    ));
+                }
+                self.bytes.clear();
+                self.bytes.extend_from_slice(b);
+            }
+            FrameInput::Rgb { .. } => {}
+        }
+        let read_ms = ms(t);
+        let t = Instant::now();
+        let scale = cfg.dct_scaling.then_some(match cfg.level {
+            Level::Patch => ScaleRequest {
+                rows: cfg.grid_rows,
+                cols: cfg.grid_cols,
+                min_width: cfg.input_width,
+                min_height: cfg.input_height,
+            },
+            Level::Image => ScaleRequest {
+                rows: 1,
+                cols: 1,
+                min_width: cfg.input_width,
+                min_height: cfg.input_height,
+            },
+        });
+        match src {
+            FrameInput::Rgb { width, height, rgb } => {
+                crate::frame::load_rgb(width, height, rgb, &limits, &mut self.frame)
+                    .map_err(|e| InferError::frame(path, e))?;
+            }
+            _ => self
+                .decoder
+                .decode(&self.bytes, &limits, scale, &mut self.frame)
+                .map_err(|e| InferError::frame(path, e))?,
+        }
+        let decode_ms = ms(t);
+        let t = Instant::now();
+        self.pre
+            .fill(&self.frame, cfg, input)
+            .map_err(|e| InferError::frame(path, e))?;
+        let preprocess_ms = ms(t);
+        Ok(Prepared {
+            path: path.to_path_buf(),
+            width: self.frame.full_width,
+            height: self.frame.full_height,
+            scale: self.frame.scale_denom,
+            exif: self.frame.exif.clone(),
+            timings: StageTimings {
+                read_ms,
+                decode_ms,
+                preprocess_ms,
+                ..StageTimings::default()
+            },
+            started,
+        })
+    }
+}
+
+/// A loaded model on its execution provider, with reused buffers.
+pub struct Engine {
+    cfg: InferenceConfig,
+    session: Session,
+    input_name: String,
+    provider: ProviderKind,
+    attempts: Vec<ProviderAttempt>,
+    info: ModelInfo,
+    findings: Vec<Finding>,
+    prep: Prep,
+    input: Vec<f32>,
+}
+
+impl std::fmt::Debug for Engine {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Engine")
+            .field("model", &self.cfg.model_path)
+            .field("provider", &self.provider)
+            .finish_non_exhaustive()
+    }
+}
+
+impl Engine {
+    /// Loads ONNX Runtime and the model, tries the providers in order, checks the contract
+    /// (errors refuse the model; warnings are kept in [`Engine::findings`]).
+    pub fn new(cfg: InferenceConfig) -> Result<Self, InferError> {
+        cfg.validate()?;
+        let (env, ort_path) = runtime::environment(cfg.dylib_path.as_deref())?;
+        if !cfg.model_path.is_file() {
+            return Err(InferError::Model {
+                path: cfg.model_path.clone(),
+                reason: "no such file".into(),
+            });
+        }
+        let sha = contract::sha256_file(&cfg.model_path)?;
+        let built = runtime::build_session(env, &cfg, &sha)?;
+        let info =
+            contract::model_info_from_session(&built.session, &cfg.model_path, sha, ort_path)?;
+        let findings = contract::check_contract(&info, &cfg);
+        for f in &findings {
+            tracing::info!(model = %cfg.model_path.display(), "{f}");
+        }
+        let problems = contract::errors(&findings);
+        if !problems.is_empty() {
+            return Err(InferError::Contract {
+                path: cfg.model_path.clone(),
+                problems,
+            });
+        }
+        let input_name = info.inputs[0].name.clone();
+        let prep = Prep::new(&cfg);
+        let input = vec![0.0f32; prep.pre.item_len() * cfg.batch()];
+        Ok(Self {
+            session: built.session,
+            provider: built.provider,
+            attempts: built.attempts,
+            input_name,
+            info,
+            findings,
+            prep,
+            input,
+            cfg,
+        })
+    }
+
+    /// The provider actually running the model.
+    pub fn provider(&self) -> ProviderKind {
+        self.provider
+    }
+
+    /// Every provider tried, with the failure reasons.
+    pub fn provider_attempts(&self) -> &[ProviderAttempt] {
+        &self.attempts
+    }
+
+    /// What the runtime sees of the model.
+    pub fn model_info(&self) -> &ModelInfo {
+        &self.info
+    }
+
+    /// Contract findings (warnings only; errors refused the model).
+    pub fn findings(&self) -> &[Finding] {
+        &self.findings
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &InferenceConfig {
+        &self.cfg
+    }
+
+    /// Analyses one frame.
+    pub fn analyze(&mut self, path: &Path) -> Result<FrameAnalysis, InferError> {
+        let mut input = std::mem::take(&mut self.input);
+        let result = self
+            .prep
+            .prepare(path, &self.cfg, &mut input)
+            .and_then(|p| self.infer(p, &input));
+        self.input = input;
+        result
+    }
+
+    /// Analyses an encoded frame already in memory (JPEG/PNG/TIFF bytes); `name` names it
+    /// in errors and in the result.
+    pub fn analyze_bytes(
+        &mut self,
+        name: &Path,
+        bytes: &[u8],
+    ) -> Result<FrameAnalysis, InferError> {
+        self.analyze_input(name, FrameInput::Bytes(bytes))
+    }
+
+    /// Analyses raw interleaved RGB8 pixels (`width * height * 3` bytes).
+    pub fn analyze_rgb(
+        &mut self,
+        name: &Path,
+        width: u32,
+        height: u32,
+        rgb: &[u8],
+    ) -> Result<FrameAnalysis, InferError> {
+        self.analyze_input(name, FrameInput::Rgb { width, height, rgb })
+    }
+
+    fn analyze_input(
+        &mut self,
+        name: &Path,
+        src: FrameInput<'_>,
+    ) -> Result<FrameAnalysis, InferError> {
+        let mut input = std::mem::take(&mut self.input);
+        let result = self
+            .prep
+            .prepare_input(name, src, &self.cfg, &mut input)
+            .and_then(|p| self.infer(p, &input));
+        self.input = input;
+        result
+    }
+
+    /// The last frame decoded by [`Engine::analyze`] and friends (at its reduced DCT scale,
+    /// orientation applied): what overlays are drawn on.
+    pub fn last_decoded(&self) -> &DecodedFrame {
+        &self.prep.frame
+    }
+
+    /// Analyses frames in order, decoding frame N+1 on a second thread while frame N runs
+    /// through the model; `sink` gets every result in input order.
+    pub fn analyze_pipelined<I, F>(&mut self, paths: I, mut sink: F)
+    where
+        I: IntoIterator<Item = PathBuf>,
+        I::IntoIter: Send,
+        F: FnMut(Result<FrameAnalysis, InferError>),
+    {
+        use std::sync::mpsc::sync_channel;
+        let cfg = self.cfg.clone();
+        let item = self.prep.pre.item_len() * cfg.batch();
+        let (free_tx, free_rx) = sync_channel::<Vec<f32>>(2);
+        let (done_tx, done_rx) = sync_channel::<(Vec<f32>, Result<Prepared, InferError>)>(2);
+        for _ in 0..2 {
+            // capacity 2: never blocks
+            let _ = free_tx.send(vec![0.0f32; item]);
+        }
+        let paths = paths.into_iter();
+        std::thread::scope(|scope| {
+            scope.spawn(move || {
+                let mut prep = Prep::new(&cfg);
+                for path in paths {
+                    let Ok(mut buf) = free_rx.recv() else { return };
+                    let r = prep.prepare(&path, &cfg, &mut buf);
+                    if done_tx.send((buf, r)).is_err() {
+                        return;
+                    }
+                }
+            });
+            for (buf, prepared) in done_rx.iter() {
+                let r = prepared.and_then(|p| self.infer(p, &buf));
+                let _ = free_tx.send(buf);
+                sink(r);
+            }
+        });
+    }
+
+    /// Runs the model alone on the current input buffer `iterations` times (no decode, no
+    /// preprocessing, no softmax); returns the milliseconds of each run. For benchmarks.
+    pub fn time_model_only(&mut self, iterations: usize) -> Result<Vec<f64>, InferError> {
+        let batch = self.cfg.batch();
+        let shape = [
+            batch,
+            3,
+            self.cfg.input_height as usize,
+            self.cfg.input_width as usize,
+        ];
+        let path = self.cfg.model_path.clone();
+        let run_err = |e: ort::Error| InferError::Inference {
+            path: path.clone(),
+            reason: e.to_string(),
+        };
+        let mut out = Vec::with_capacity(iterations);
+        for _ in 0..iterations {
+            let t = Instant::now();
+            let tensor =
+                TensorRef::from_array_view((shape, self.input.as_slice())).map_err(run_err)?;
+            let outputs = self
+                .session
+                .run(ort::inputs![self.input_name.as_str() => tensor])
+                .map_err(run_err)?;
+            drop(outputs);
+            out.push(ms(t));
+        }
+        Ok(out)
+    }
+
+    fn infer(&mut self, p: Prepared, input: &[f32]) -> Result<FrameAnalysis, InferError> {
+        let t = Instant::now();
+        let batch = self.cfg.batch();
+        let shape = [
+            batch,
+            3,
+            self.cfg.input_height as usize,
+            self.cfg.input_width as usize,
+        ];
+        let run_err = |e: ort::Error| InferError::Inference {
+            path: p.path.clone(),
+            reason: e.to_string(),
+        };
+        let tensor = TensorRef::from_array_view((shape, input)).map_err(run_err)?;
+        let outputs = self
+            .session
+            .run(ort::inputs![self.input_name.as_str() => tensor])
+            .map_err(run_err)?;
+        let (oshape, data) = outputs[0].try_extract_tensor::<f32>().map_err(run_err)?;
+        let classes = self.cfg.classes.len();
+        if oshape.len() != 2 || oshape[0] != batch as i64 || oshape[1] != classes as i64 {
+            return Err(InferError::Inference {
+                path: p.path.clone(),
+                reason: format!(
+                    "output shape {:?}, expected [{batch}, {classes}]",
+                    &oshape[..]
+                ),
+            });
+        }
+        let (rows, cols) = match self.cfg.level {
+            Level::Patch => (self.cfg.grid_rows, self.cfg.grid_cols),
+            Level::Image => (1, 1),
+        };
+        let cells = grid_cells(p.width.max(cols), p.height.max(rows), rows, cols);
+        let mut patches = Vec::with_capacity(batch);
+        for (n, row) in data.chunks_exact(classes).enumerate() {
+            if let Some((class, &value)) = row.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+                return Err(InferError::NonFinite {
+                    path: p.path.clone(),
+                    patch: n,
+                    class,
+                    value,
+                });
+            }
+            let probabilities = match self.cfg.output {
+                OutputKind::Logits => softmax(row),
+                OutputKind::Probabilities => row.to_vec(),
+            };
+            let argmax = argmax(&probabilities);
+            let (r, c, ..) = cells[n];
+            patches.push(PatchResult {
+                row: r,
+                col: c,
+                probabilities,
+                argmax,
+            });
+        }
+        drop(outputs);
+        let mut timings = p.timings;
+        timings.inference_ms = ms(t);
+        timings.total_ms = ms(p.started);
+        Ok(FrameAnalysis {
+            file: p.path,
+            level: self.cfg.level,
+            classes: self.cfg.classes.clone(),
+            rows,
+            cols,
+            width: p.width,
+            height: p.height,
+            decode_scale: p.scale,
+            provider: self.provider,
+            exif: p.exif,
+            patches,
+            timings,
+        })
+    }
+}
+
+fn softmax(row: &[f32]) -> Vec<f32> {
+    let max = row.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+    let exps: Vec<f64> = row.iter().map(|&v| f64::from(v - max).exp()).collect();
+    let sum: f64 = exps.iter().sum();
+    exps.iter().map(|e| (e / sum) as f32).collect()
+}
+
+fn argmax(p: &[f32]) -> usize {
+    let mut best = 0;
+    for (i, v) in p.iter().enumerate() {
+        if *v > p[best] {
+            best = i;
+        }
+    }
+    best
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn softmax_sums_to_one_and_keeps_order() {
+        let p = softmax(&[1.0, 3.0, 2.0]);
+        assert!((p.iter().sum::<f32>() - 1.0).abs() < 1e-6);
+        assert_eq!(argmax(&p), 1);
+        assert!(p[1] > p[2] && p[2] > p[0]);
+        // large logits do not overflow
+        let q = softmax(&[1000.0, 0.0, -1000.0]);
+        assert!((q[0] - 1.0).abs() < 1e-6);
+    }
+}

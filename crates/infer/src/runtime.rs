@@ -1,0 +1,270 @@
+//! Locating and loading ONNX Runtime (`ort` with `load-dynamic`), the one process-wide
+//! environment, and sessions built over the execution-provider list with fallback.
+
+use crate::config::{InferenceConfig, ProviderKind, ProviderSpec};
+use crate::error::InferError;
+use ort::environment::Environment;
+use ort::ep::{self, ExecutionProvider};
+use ort::session::Session;
+use ort::session::builder::GraphOptimizationLevel;
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+/// The oldest ONNX Runtime minor version this build works with (`ort` feature `api-17`).
+pub const MIN_ORT_MINOR: u32 = ort::MINOR_VERSION;
+
+/// Project-local library path below a workspace root.
+pub fn project_local_dylib(root: &Path) -> PathBuf {
+    root.join(".tools")
+        .join("onnxruntime")
+        .join("lib")
+        .join("libonnxruntime.so")
+}
+
+/// Where the ONNX Runtime library comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DylibSource {
+    /// `ORT_DYLIB_PATH`.
+    Env,
+    /// The profile's / CLI's explicit path.
+    Explicit,
+    /// `<workspace>/.tools/onnxruntime/lib/libonnxruntime.so`.
+    ProjectLocal,
+}
+
+/// Resolves the library: `ORT_DYLIB_PATH`, then `explicit`, then the project-local default
+/// (walking up from the executable, then from the current directory, to the first directory
+/// holding `.tools/onnxruntime`). Does not check that the file loads.
+pub fn resolve_dylib(explicit: Option<&Path>) -> Result<(PathBuf, DylibSource), InferError> {
+    if let Some(p) = std::env::var_os("ORT_DYLIB_PATH").filter(|p| !p.is_empty()) {
+        return Ok((PathBuf::from(p), DylibSource::Env));
+    }
+    if let Some(p) = explicit {
+        return Ok((p.to_path_buf(), DylibSource::Explicit));
+    }
+    let mut starts = Vec::new();
+    if let Ok(exe) = std::env::current_exe() {
+        starts.push(exe);
+    }
+    if let Ok(cwd) = std::env::current_dir() {
+        starts.push(cwd);
+    }
+    for start in &starts {
+        for dir in start.ancestors() {
+            if dir.join(".tools").join("onnxruntime").is_dir() {
+                return Ok((project_local_dylib(dir), DylibSource::ProjectLocal));
+            }
+        }
+    }
+    Err(InferError::RuntimeNotFound {
+        searched_from: starts.first().cloned().unwrap_or_default(),
+    })
+}
+
+struct LoadedEnv {
+    env: Environment,
+    path: PathBuf,
+}
+
+static ENV: OnceLock<Result<LoadedEnv, String>> = OnceLock::new();
+
+/// The process-wide ONNX Runtime environment (ONNX Runtime allows one per process). The first
+/// call loads the library; later calls reuse it (a different path then is logged and ignored).
+pub fn environment(
+    explicit: Option<&Path>,
+) -> Result<(&'static Environment, &'static Path), InferError> {
+    let (path, source) = resolve_dylib(explicit)?;
+    let loaded = ENV.get_or_init(|| load(&path, source));
+    match loaded {
+        Ok(l) => {
+            if l.path != path {
+                tracing::warn!(
+                    loaded = %l.path.display(),
+                    requested = %path.display(),
+                    "ONNX Runtime is already loaded in this process; the requested library is ignored"
+                );
+            }
+            Ok((&l.env, l.path.as_path()))
+        }
+        Err(reason) => Err(InferError::Runtime {
+            path: path.clone(),
+            reason: reason.clone(),
+            min_minor: MIN_ORT_MINOR,
+        }),
+    }
+}
+
+fn load(path: &Path, source: DylibSource) -> Result<LoadedEnv, String> {
+    if !path.exists() {
+        return Err(format!("no such file (from {source:?})"));
+    }
+    let builder = ort::init_from(path).map_err(|e| e.to_string())?;
+    let env = builder
+        .with_name("rgs")
+        .with_telemetry(false)
+        .build()
+        .map_err(|e| format!("creating the environment failed: {e}"))?;
+    tracing::info!(path = %path.display(), ?source, "ONNX Runtime loaded");
+    Ok(LoadedEnv {
+        env,
+        path: path.to_path_buf(),
+    })
+}
+
+/// The loaded library's version (from its file name, `libonnxruntime.so.X.Y.Z`, following
+/// links) and ONNX Runtime's build string.
+pub fn ort_version(path: &Path) -> String {
+    let real = std::fs::canonicalize(path).unwrap_or_else(|_| path.to_path_buf());
+    let name = real
+        .file_name()
+        .map(|n| n.to_string_lossy().to_string())
+        .unwrap_or_default();
+    let version = name
+        .split_once(".so.")
+        .map(|(_, v)| v.to_string())
+        .or_else(|| {
+            name.strip_prefix("libonnxruntime.")
+                .and_then(|v| v.strip_suffix(".dylib"))
+                .map(str::to_string)
+        })
+        .unwrap_or_else(|| "version unknown".to_string());
+    format!("{version} ({})", ort::info())
+}
+
+/// Which execution providers the loaded ONNX Runtime build was compiled with.
+pub fn available_providers() -> Vec<ProviderKind> {
+    let mut out = Vec::new();
+    if ep::TensorRT::is_available().unwrap_or(false) {
+        out.push(ProviderKind::TensorRt);
+    }
+    if ep::CUDA::is_available().unwrap_or(false) {
+        out.push(ProviderKind::Cuda);
+    }
+    out.push(ProviderKind::Cpu);
+    out
+}
+
+/// One try of the provider list: which provider, and why it failed (None: it is in use).
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
+pub struct ProviderAttempt {
+    /// The provider tried.
+    pub provider: ProviderKind,
+    /// Why it was not used; `None` for the one in use.
+    pub failure: Option<String>,
+}
+
+/// A session and the provider that runs it.
+pub(crate) struct BuiltSession {
+    pub session: Session,
+    pub provider: ProviderKind,
+    pub attempts: Vec<ProviderAttempt>,
+}
+
+impl std::fmt::Debug for BuiltSession {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("BuiltSession")
+            .field("provider", &self.provider)
+            .field("attempts", &self.attempts)
+            .finish_non_exhaustive()
+    }
+}
+
+/// Builds the session, trying the configured providers in order; every failure is logged
+/// with its reason and the next one is tried.
+pub(crate) fn build_session(
+    env: &Environment,
+    cfg: &InferenceConfig,
+    model_sha256: &str,
+) -> Result<BuiltSession, InferError> {
+    let default_list = [ProviderSpec::new(ProviderKind::Cpu)];
+    let list: &[ProviderSpec] = if cfg.providers.is_empty() {
+        &default_list
+    } else {
+        &cfg.providers
+    };
+    let mut attempts = Vec::new();
+    for spec in list {
+        match try_provider(env, cfg, spec, model_sha256) {
+            Ok(session) => {
+                attempts.push(ProviderAttempt {
+                    provider: spec.kind,
+                    failure: None,
+                });
+                tracing::info!(provider = %spec.kind, model = %cfg.model_path.display(), "execution provider in use");
+                return Ok(BuiltSession {
+                    session,
+                    provider: spec.kind,
+                    attempts,
+                });
+            }
+            Err(reason) => {
+                tracing::warn!(provider = %spec.kind, %reason, "execution provider failed; trying the next one");
+                attempts.push(ProviderAttempt {
+                    provider: spec.kind,
+                    failure: Some(reason),
+                });
+            }
+        }
+    }
+    Err(InferError::NoProvider {
+        path: cfg.model_path.clone(),
+        attempts: attempts
+            .iter()
+            .map(|a| format!("{}: {}", a.provider, a.failure.as_deref().unwrap_or("?")))
+            .collect(),
+    })
+}
+
+fn try_provider(
+    env: &Environment,
+    cfg: &InferenceConfig,
+    spec: &ProviderSpec,
+    model_sha256: &str,
+) -> Result<Session, String> {
+    let dispatch = match spec.kind {
+        ProviderKind::Cpu => ep::CPU::default().with_arena_allocator(true).build(),
+        ProviderKind::Cuda => {
+            if !ep::CUDA::is_available().map_err(|e| e.to_string())? {
+                return Err("this ONNX Runtime build has no CUDA execution provider".into());
+            }
+            ep::CUDA::default().with_device_id(spec.device_id).build()
+        }
+        ProviderKind::TensorRt => {
+            if !ep::TensorRT::is_available().map_err(|e| e.to_string())? {
+                return Err("this ONNX Runtime build has no TensorRT execution provider".into());
+            }
+            let mut trt = ep::TensorRT::default()
+                .with_device_id(spec.device_id)
+                .with_fp16(spec.fp16);
+            if let Some(dir) = &spec.engine_cache_dir {
+                let keyed = dir.join(model_sha256);
+                std::fs::create_dir_all(&keyed)
+                    .map_err(|e| format!("creating the engine cache {}: {e}", keyed.display()))?;
+                trt = trt
+                    .with_engine_cache(true)
+                    .with_engine_cache_path(keyed.to_string_lossy());
+            }
+            trt.build()
+        }
+    }
+    .error_on_failure();
+    let mut builder = Session::builder(env)
+        .map_err(|e| e.to_string())?
+        .with_no_environment_execution_providers()
+        .map_err(|e| e.to_string())?
+        .with_optimization_level(GraphOptimizationLevel::All)
+        .map_err(|e| e.to_string())?;
+    if cfg.threads > 0 {
+        builder = builder
+            .with_intra_threads(cfg.threads)
+            .map_err(|e| e.to_string())?;
+    }
+    // The CPU provider's arena is switched on explicitly (ep::CPU::default() turns it off: 3x slower).
+    let mut builder = builder
+        .with_execution_providers([dispatch])
+        .map_err(|e| e.to_string())?;
+    builder
+        .commit_from_file(&cfg.model_path)
+        .map_err(|e| e.to_string())
+}

@@ -1,0 +1,61 @@
+//! `rgs bench (--profile P | --model M ...) FRAMES_DIR`: per-stage median and p95 (read,
+//! decode, tile+resize+normalize, inference, total), frames/s, peak RSS, the provider, and the
+//! Python research path on the same frames and model in the same run, as a ratio.
+
+use super::analyze::ModelFlags;
+use anyhow::Result;
+use rgs_infer::InferenceConfig;
+use rgs_infer::bench::BenchOptions;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+/// Arguments of `rgs bench`.
+#[derive(Debug, clap::Args)]
+pub struct BenchArgs {
+    /// Directory of frames (JPEG, PNG, TIFF).
+    pub frames_dir: PathBuf,
+    #[command(flatten)]
+    pub model: ModelFlags,
+    /// Measured passes over the frames (after one warm-up pass).
+    #[arg(long, default_value_t = 3)]
+    pub passes: usize,
+    /// Skip the Python research path.
+    #[arg(long)]
+    pub no_python: bool,
+    /// Skip measuring the other JPEG decode choice (DCT scaling toggled).
+    #[arg(long)]
+    pub no_compare_dct: bool,
+    /// Print JSON instead of text.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Runs `rgs bench`.
+pub fn run(args: &BenchArgs, cfg_from_profile: Option<InferenceConfig>) -> Result<ExitCode> {
+    let cfg = match args.model.config(cfg_from_profile) {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("rgs bench: {e}");
+            return Ok(ExitCode::from(2));
+        }
+    };
+    let opts = BenchOptions {
+        passes: args.passes,
+        python: !args.no_python,
+        compare_dct: !args.no_compare_dct,
+    };
+    match rgs_infer::bench::run(&cfg, &args.frames_dir, &opts) {
+        Ok(report) => {
+            if args.json {
+                println!("{}", serde_json::to_string_pretty(&report)?);
+            } else {
+                print!("{report}");
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Err(e) => {
+            eprintln!("rgs bench: {e}");
+            Ok(ExitCode::from(2))
+        }
+    }
+}
