@@ -1,0 +1,102 @@
+//! Errors at load time and causes of per-frame failures.
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+/// Why a plugin could not be loaded. Each names the file.
+#[derive(Debug, thiserror::Error)]
+pub enum LoadError {
+    #[error("plugin {path}: cannot read the file: {source}")]
+    Read {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("plugin {path}: the pinned sha256 `{value}` is not 64 hex digits")]
+    BadSha256Pin { path: PathBuf, value: String },
+    #[error(
+        "plugin {path}: sha256 mismatch: the profile pins {expected}, the file has {actual}; refusing to load it"
+    )]
+    Sha256Mismatch {
+        path: PathBuf,
+        expected: String,
+        actual: String,
+    },
+    #[error("plugin {path}: not a WebAssembly component: {detail}")]
+    NotAComponent { path: PathBuf, detail: String },
+    #[error("plugin {path}: the component does not compile: {message}")]
+    Compile { path: PathBuf, message: String },
+    #[error(
+        "plugin {path}: exports {interface}@{found}, a WIT version this host does not accept (accepted: {accepted})"
+    )]
+    UnsupportedWitVersion {
+        path: PathBuf,
+        interface: String,
+        found: String,
+        accepted: String,
+    },
+    #[error(
+        "plugin {path}: does not export the interface rgs:policy/policy (its exports: [{exports}])"
+    )]
+    MissingExport { path: PathBuf, exports: String },
+    #[error(
+        "plugin {path}: imports `{import}`; policy plugins may import nothing (no WASI, no host functions)"
+    )]
+    ForbiddenImport { path: PathBuf, import: String },
+    #[error("plugin {path}: cannot be instantiated: {message}")]
+    Link { path: PathBuf, message: String },
+    #[error("plugin {path}: `metadata` failed: {cause}")]
+    Metadata { path: PathBuf, cause: FailureCause },
+    #[error("plugin {path}: invalid metadata: {message}")]
+    BadMetadata { path: PathBuf, message: String },
+    #[error("plugin {path}: settings could not be serialized: {message}")]
+    Settings { path: PathBuf, message: String },
+    #[error("plugin {path} (`{name}`): `init` refused the settings/assets: {cause}")]
+    Init {
+        path: PathBuf,
+        name: String,
+        cause: FailureCause,
+    },
+    #[error("policy host: {0}")]
+    Engine(String),
+}
+
+/// Why one frame got the fail-safe decision.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum FailureCause {
+    #[error("exceeded its time budget of {budget:?} (epoch deadline)")]
+    Timeout { budget: Duration },
+    #[error("ran out of fuel (budget {fuel} units per frame)")]
+    FuelExhausted { fuel: u64 },
+    #[error("memory refused: wanted {requested} bytes, cap is {limit} bytes")]
+    MemoryLimit { requested: usize, limit: usize },
+    #[error("stack overflow (call stack exhausted)")]
+    StackOverflow,
+    #[error("trapped: {0}")]
+    Trap(String),
+    #[error("`init` returned an error: {0}")]
+    InitFailed(String),
+    #[error("`decide` returned an error: {0}")]
+    PluginError(String),
+    #[error("malformed decision: {0}")]
+    Malformed(String),
+    #[error("could not be instantiated: {0}")]
+    Instantiate(String),
+}
+
+impl FailureCause {
+    /// Short stable name of the kind of failure (for counters and logs).
+    pub fn kind(&self) -> &'static str {
+        match self {
+            FailureCause::Timeout { .. } => "timeout",
+            FailureCause::FuelExhausted { .. } => "fuel",
+            FailureCause::MemoryLimit { .. } => "memory",
+            FailureCause::StackOverflow => "stack_overflow",
+            FailureCause::Trap(_) => "trap",
+            FailureCause::InitFailed(_) => "init_error",
+            FailureCause::PluginError(_) => "decide_error",
+            FailureCause::Malformed(_) => "malformed",
+            FailureCause::Instantiate(_) => "instantiate",
+        }
+    }
+}

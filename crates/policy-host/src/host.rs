@@ -1,0 +1,656 @@
+//! The engine, loading, and the per-frame sandboxed call.
+
+use crate::bindings::{Plugin as PluginBindings, PluginPre};
+use crate::config::{FailSafe, PluginConfig};
+use crate::error::{FailureCause, LoadError};
+use crate::validate::{check_decision, check_metadata};
+use crate::{
+    ACCEPTED_WIT_VERSIONS, Asset, Decision, FrameAnalysis, POLICY_INTERFACE, PluginMetadata,
+    SideDecision, sha256_hex,
+};
+use std::collections::BTreeMap;
+use std::hash::{Hash, Hasher};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+use wasmtime::component::{Component, Linker};
+use wasmtime::{Config, Engine, InstanceAllocationStrategy, PoolingAllocationConfig, Store, Trap};
+
+/// Engine-wide options (the same for every plugin of a run).
+#[derive(Debug, Clone)]
+pub struct HostOptions {
+    /// Folder of precompiled plugins (`<sha256>-<engine>.cwasm`); `None`: compile every load.
+    pub cache_dir: Option<PathBuf>,
+    /// Period of the epoch ticker that enforces wall-clock budgets.
+    pub epoch_tick: Duration,
+    /// Use the pooling instance allocator (fast fresh instances).
+    pub pooling: bool,
+    /// Largest memory any plugin may be given (the pool reserves this per slot).
+    pub max_memory_bytes: usize,
+    /// Guest call-stack cap.
+    pub max_wasm_stack: usize,
+}
+
+impl Default for HostOptions {
+    fn default() -> Self {
+        HostOptions {
+            cache_dir: None,
+            epoch_tick: Duration::from_millis(1),
+            pooling: true,
+            max_memory_bytes: 256 << 20,
+            max_wasm_stack: 512 << 10,
+        }
+    }
+}
+
+struct Ticker {
+    stop: Arc<AtomicBool>,
+    handle: Option<JoinHandle<()>>,
+}
+
+impl Drop for Ticker {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(h) = self.handle.take() {
+            let _ = h.join();
+        }
+    }
+}
+
+/// Owns the wasmtime engine and the epoch ticker thread; loads plugins.
+pub struct PolicyHost {
+    engine: Engine,
+    options: HostOptions,
+    engine_key: String,
+    _ticker: Arc<Ticker>,
+}
+
+impl std::fmt::Debug for PolicyHost {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("PolicyHost")
+            .field("options", &self.options)
+            .field("engine_key", &self.engine_key)
+            .finish_non_exhaustive()
+    }
+}
+
+/// Per-store state: the memory cap.
+struct Limits {
+    memory_limit: usize,
+    /// Set when a growth was refused (the trap's cause).
+    refused: Option<(usize, usize)>,
+}
+
+#[derive(Debug)]
+struct MemoryRefused {
+    requested: usize,
+    limit: usize,
+}
+
+impl std::fmt::Display for MemoryRefused {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "memory growth to {} bytes refused (cap {} bytes)",
+            self.requested, self.limit
+        )
+    }
+}
+
+impl std::error::Error for MemoryRefused {}
+
+impl wasmtime::ResourceLimiter for Limits {
+    fn memory_growing(
+        &mut self,
+        _current: usize,
+        desired: usize,
+        _maximum: Option<usize>,
+    ) -> wasmtime::Result<bool> {
+        if desired > self.memory_limit {
+            self.refused = Some((desired, self.memory_limit));
+            return Err(wasmtime::Error::new(MemoryRefused {
+                requested: desired,
+                limit: self.memory_limit,
+            }));
+        }
+        Ok(true)
+    }
+
+    fn table_growing(
+        &mut self,
+        _current: usize,
+        desired: usize,
+        _maximum: Option<usize>,
+    ) -> wasmtime::Result<bool> {
+        Ok(desired <= 100_000)
+    }
+}
+
+impl PolicyHost {
+    /// Builds the engine (fuel + epoch interruption on, component model) and starts the ticker.
+    pub fn new(options: HostOptions) -> Result<PolicyHost, LoadError> {
+        let mut cfg = Config::new();
+        cfg.wasm_component_model(true)
+            .consume_fuel(true)
+            .epoch_interruption(true)
+            .max_wasm_stack(options.max_wasm_stack)
+            .parallel_compilation(true);
+        if options.pooling {
+            let mut pool = PoolingAllocationConfig::default();
+            pool.total_component_instances(64)
+                .total_core_instances(128)
+                .total_memories(64)
+                .total_tables(128)
+                .max_memory_size(options.max_memory_bytes);
+            cfg.allocation_strategy(InstanceAllocationStrategy::Pooling(pool));
+        }
+        let engine = Engine::new(&cfg)
+            .map_err(|e| LoadError::Engine(format!("cannot build the wasmtime engine: {e}")))?;
+        let mut h = std::collections::hash_map::DefaultHasher::new();
+        engine.precompile_compatibility_hash().hash(&mut h);
+        let engine_key = format!("{:016x}", h.finish());
+
+        let stop = Arc::new(AtomicBool::new(false));
+        let (e2, s2, tick) = (engine.clone(), stop.clone(), options.epoch_tick);
+        let handle = std::thread::Builder::new()
+            .name("rgs-policy-epoch".to_string())
+            .spawn(move || {
+                while !s2.load(Ordering::Relaxed) {
+                    std::thread::sleep(tick);
+                    e2.increment_epoch();
+                }
+            })
+            .map_err(|e| LoadError::Engine(format!("cannot start the epoch ticker: {e}")))?;
+        Ok(PolicyHost {
+            engine,
+            options,
+            engine_key,
+            _ticker: Arc::new(Ticker {
+                stop,
+                handle: Some(handle),
+            }),
+        })
+    }
+
+    /// The engine-settings part of the cache key.
+    pub fn engine_key(&self) -> &str {
+        &self.engine_key
+    }
+
+    /// Loads, checks and pre-instantiates a plugin, and probes its `init`.
+    pub fn load(&self, cfg: &PluginConfig) -> Result<Plugin, LoadError> {
+        let path = cfg.wasm_path.clone();
+        let bytes = std::fs::read(&path).map_err(|source| LoadError::Read {
+            path: path.clone(),
+            source,
+        })?;
+        let expected = cfg.sha256.trim().to_ascii_lowercase();
+        if expected.len() != 64 || !expected.bytes().all(|b| b.is_ascii_hexdigit()) {
+            return Err(LoadError::BadSha256Pin {
+                path,
+                value: cfg.sha256.clone(),
+            });
+        }
+        let actual = sha256_hex(&bytes);
+        if actual != expected {
+            return Err(LoadError::Sha256Mismatch {
+                path,
+                expected,
+                actual,
+            });
+        }
+        let plugin = self.prepare(cfg, &bytes, &actual)?;
+        // Probe `init` once so that bad settings or assets are refused at load time.
+        let (settings, assets) = (plugin.settings.clone(), plugin.assets.clone());
+        plugin
+            .run(load_budget(cfg), |p, store| {
+                Ok(p.rgs_policy_policy()
+                    .call_init(&mut *store, &settings, &assets)?
+                    .map_err(FailureCause::InitFailed))
+            })
+            .map_err(|cause| LoadError::Init {
+                path: cfg.wasm_path.clone(),
+                name: plugin.metadata.name.clone(),
+                cause,
+            })?;
+        Ok(plugin)
+    }
+
+    /// Checks, compiles and asks a plugin for its metadata without calling `init`
+    /// (for `rgs plugin inspect`); the file's own sha256 is not checked against a pin.
+    pub fn load_metadata(&self, cfg: &PluginConfig) -> Result<(String, PluginMetadata), LoadError> {
+        let bytes = std::fs::read(&cfg.wasm_path).map_err(|source| LoadError::Read {
+            path: cfg.wasm_path.clone(),
+            source,
+        })?;
+        let sha = sha256_hex(&bytes);
+        let p = self.prepare(cfg, &bytes, &sha)?;
+        Ok((p.wit_version, p.metadata))
+    }
+
+    /// Everything of loading but the `init` probe.
+    fn prepare(&self, cfg: &PluginConfig, bytes: &[u8], sha: &str) -> Result<Plugin, LoadError> {
+        let path = cfg.wasm_path.clone();
+        if !wasmparser::Parser::is_component(bytes) {
+            let detail = if wasmparser::Parser::is_core_wasm(bytes) {
+                "it is a core module; turn it into a component (cargo xtask plugins)".to_string()
+            } else {
+                format!(
+                    "the file does not start with the WebAssembly component header ({} bytes: {})",
+                    bytes.len(),
+                    hex::encode(&bytes[..bytes.len().min(8)])
+                )
+            };
+            return Err(LoadError::NotAComponent { path, detail });
+        }
+        if let Err(e) = wasmparser::Validator::new_with_features(wasmparser::WasmFeatures::all())
+            .validate_all(bytes)
+        {
+            return Err(LoadError::NotAComponent {
+                path,
+                detail: format!("invalid component: {e}"),
+            });
+        }
+        let component = self.compile(&path, bytes, sha)?;
+        let wit_version = check_world(&self.engine, &component, &path)?;
+
+        let linker: Linker<Limits> = Linker::new(&self.engine);
+        let pre = linker
+            .instantiate_pre(&component)
+            .and_then(PluginPre::new)
+            .map_err(|e| LoadError::Link {
+                path: path.clone(),
+                message: format!("{e:#}"),
+            })?;
+        let settings = serde_json::to_string(&cfg.settings).map_err(|e| LoadError::Settings {
+            path: path.clone(),
+            message: e.to_string(),
+        })?;
+        let assets = cfg
+            .assets
+            .iter()
+            .map(|(name, bytes)| Asset {
+                name: name.clone(),
+                bytes: bytes.clone(),
+            })
+            .collect();
+        let mut plugin = Plugin {
+            pre,
+            path: path.clone(),
+            sha256: sha.to_string(),
+            wit_version,
+            metadata: PluginMetadata {
+                name: String::new(),
+                version: String::new(),
+                levels: Vec::new(),
+                settings_schema: String::new(),
+                needs_alpha: false,
+            },
+            settings,
+            assets,
+            cfg: cfg.clone(),
+            stats: PluginStats::default(),
+            consecutive_failures: 0,
+            epoch_tick: self.options.epoch_tick,
+        };
+        let metadata = plugin
+            .run(load_budget(cfg), |p, store| {
+                p.rgs_policy_policy().call_metadata(store).map(Ok)
+            })
+            .map_err(|cause| LoadError::Metadata {
+                path: path.clone(),
+                cause,
+            })?;
+        check_metadata(&metadata).map_err(|message| LoadError::BadMetadata {
+            path: path.clone(),
+            message,
+        })?;
+        plugin.metadata = metadata;
+        Ok(plugin)
+    }
+
+    /// Compiles a component, through the precompiled cache when there is one.
+    fn compile(&self, path: &Path, bytes: &[u8], sha: &str) -> Result<Component, LoadError> {
+        let compile = || {
+            Component::from_binary(&self.engine, bytes).map_err(|e| LoadError::Compile {
+                path: path.to_path_buf(),
+                message: format!("{e:#}"),
+            })
+        };
+        let Some(dir) = &self.options.cache_dir else {
+            return compile();
+        };
+        let file = dir.join(format!("{sha}-{}.cwasm", self.engine_key));
+        let sum_file = dir.join(format!("{sha}-{}.cwasm.sha256", self.engine_key));
+        if let (Ok(art), Ok(sum)) = (std::fs::read(&file), std::fs::read_to_string(&sum_file)) {
+            if sha256_hex(&art) == sum.trim() {
+                // SAFETY: the artifact was written by `Component::serialize` of an engine with
+                // the same settings (the file name carries the engine key) and its bytes match
+                // the sha256 recorded next to it when it was written, so it is not truncated
+                // or altered. The cache folder belongs to the vessel's runtime.
+                #[allow(unsafe_code)]
+                let loaded = unsafe { Component::deserialize(&self.engine, &art) };
+                match loaded {
+                    Ok(c) => {
+                        tracing::debug!(plugin = %path.display(), cache = %file.display(), "precompiled plugin loaded from cache");
+                        return Ok(c);
+                    }
+                    Err(e) => {
+                        tracing::warn!(plugin = %path.display(), cache = %file.display(), "ignoring unusable precompiled plugin: {e}");
+                    }
+                }
+            } else {
+                tracing::warn!(cache = %file.display(), "precompiled plugin does not match its checksum; recompiling");
+            }
+        }
+        let component = compile()?;
+        let write = || -> Result<(), String> {
+            std::fs::create_dir_all(dir).map_err(|e| e.to_string())?;
+            let art = component.serialize().map_err(|e| e.to_string())?;
+            let tmp = dir.join(format!(
+                "{sha}-{}.cwasm.tmp{}",
+                self.engine_key,
+                std::process::id()
+            ));
+            std::fs::write(&tmp, &art).map_err(|e| e.to_string())?;
+            std::fs::write(&sum_file, sha256_hex(&art)).map_err(|e| e.to_string())?;
+            std::fs::rename(&tmp, &file).map_err(|e| e.to_string())?;
+            Ok(())
+        };
+        if let Err(e) = write() {
+            tracing::warn!(cache = %dir.display(), "cannot write the precompiled plugin cache: {e}");
+        }
+        Ok(component)
+    }
+}
+
+/// Wall-clock budget of the load-time calls (`metadata`, the `init` probe): they are
+/// off the real-time path, so at least 1 s, and never less than a frame's budget.
+pub const MIN_LOAD_BUDGET: Duration = Duration::from_secs(1);
+
+fn load_budget(cfg: &PluginConfig) -> Duration {
+    cfg.time_per_call.max(MIN_LOAD_BUDGET)
+}
+
+/// Checks the component's imports (none allowed) and exports (an accepted WIT version).
+fn check_world(engine: &Engine, component: &Component, path: &Path) -> Result<String, LoadError> {
+    let ty = component.component_type();
+    if let Some((name, _)) = ty.imports(engine).next() {
+        return Err(LoadError::ForbiddenImport {
+            path: path.to_path_buf(),
+            import: name.to_string(),
+        });
+    }
+    let exports: Vec<String> = ty.exports(engine).map(|(n, _)| n.to_string()).collect();
+    let prefix = format!("{POLICY_INTERFACE}@");
+    let mut found = None;
+    for name in &exports {
+        if let Some(v) = name.strip_prefix(&prefix) {
+            if ACCEPTED_WIT_VERSIONS.contains(&v) {
+                return Ok(v.to_string());
+            }
+            found = Some(v.to_string());
+        }
+    }
+    match found {
+        Some(found) => Err(LoadError::UnsupportedWitVersion {
+            path: path.to_path_buf(),
+            interface: POLICY_INTERFACE.to_string(),
+            found,
+            accepted: ACCEPTED_WIT_VERSIONS.join(", "),
+        }),
+        None => Err(LoadError::MissingExport {
+            path: path.to_path_buf(),
+            exports: exports.join(", "),
+        }),
+    }
+}
+
+/// Counters of one plugin.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct PluginStats {
+    pub frames: u64,
+    pub failures: u64,
+    /// Failures by [`FailureCause::kind`].
+    pub by_kind: BTreeMap<&'static str, u64>,
+}
+
+/// What one frame gave.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Outcome {
+    /// The decision to act on (the fail-safe one when `fail_safe`).
+    pub decision: Decision,
+    /// Whether `decision` is the fail-safe decision.
+    pub fail_safe: bool,
+    /// Why the plugin failed, when it did.
+    pub cause: Option<FailureCause>,
+    /// Wall-clock time of the whole call (instantiation, `init`, `decide`, checks).
+    pub latency: Duration,
+    /// Failures in a row up to and including this frame.
+    pub consecutive_failures: u32,
+    /// Raised when `consecutive_failures` reached the profile's limit: report loudly.
+    pub alarm: bool,
+}
+
+/// A loaded, checked, pre-instantiated plugin.
+pub struct Plugin {
+    pre: PluginPre<Limits>,
+    path: PathBuf,
+    sha256: String,
+    wit_version: String,
+    metadata: PluginMetadata,
+    settings: String,
+    assets: Vec<Asset>,
+    cfg: PluginConfig,
+    stats: PluginStats,
+    consecutive_failures: u32,
+    epoch_tick: Duration,
+}
+
+impl std::fmt::Debug for Plugin {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Plugin")
+            .field("path", &self.path)
+            .field("sha256", &self.sha256)
+            .field("wit_version", &self.wit_version)
+            .field("metadata", &self.metadata)
+            .field("stats", &self.stats)
+            .finish_non_exhaustive()
+    }
+}
+
+impl Plugin {
+    /// The plugin's own description.
+    pub fn metadata(&self) -> &PluginMetadata {
+        &self.metadata
+    }
+
+    /// The WIT version it was accepted under.
+    pub fn wit_version(&self) -> &str {
+        &self.wit_version
+    }
+
+    /// sha256 of the component file.
+    pub fn sha256(&self) -> &str {
+        &self.sha256
+    }
+
+    /// The config it was loaded with.
+    pub fn config(&self) -> &PluginConfig {
+        &self.cfg
+    }
+
+    /// Counters so far.
+    pub fn stats(&self) -> &PluginStats {
+        &self.stats
+    }
+
+    /// Runs `f` on a fresh instance in a fresh, limited store.
+    fn run<R>(
+        &self,
+        budget: Duration,
+        f: impl FnOnce(&PluginBindings, &mut Store<Limits>) -> wasmtime::Result<Result<R, FailureCause>>,
+    ) -> Result<R, FailureCause> {
+        let mut store = Store::new(
+            self.pre.engine(),
+            Limits {
+                memory_limit: self.cfg.memory_limit_bytes,
+                refused: None,
+            },
+        );
+        store.limiter(|l| l);
+        // Fuel is enabled on the engine, so this cannot fail.
+        let _ = store.set_fuel(self.cfg.fuel_per_call);
+        store.set_epoch_deadline(self.deadline_ticks(budget));
+        store.epoch_deadline_trap();
+        let result = self
+            .pre
+            .instantiate(&mut store)
+            .map_err(|e| (true, e))
+            .and_then(|inst| f(&inst, &mut store).map_err(|e| (false, e)));
+        match result {
+            Ok(r) => r,
+            Err((instantiating, e)) => Err(self.classify(&store, instantiating, budget, e)),
+        }
+    }
+
+    fn deadline_ticks(&self, budget: Duration) -> u64 {
+        let tick = self.epoch_tick().as_nanos().max(1);
+        let budget = budget.as_nanos();
+        (budget.div_ceil(tick) as u64).saturating_add(1)
+    }
+
+    fn epoch_tick(&self) -> Duration {
+        self.epoch_tick
+    }
+
+    fn classify(
+        &self,
+        store: &Store<Limits>,
+        instantiating: bool,
+        budget: Duration,
+        e: wasmtime::Error,
+    ) -> FailureCause {
+        if let Some((requested, limit)) = store.data().refused {
+            return FailureCause::MemoryLimit { requested, limit };
+        }
+        if let Some(m) = e.downcast_ref::<MemoryRefused>() {
+            return FailureCause::MemoryLimit {
+                requested: m.requested,
+                limit: m.limit,
+            };
+        }
+        match e.downcast_ref::<Trap>() {
+            Some(Trap::Interrupt) => FailureCause::Timeout { budget },
+            Some(Trap::OutOfFuel) => FailureCause::FuelExhausted {
+                fuel: self.cfg.fuel_per_call,
+            },
+            Some(Trap::StackOverflow) => FailureCause::StackOverflow,
+            Some(t) => FailureCause::Trap(t.to_string()),
+            None if instantiating => FailureCause::Instantiate(format!("{e:#}")),
+            None => FailureCause::Trap(format!("{e:#}")),
+        }
+    }
+
+    /// Decides one frame: a fresh instance, `init`, `decide`, checks. Never fails:
+    /// any fault gives the fail-safe decision with its cause.
+    pub fn decide(&mut self, analysis: &FrameAnalysis) -> Outcome {
+        let start = Instant::now();
+        let (settings, assets) = (&self.settings, &self.assets);
+        let result = self.run(self.cfg.time_per_call, |p, store| {
+            let g = p.rgs_policy_policy();
+            if let Err(e) = g.call_init(&mut *store, settings, assets)? {
+                return Ok(Err(FailureCause::InitFailed(e)));
+            }
+            Ok(g.call_decide(&mut *store, analysis)?
+                .map_err(FailureCause::PluginError))
+        });
+        let result = result.and_then(|d| check_decision(&d, analysis).map(|()| d));
+        let latency = start.elapsed();
+        self.stats.frames += 1;
+        match result {
+            Ok(decision) => {
+                self.consecutive_failures = 0;
+                Outcome {
+                    decision,
+                    fail_safe: false,
+                    cause: None,
+                    latency,
+                    consecutive_failures: 0,
+                    alarm: false,
+                }
+            }
+            Err(cause) => {
+                self.stats.failures += 1;
+                *self.stats.by_kind.entry(cause.kind()).or_insert(0) += 1;
+                self.consecutive_failures = self.consecutive_failures.saturating_add(1);
+                let n = self.consecutive_failures;
+                let alarm = n >= self.cfg.max_consecutive_failures.max(1);
+                let name = &self.metadata.name;
+                if alarm {
+                    tracing::error!(
+                        plugin = %name, frame = analysis.frame_index, kind = cause.kind(),
+                        consecutive = n,
+                        "POLICY PLUGIN FAILING: {n} frames in a row got the fail-safe decision; last cause: {cause}"
+                    );
+                } else {
+                    tracing::warn!(
+                        plugin = %name, frame = analysis.frame_index, kind = cause.kind(),
+                        "policy plugin failed, fail-safe decision used: {cause}"
+                    );
+                }
+                Outcome {
+                    decision: fail_safe_decision(self.cfg.fail_safe, analysis, &cause),
+                    fail_safe: true,
+                    cause: Some(cause),
+                    latency,
+                    consecutive_failures: n,
+                    alarm,
+                }
+            }
+        }
+    }
+}
+
+/// The decision given on a fault: the same answer for the vessel and every side.
+pub fn fail_safe_decision(
+    fs: FailSafe,
+    analysis: &FrameAnalysis,
+    cause: &FailureCause,
+) -> Decision {
+    let deploy = fs == FailSafe::Deploy;
+    let score = if deploy { 1.0 } else { 0.0 };
+    let mut sides: Vec<SideDecision> = Vec::new();
+    for c in &analysis.cameras {
+        if !sides.iter().any(|s| s.side == c.side) {
+            sides.push(SideDecision {
+                side: c.side.clone(),
+                deploy,
+                score,
+            });
+        }
+    }
+    if sides.len() < 2 {
+        sides.clear();
+    }
+    let mut reason = format!(
+        "fail-safe ({}): {cause}",
+        if deploy { "deploy" } else { "no deploy" }
+    );
+    if reason.len() > crate::MAX_REASON_BYTES {
+        let mut cut = crate::MAX_REASON_BYTES;
+        while !reason.is_char_boundary(cut) {
+            cut -= 1;
+        }
+        reason.truncate(cut);
+    }
+    Decision {
+        deploy,
+        score,
+        sides,
+        coverage: None,
+        reason,
+    }
+}

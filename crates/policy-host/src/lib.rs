@@ -1,0 +1,77 @@
+//! RGS policy host: loads decision-policy plugins (WebAssembly components of
+//! the WIT package `rgs:policy`, see `plugins/wit/`) and runs them sandboxed.
+//!
+//! - A plugin is pinned by sha256 (mismatch refused), compiled once (with a
+//!   precompiled cache keyed by sha256 + engine settings), pre-instantiated,
+//!   and every frame runs in a fresh `Store` with a memory cap, a wall-clock
+//!   epoch deadline and a fuel budget. It gets no imports at all (no WASI).
+//! - Every fault (trap, timeout, fuel, memory refusal, `Err`, malformed
+//!   decision) becomes the profile's fail-safe decision, with a typed
+//!   [`FailureCause`], logged with `tracing` and counted; after N consecutive
+//!   failures the [`Outcome`] raises its alarm flag.
+//!
+//! ```no_run
+//! use rgs_policy_host::{PolicyHost, HostOptions, PluginConfig};
+//! let host = PolicyHost::new(HostOptions::default()).unwrap();
+//! let cfg = PluginConfig::new("plugins/dist/patch-threshold.wasm", "<sha256 hex>");
+//! let mut plugin = host.load(&cfg).unwrap();
+//! # let analysis: rgs_policy_host::FrameAnalysis = todo!();
+//! let outcome = plugin.decide(&analysis);
+//! println!("{} ({})", outcome.decision.deploy, outcome.decision.reason);
+//! ```
+
+pub mod cases;
+mod config;
+mod error;
+mod host;
+mod inspect;
+pub mod scaffold;
+mod validate;
+
+pub use config::{FailSafe, PluginConfig};
+pub use error::{FailureCause, LoadError};
+pub use host::{HostOptions, Outcome, Plugin, PluginStats, PolicyHost};
+pub use inspect::{Inspection, inspect_file};
+pub use validate::{MAX_REASON_BYTES, ProfileCheckError};
+
+/// WIT package versions of `rgs:policy` this host accepts.
+pub const ACCEPTED_WIT_VERSIONS: &[&str] = &["1.0.0"];
+
+/// Name of the exported interface, without version.
+pub const POLICY_INTERFACE: &str = "rgs:policy/policy";
+
+#[allow(missing_debug_implementations, unused_qualifications)]
+mod bindings {
+    wasmtime::component::bindgen!({
+        path: "../../plugins/wit/v1.0.0",
+        world: "plugin",
+        additional_derives: [PartialEq],
+    });
+}
+
+pub use bindings::exports::rgs::policy::policy::{
+    Asset, Camera, Decision, FrameAnalysis, Level, PluginMetadata, SideDecision,
+};
+
+/// Lowercase name of a level, as profiles and cases write it.
+pub fn level_name(l: Level) -> &'static str {
+    match l {
+        Level::Patch => "patch",
+        Level::Image => "image",
+    }
+}
+
+/// Wraps a core module built with the SDK (it carries wit-bindgen's
+/// `component-type` section) into a component.
+pub fn componentize(core: &[u8]) -> Result<Vec<u8>, String> {
+    wit_component::ComponentEncoder::default()
+        .module(core)
+        .and_then(|e| e.validate(true).encode())
+        .map_err(|e| format!("cannot make a component of the core module: {e:#}"))
+}
+
+/// sha256 of `bytes`, lowercase hex.
+pub fn sha256_hex(bytes: &[u8]) -> String {
+    use sha2::Digest;
+    hex::encode(sha2::Sha256::digest(bytes))
+}

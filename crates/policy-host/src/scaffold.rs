@@ -1,0 +1,225 @@
+//! `rgs plugin new NAME`: a Rust policy plugin crate that builds and passes its
+//! tests as generated, and `rgs plugin build DIR`: its component.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+/// Errors of scaffolding or building a plugin crate.
+#[derive(Debug, thiserror::Error)]
+pub enum ScaffoldError {
+    #[error(
+        "plugin name `{0}` must be 1 to 48 characters: lowercase letters, digits and `-`, starting with a letter"
+    )]
+    BadName(String),
+    #[error("{0} already exists; choose another folder")]
+    Exists(PathBuf),
+    #[error("{path}: {source}")]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("building {dir}: {message}")]
+    Build { dir: PathBuf, message: String },
+}
+
+fn io(path: &Path) -> impl FnOnce(std::io::Error) -> ScaffoldError + '_ {
+    move |source| ScaffoldError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+/// Checks a plugin name.
+pub fn check_name(name: &str) -> Result<(), ScaffoldError> {
+    let ok = !name.is_empty()
+        && name.len() <= 48
+        && name.starts_with(|c: char| c.is_ascii_lowercase())
+        && name
+            .chars()
+            .all(|c| c.is_ascii_lowercase() || c.is_ascii_digit() || c == '-')
+        && !name.ends_with('-');
+    if ok {
+        Ok(())
+    } else {
+        Err(ScaffoldError::BadName(name.to_string()))
+    }
+}
+
+const LIB_RS: &str = r##"//! Policy `{{name}}`: deploy iff the mean `deploy` probability over all patches
+//! exceeds alpha. Replace with your rule; keep the tests passing.
+
+use rgs_policy_sdk::{Asset, Decision, FrameAnalysis, Level, Metadata, Policy};
+
+pub struct MeanDeploy;
+
+impl Policy for MeanDeploy {
+    fn metadata() -> Metadata {
+        Metadata {
+            name: "{{name}}".to_string(),
+            version: env!("CARGO_PKG_VERSION").to_string(),
+            levels: vec![Level::Patch, Level::Image],
+            settings_schema: r#"{"type": "object", "additionalProperties": false}"#.to_string(),
+            needs_alpha: true,
+        }
+    }
+
+    fn init(settings: &str, _assets: Vec<Asset>) -> Result<Self, String> {
+        let s = settings.trim();
+        if !(s.is_empty() || s == "{}") {
+            return Err(format!("this policy takes no settings, got {s}"));
+        }
+        Ok(MeanDeploy)
+    }
+
+    fn decide(&mut self, frame: &FrameAnalysis) -> Result<Decision, String> {
+        frame.check()?;
+        let alpha = frame.require_alpha()?;
+        let k = frame.class_index("deploy")?;
+        let n = frame.classes.len();
+        let (mut sum, mut count) = (0.0f32, 0usize);
+        for cam in &frame.cameras {
+            for p in cam.patches(n) {
+                sum += p[k];
+                count += 1;
+            }
+        }
+        let score = (sum / count.max(1) as f32).clamp(0.0, 1.0);
+        let deploy = score > alpha;
+        Ok(Decision {
+            deploy,
+            score,
+            sides: Vec::new(),
+            coverage: None,
+            reason: format!("mean p(deploy) {score:.3} {} alpha {alpha:.3}", if deploy { ">" } else { "<=" }),
+        })
+    }
+}
+
+rgs_policy_sdk::register_policy!(MeanDeploy);
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rgs_policy_sdk::Camera;
+
+    fn frame(p_deploy: f32) -> FrameAnalysis {
+        let rest = (1.0 - p_deploy) / 2.0;
+        FrameAnalysis {
+            frame_index: 0,
+            timestamp_ns: None,
+            level: Level::Patch,
+            classes: vec!["no_deploy".into(), "coral".into(), "deploy".into()],
+            alpha: Some(0.5),
+            cameras: vec![Camera {
+                id: "port-0".into(),
+                side: "port".into(),
+                rows: 1,
+                cols: 2,
+                probs: vec![rest, rest, p_deploy, rest, rest, p_deploy],
+            }],
+        }
+    }
+
+    #[test]
+    fn deploys_above_alpha_only() {
+        let mut p = MeanDeploy::init("{}", vec![]).unwrap();
+        assert!(p.decide(&frame(0.8)).unwrap().deploy);
+        assert!(!p.decide(&frame(0.5)).unwrap().deploy);
+        assert!(MeanDeploy::init(r#"{"x": 1}"#, vec![]).is_err());
+    }
+}
+"##;
+
+/// Writes a new plugin crate `dir` (which must not exist) depending on the SDK at `sdk`.
+/// Returns the files written.
+pub fn new_plugin(dir: &Path, name: &str, sdk: &Path) -> Result<Vec<PathBuf>, ScaffoldError> {
+    check_name(name)?;
+    if dir.exists() {
+        return Err(ScaffoldError::Exists(dir.to_path_buf()));
+    }
+    let sdk = sdk.canonicalize().map_err(io(sdk))?;
+    let cargo = format!(
+        "[package]\nname = \"{name}\"\nversion = \"0.1.0\"\nedition = \"2024\"\npublish = false\n\n\
+         [lib]\ncrate-type = [\"cdylib\", \"rlib\"]\n\n\
+         [dependencies]\nrgs-policy-sdk = {{ path = {:?} }}\n\n\
+         # A standalone crate, not a member of an enclosing workspace.\n[workspace]\n",
+        sdk.display().to_string()
+    );
+    let readme = format!(
+        "# {name}\n\nAn RGS decision-policy plugin (WIT `rgs:policy@1.0.0`).\n\n\
+         - `cargo test`: the policy's unit tests, natively.\n\
+         - `rgs plugin build .`: builds `{name}.wasm`, the component (needs the rustup target \
+           `wasm32-unknown-unknown`).\n\
+         - `rgs plugin inspect {name}.wasm`, `rgs plugin test {name}.wasm --cases cases.yaml`.\n"
+    );
+    let files = [
+        (dir.join("Cargo.toml"), cargo),
+        (
+            dir.join("src").join("lib.rs"),
+            LIB_RS.replace("{{name}}", name),
+        ),
+        (dir.join("README.md"), readme),
+        (dir.join(".gitignore"), "/target/\n/*.wasm\n".to_string()),
+    ];
+    std::fs::create_dir_all(dir.join("src")).map_err(io(dir))?;
+    let mut written = Vec::new();
+    for (path, text) in files {
+        std::fs::write(&path, text).map_err(io(&path))?;
+        written.push(path);
+    }
+    Ok(written)
+}
+
+/// Builds the plugin crate at `dir` for wasm32-unknown-unknown (release) and
+/// writes its component as `<dir>/<crate name>.wasm`. Returns that path.
+pub fn build_component(dir: &Path, target_dir: Option<&Path>) -> Result<PathBuf, ScaffoldError> {
+    let berr = |message: String| ScaffoldError::Build {
+        dir: dir.to_path_buf(),
+        message,
+    };
+    let manifest = dir.join("Cargo.toml");
+    let text = std::fs::read_to_string(&manifest).map_err(io(&manifest))?;
+    let name = text
+        .lines()
+        .find_map(|l| {
+            let l = l.trim();
+            let v = l
+                .strip_prefix("name")?
+                .trim_start()
+                .strip_prefix('=')?
+                .trim();
+            Some(v.trim_matches('"').to_string())
+        })
+        .ok_or_else(|| berr("Cargo.toml has no package name".to_string()))?;
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".to_string());
+    let target = target_dir
+        .map(Path::to_path_buf)
+        .unwrap_or_else(|| dir.join("target"));
+    let status = Command::new(&cargo)
+        .args([
+            "build",
+            "--release",
+            "--target",
+            "wasm32-unknown-unknown",
+            "--target-dir",
+        ])
+        .arg(&target)
+        .current_dir(dir)
+        .status()
+        .map_err(|e| berr(format!("cannot run {cargo}: {e}")))?;
+    if !status.success() {
+        return Err(berr(format!(
+            "cargo build failed ({status}); is the rustup target installed? (rustup target add wasm32-unknown-unknown)"
+        )));
+    }
+    let core_path = target
+        .join("wasm32-unknown-unknown")
+        .join("release")
+        .join(format!("{}.wasm", name.replace('-', "_")));
+    let core = std::fs::read(&core_path).map_err(io(&core_path))?;
+    let component = crate::componentize(&core).map_err(berr)?;
+    let out = dir.join(format!("{name}.wasm"));
+    std::fs::write(&out, component).map_err(io(&out))?;
+    Ok(out)
+}

@@ -1,0 +1,125 @@
+//! Checks on what a plugin returns, and on a profile's use of a plugin.
+
+use crate::error::FailureCause;
+use crate::{Decision, FrameAnalysis, Level, PluginMetadata, level_name};
+
+/// Longest reason accepted (an operator reads it on the boat).
+pub const MAX_REASON_BYTES: usize = 512;
+
+fn check_score(what: &str, s: f32) -> Result<(), FailureCause> {
+    if s.is_nan() {
+        return Err(FailureCause::Malformed(format!("{what} is NaN")));
+    }
+    if !(0.0..=1.0).contains(&s) {
+        return Err(FailureCause::Malformed(format!(
+            "{what} {s} is outside [0, 1]"
+        )));
+    }
+    Ok(())
+}
+
+/// Checks a decision against the analysis it answers.
+pub(crate) fn check_decision(d: &Decision, analysis: &FrameAnalysis) -> Result<(), FailureCause> {
+    check_score("score", d.score)?;
+    if let Some(c) = d.coverage {
+        check_score("coverage", c)?;
+    }
+    if d.reason.len() > MAX_REASON_BYTES {
+        return Err(FailureCause::Malformed(format!(
+            "reason is {} bytes long (at most {MAX_REASON_BYTES})",
+            d.reason.len()
+        )));
+    }
+    for (i, s) in d.sides.iter().enumerate() {
+        if !analysis.cameras.iter().any(|c| c.side == s.side) {
+            let known: Vec<&str> = analysis.cameras.iter().map(|c| c.side.as_str()).collect();
+            return Err(FailureCause::Malformed(format!(
+                "side decision for `{}`, a side with no camera in this frame (sides: [{}])",
+                truncate(&s.side, 64),
+                known.join(", ")
+            )));
+        }
+        if d.sides[..i].iter().any(|o| o.side == s.side) {
+            return Err(FailureCause::Malformed(format!(
+                "two side decisions for `{}`",
+                s.side
+            )));
+        }
+        check_score(&format!("score of side `{}`", s.side), s.score)?;
+    }
+    Ok(())
+}
+
+fn truncate(s: &str, n: usize) -> &str {
+    let mut cut = s.len().min(n);
+    while !s.is_char_boundary(cut) {
+        cut -= 1;
+    }
+    &s[..cut]
+}
+
+/// Checks the metadata a plugin gives about itself.
+pub(crate) fn check_metadata(m: &PluginMetadata) -> Result<(), String> {
+    if m.name.trim().is_empty() || m.name.len() > 64 {
+        return Err(format!(
+            "name `{}` must be 1 to 64 bytes",
+            truncate(&m.name, 64)
+        ));
+    }
+    if m.version.trim().is_empty() || m.version.len() > 64 {
+        return Err("version must be 1 to 64 bytes".to_string());
+    }
+    if m.levels.is_empty() {
+        return Err("supports no classifier level".to_string());
+    }
+    match serde_json::from_str::<serde_json::Value>(&m.settings_schema) {
+        Ok(serde_json::Value::Object(_)) | Ok(serde_json::Value::Bool(_)) => Ok(()),
+        Ok(_) => Err("settings schema is not a JSON Schema (object or boolean)".to_string()),
+        Err(e) => Err(format!("settings schema is not JSON: {e}")),
+    }
+}
+
+/// A profile asks something of a plugin that it does not offer.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ProfileCheckError {
+    #[error("policy `{plugin}` does not support the {level} level (it supports: {supported})")]
+    Level {
+        plugin: String,
+        level: &'static str,
+        supported: String,
+    },
+    #[error("policy `{plugin}` needs alpha, and the profile sets none")]
+    AlphaMissing { plugin: String },
+    #[error("policy `{plugin}`: alpha {alpha} is outside [0, 1]")]
+    AlphaRange { plugin: String, alpha: f32 },
+}
+
+impl crate::Plugin {
+    /// What `rgs validate` checks of a profile's use of this plugin (settings were
+    /// already validated by the plugin's `init` at load).
+    pub fn check_profile(&self, level: Level, alpha: Option<f32>) -> Result<(), ProfileCheckError> {
+        let m = self.metadata();
+        if !m.levels.contains(&level) {
+            return Err(ProfileCheckError::Level {
+                plugin: m.name.clone(),
+                level: level_name(level),
+                supported: m
+                    .levels
+                    .iter()
+                    .map(|l| level_name(*l))
+                    .collect::<Vec<_>>()
+                    .join(", "),
+            });
+        }
+        match alpha {
+            None if m.needs_alpha => Err(ProfileCheckError::AlphaMissing {
+                plugin: m.name.clone(),
+            }),
+            Some(a) if !(0.0..=1.0).contains(&a) => Err(ProfileCheckError::AlphaRange {
+                plugin: m.name.clone(),
+                alpha: a,
+            }),
+            _ => Ok(()),
+        }
+    }
+}

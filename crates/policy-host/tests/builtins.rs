@@ -1,0 +1,183 @@
+//! The shipped built-in components (plugins/dist/) loaded by the real host:
+//! metadata, profile checks, their cases files, and agreement with the same
+//! policy code compiled natively.
+
+mod common;
+
+use common::{dist, frame, workspace_root};
+use rgs_policy_host::cases::{CasesFile, run};
+use rgs_policy_host::{HostOptions, Level, PluginConfig, PolicyHost, ProfileCheckError};
+
+fn host() -> PolicyHost {
+    PolicyHost::new(HostOptions::default()).expect("host")
+}
+
+#[test]
+fn builtins_pass_their_cases() {
+    let host = host();
+    let mut failed = Vec::new();
+    for name in ["image-level", "patch-threshold", "spatial-aggregation"] {
+        let (path, _) = dist(name);
+        let cases_path = workspace_root()
+            .join("plugins")
+            .join(name)
+            .join("cases.yaml");
+        let file = CasesFile::load(&cases_path).expect("cases file loads");
+        // Cases check decisions, not timing: a budget that a loaded CI machine meets.
+        let mut base = PluginConfig::new(&path, String::new());
+        base.time_per_call = std::time::Duration::from_secs(2);
+        let report = run(&host, &path, &file, &base).unwrap_or_else(|e| panic!("{name}: {e}"));
+        println!("{}", report.table());
+        assert_eq!(report.plugin, name);
+        if !report.all_passed() {
+            failed.push(name);
+        }
+    }
+    assert!(failed.is_empty(), "cases failed for {failed:?}");
+}
+
+#[test]
+fn metadata_and_profile_checks() {
+    let host = host();
+    let (path, sha) = dist("patch-threshold");
+    let p = host.load(&PluginConfig::new(&path, &sha)).expect("loads");
+    let m = p.metadata();
+    assert_eq!(m.name, "patch-threshold");
+    assert_eq!(m.levels, vec![Level::Patch]);
+    assert!(m.needs_alpha);
+    assert_eq!(p.wit_version(), "1.0.0");
+    assert_eq!(p.sha256(), sha);
+    let schema: serde_json::Value =
+        serde_json::from_str(&m.settings_schema).expect("schema is JSON");
+    assert_eq!(schema["properties"]["ratio"]["default"], "paper");
+    assert!(p.check_profile(Level::Patch, Some(0.4)).is_ok());
+    assert!(matches!(
+        p.check_profile(Level::Image, Some(0.4)),
+        Err(ProfileCheckError::Level { .. })
+    ));
+    assert!(matches!(
+        p.check_profile(Level::Patch, None),
+        Err(ProfileCheckError::AlphaMissing { .. })
+    ));
+}
+
+#[test]
+fn bad_settings_and_missing_assets_are_refused_at_load() {
+    let host = host();
+    let (path, sha) = dist("patch-threshold");
+    let mut cfg = PluginConfig::new(&path, &sha);
+    cfg.settings = serde_json::json!({"ratio": "median"});
+    let e = host.load(&cfg).unwrap_err().to_string();
+    assert!(e.contains("init") && e.contains("median"), "{e}");
+
+    let (path, sha) = dist("spatial-aggregation");
+    let e = host
+        .load(&PluginConfig::new(&path, &sha))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("needs the weights asset `weights`"), "{e}");
+    let mut cfg = PluginConfig::new(&path, &sha);
+    cfg.assets = vec![("weights".to_string(), b"RGSW\x02\0\0\0".to_vec())];
+    let e = host.load(&cfg).unwrap_err().to_string();
+    assert!(e.contains("format version 2"), "{e}");
+}
+
+#[test]
+fn component_decides_like_native_code() {
+    use rgs_policy_sdk::Policy;
+    let host = host();
+    let (path, sha) = dist("patch-threshold");
+    let mut wasm = host.load(&PluginConfig::new(&path, &sha)).expect("loads");
+    let mut native = rgs_policy_patch_threshold::PatchThreshold::init("{}", vec![]).expect("init");
+    let mut seed = 0x2545F4914F6CDD1Du64;
+    let mut next = || {
+        seed ^= seed << 13;
+        seed ^= seed >> 7;
+        seed ^= seed << 17;
+        (seed >> 40) as usize
+    };
+    for i in 0..200 {
+        let d1 = next() % 29;
+        let c1 = next() % (29 - d1);
+        let d2 = next() % 29;
+        let alpha = (next() % 100) as f32 / 100.0;
+        let f = frame(i, Some(alpha), &[("port", d1, c1), ("starboard", d2, 0)]);
+        let out = wasm.decide(&f);
+        assert!(!out.fail_safe, "{:?}", out.cause);
+        let sdk_frame = to_sdk(&f);
+        let n = native.decide(&sdk_frame).expect("native decides");
+        assert_eq!(out.decision.deploy, n.deploy, "frame {i}");
+        assert_eq!(out.decision.score, n.score, "frame {i}");
+        assert_eq!(out.decision.reason, n.reason, "frame {i}");
+        assert_eq!(out.decision.sides.len(), n.sides.len());
+    }
+}
+
+fn to_sdk(f: &rgs_policy_host::FrameAnalysis) -> rgs_policy_sdk::FrameAnalysis {
+    rgs_policy_sdk::FrameAnalysis {
+        frame_index: f.frame_index,
+        timestamp_ns: f.timestamp_ns,
+        level: match f.level {
+            Level::Patch => rgs_policy_sdk::Level::Patch,
+            Level::Image => rgs_policy_sdk::Level::Image,
+        },
+        classes: f.classes.clone(),
+        alpha: f.alpha,
+        cameras: f
+            .cameras
+            .iter()
+            .map(|c| rgs_policy_sdk::Camera {
+                id: c.id.clone(),
+                side: c.side.clone(),
+                rows: c.rows,
+                cols: c.cols,
+                probs: c.probs.clone(),
+            })
+            .collect(),
+    }
+}
+
+#[test]
+fn precompiled_cache_is_used_and_checked() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let opts = HostOptions {
+        cache_dir: Some(dir.path().to_path_buf()),
+        ..HostOptions::default()
+    };
+    let host = PolicyHost::new(opts.clone()).expect("host");
+    let (path, sha) = dist("image-level");
+    host.load(&PluginConfig::new(&path, &sha))
+        .expect("first load compiles");
+    let art = dir
+        .path()
+        .join(format!("{sha}-{}.cwasm", host.engine_key()));
+    assert!(art.exists(), "cache artifact written at {}", art.display());
+    let t = std::time::Instant::now();
+    let host2 = PolicyHost::new(opts).expect("host");
+    host2
+        .load(&PluginConfig::new(&path, &sha))
+        .expect("cached load");
+    println!("load from cache: {:?}", t.elapsed());
+    // A corrupted artifact is detected by its checksum and replaced.
+    let mut b = std::fs::read(&art).expect("read");
+    let n = b.len() / 2;
+    b[n] ^= 0x55;
+    std::fs::write(&art, &b).expect("write");
+    let mut p = host2
+        .load(&PluginConfig::new(&path, &sha))
+        .expect("recompiles");
+    let f = {
+        let mut f = frame(0, None, &[("port", 1, 0)]);
+        f.level = Level::Image;
+        f.cameras[0].rows = 1;
+        f.cameras[0].cols = 1;
+        f.cameras[0].probs = vec![0.1, 0.1, 0.8];
+        f
+    };
+    assert!(p.decide(&f).decision.deploy);
+    assert_ne!(
+        std::fs::read(&art).expect("read"),
+        b,
+        "corrupt artifact replaced"
+    );
+}

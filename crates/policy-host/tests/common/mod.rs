@@ -1,0 +1,100 @@
+//! Test helpers: real components built from WAT core modules with the real
+//! `wit-component` encoder, frames, and the shipped built-ins.
+#![allow(dead_code)]
+
+use rgs_policy_host::{Camera, FrameAnalysis, Level};
+use std::path::PathBuf;
+
+/// The frozen WIT of version 1.0.0.
+pub const WIT_V1: &str = include_str!("../../../../plugins/wit/v1.0.0/policy.wit");
+
+/// The workspace root.
+pub fn workspace_root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .and_then(|p| p.parent())
+        .map(PathBuf::from)
+        .expect("crate is two levels below the workspace root")
+}
+
+/// Encodes a core module (WAT) with the given WIT packages (dependencies first,
+/// the world's package last) into a component.
+pub fn component(wits: &[&str], world: &str, wat: &str) -> Vec<u8> {
+    let mut module = wat::parse_str(wat).expect("hostile WAT parses");
+    let mut resolve = wit_parser::Resolve::default();
+    let mut last = None;
+    for (i, w) in wits.iter().enumerate() {
+        last = Some(
+            resolve
+                .push_str(format!("pkg{i}.wit"), w)
+                .expect("WIT parses"),
+        );
+    }
+    let pkg = last.expect("at least one WIT package");
+    let world = resolve
+        .select_world(&[pkg], Some(world))
+        .expect("world exists");
+    wit_component::embed_component_metadata(
+        &mut module,
+        &resolve,
+        world,
+        wit_component::StringEncoding::UTF8,
+    )
+    .expect("metadata embeds");
+    wit_component::ComponentEncoder::default()
+        .module(&module)
+        .expect("module accepted")
+        .validate(true)
+        .encode()
+        .expect("component encodes")
+}
+
+/// A 4x7 patch frame: `d` deploy patches, `c` coral, rest no_deploy, per side given.
+pub fn frame(index: u64, alpha: Option<f32>, sides: &[(&str, usize, usize)]) -> FrameAnalysis {
+    let cameras = sides
+        .iter()
+        .map(|(side, d, c)| {
+            let mut probs = Vec::with_capacity(84);
+            for i in 0..28 {
+                let p: [f32; 3] = if i < *d {
+                    [0.1, 0.1, 0.8]
+                } else if i < d + c {
+                    [0.1, 0.8, 0.1]
+                } else {
+                    [0.8, 0.1, 0.1]
+                };
+                probs.extend_from_slice(&p);
+            }
+            Camera {
+                id: format!("{side}-0"),
+                side: side.to_string(),
+                rows: 4,
+                cols: 7,
+                probs,
+            }
+        })
+        .collect();
+    FrameAnalysis {
+        frame_index: index,
+        timestamp_ns: Some(1_700_000_000_000_000_000 + index * 200_000_000),
+        level: Level::Patch,
+        classes: vec!["no_deploy".into(), "coral".into(), "deploy".into()],
+        alpha,
+        cameras,
+    }
+}
+
+/// sha256 pins of the committed built-ins, from `plugins/dist/SHA256SUMS`.
+pub fn dist(name: &str) -> (PathBuf, String) {
+    let dir = workspace_root().join("plugins").join("dist");
+    let sums = std::fs::read_to_string(dir.join("SHA256SUMS")).expect("plugins/dist/SHA256SUMS");
+    let file = format!("{name}.wasm");
+    let sha = sums
+        .lines()
+        .find_map(|l| {
+            let (s, f) = l.split_once("  ")?;
+            (f == file).then(|| s.to_string())
+        })
+        .unwrap_or_else(|| panic!("{file} not in SHA256SUMS"));
+    (dir.join(file), sha)
+}

@@ -1,0 +1,61 @@
+//! `rgs plugin new`: the generated crate builds, passes its own tests, becomes
+//! a component that the host loads, and decides.
+
+mod common;
+
+use common::{frame, workspace_root};
+use rgs_policy_host::{HostOptions, PluginConfig, PolicyHost, scaffold, sha256_hex};
+use std::process::Command;
+
+#[test]
+fn bad_names_are_refused() {
+    for bad in ["", "Upper", "9lives", "a_b", "trailing-", "x y"] {
+        assert!(scaffold::check_name(bad).is_err(), "{bad:?}");
+    }
+    assert!(scaffold::check_name("mean-deploy2").is_ok());
+    let dir = tempfile::tempdir().expect("tempdir");
+    let sdk = workspace_root().join("plugins").join("sdk");
+    let e = scaffold::new_plugin(dir.path(), "fine", &sdk).unwrap_err();
+    assert!(e.to_string().contains("already exists"), "{e}");
+}
+
+#[test]
+fn generated_plugin_builds_tests_and_loads() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let crate_dir = dir.path().join("mean-deploy");
+    let sdk = workspace_root().join("plugins").join("sdk");
+    let files = scaffold::new_plugin(&crate_dir, "mean-deploy", &sdk).expect("scaffold");
+    assert!(files.iter().any(|f| f.ends_with("lib.rs")));
+    // A shared target folder keeps reruns fast; offline: the workspace's crates are cached.
+    let target = workspace_root()
+        .join("target-plugins")
+        .join("scaffold-test");
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".to_string());
+    let out = Command::new(&cargo)
+        .args(["test", "--offline", "--target-dir"])
+        .arg(&target)
+        .current_dir(&crate_dir)
+        .env_remove("RUSTFLAGS")
+        .output()
+        .expect("cargo runs");
+    assert!(
+        out.status.success(),
+        "generated crate's tests fail:\n{}\n{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(String::from_utf8_lossy(&out.stdout).contains("deploys_above_alpha_only ... ok"));
+    let wasm = scaffold::build_component(&crate_dir, Some(&target)).expect("component builds");
+    let bytes = std::fs::read(&wasm).expect("component");
+    let host = PolicyHost::new(HostOptions::default()).expect("host");
+    let mut cfg = PluginConfig::new(&wasm, sha256_hex(&bytes));
+    cfg.time_per_call = std::time::Duration::from_secs(2);
+    let mut p = host.load(&cfg).expect("generated plugin loads");
+    assert_eq!(p.metadata().name, "mean-deploy");
+    // 20 of 28 patches at p(deploy) 0.8, the rest 0.1: mean 0.6 > 0.5.
+    let o = p.decide(&frame(0, Some(0.5), &[("port", 20, 0)]));
+    assert!(!o.fail_safe, "{:?}", o.cause);
+    assert!(o.decision.deploy, "{}", o.decision.reason);
+    let o = p.decide(&frame(1, Some(0.5), &[("port", 10, 0)]));
+    assert!(!o.decision.deploy, "{}", o.decision.reason);
+}
