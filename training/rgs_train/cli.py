@@ -1,0 +1,117 @@
+"""`rgs-train`: the command line of the training toolkit."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from .dataset import data_root_default
+
+
+def _common(p):
+    p.add_argument("--data", default=str(data_root_default()), help="shared/data folder (default: %(default)s)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--val-images", type=int, default=2, help="Moorea photos held out for validation")
+    p.add_argument("--test-images", type=int, default=4, help="Moorea photos held out for test")
+    p.add_argument("--no-coralnet", action="store_true", help="Moorea patches only")
+    p.add_argument("--coralnet-max-per-class", type=int, default=1000,
+                   help="cap of CoralNet D3 train/val patches per class (test is used whole)")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="rgs-train", description=__doc__)
+    sub = ap.add_subparsers(dest="cmd", required=True)
+
+    p = sub.add_parser("dataset", help="build the photo-grouped splits and print their class counts")
+    _common(p)
+    p.add_argument("--test-csv", help="also write the test grid cells as image,row,col,label")
+
+    p = sub.add_parser("patch", help="train, export (fp32 + int8), evaluate and write the model card")
+    _common(p)
+    p.add_argument("--backbone", choices=["mnv3s", "effnet-lite0"], required=True)
+    p.add_argument("--name", required=True, help="file stem under --out, e.g. mnv3s-human-patch")
+    p.add_argument("--out", default="models")
+    p.add_argument("--cache", default="out/rgs-train", help="cache of decoded patches (not committed)")
+    p.add_argument("--train-size", type=int, default=128, help="resolution the network trains at")
+    p.add_argument("--epochs", type=int, default=10)
+    p.add_argument("--epoch-size", type=int, default=3072, help="samples drawn (weighted) per epoch")
+    p.add_argument("--batch-size", type=int, default=64)
+    p.add_argument("--lr", type=float, default=2e-3)
+    p.add_argument("--weight-decay", type=float, default=1e-4)
+    p.add_argument("--threads", type=int, default=2, help="torch threads for training")
+    p.add_argument("--bench-threads", type=int, default=2, help="ONNX Runtime threads for evaluation and timing")
+    p.add_argument("--scratch", action="store_true", help="no pretrained weights even where available")
+    p.add_argument("--freeze-features", action="store_true",
+                   help="keep the (pretrained) backbone frozen and train the head on its features")
+    p.add_argument("--views", type=int, default=1, help="augmented copies per patch for --freeze-features")
+
+    p = sub.add_parser("spatial", help="train the spatial-aggregation CNN on a patch model's outputs")
+    _common(p)
+    p.add_argument("--patch-model", required=True, help="ONNX patch model whose probabilities it learns from")
+    p.add_argument("--out", default="models")
+    p.add_argument("--name", default="spatial-aggregation")
+    p.add_argument("--windows", type=int, default=48, help="random sub-windows per photo")
+    p.add_argument("--frame-alpha", type=float, default=0.4, help="frame label: deploy iff the point ratio > this")
+    p.add_argument("--frame-ratio", choices=["all", "paper"], default="all",
+                   help="point ratio of the frame label: deploy/all points (all) or deploy/(no_deploy+coral) (paper)")
+    p.add_argument("--epochs", type=int, default=60)
+    p.add_argument("--threads", type=int, default=2)
+
+    p = sub.add_parser("card", help="rewrite a patch model's card from its results JSON")
+    p.add_argument("json", help="models/<name>.json written by `rgs-train patch`")
+
+    p = sub.add_parser("check", help="check ONNX models against the rgs model contract")
+    p.add_argument("models", nargs="+")
+
+    a = ap.parse_args(argv)
+    if a.cmd == "dataset":
+        from .dataset import build_splits, format_counts, write_test_split_csv
+
+        s = build_splits(Path(a.data), a.seed, a.val_images, a.test_images, not a.no_coralnet,
+                         a.coralnet_max_per_class)
+        for split in ("train", "val", "test"):
+            print(f"{split}: {len(s.images[split])} photos: {', '.join(s.images[split])}")
+        print(format_counts(s))
+        if a.test_csv:
+            n = write_test_split_csv(Path(a.test_csv), s.samples["test"])
+            print(f"wrote {n} test grid cells to {a.test_csv}")
+        return 0
+    if a.cmd == "patch":
+        from .pipeline import run_patch
+
+        run_patch(a, log=lambda m: print(m, flush=True))
+        return 0
+    if a.cmd == "spatial":
+        from .spatial import run_spatial
+
+        run_spatial(a, log=lambda m: print(m, flush=True))
+        return 0
+    if a.cmd == "card":
+        import json
+
+        from .card import write_patch_card
+
+        src = Path(a.json)
+        run = json.loads(src.read_text())
+        out = src.with_name(f"{run['name']}.md")
+        write_patch_card(out, run)
+        print(f"wrote {out}")
+        return 0
+    if a.cmd == "check":
+        from .onnx_meta import ModelCheckError, check_model
+
+        bad = 0
+        for m in a.models:
+            try:
+                md = check_model(m)
+                print(f"ok  {m}: " + ", ".join(f"{k}={v}" for k, v in md.items()))
+            except (ModelCheckError, OSError) as e:
+                print(f"BAD {m}: {e}", file=sys.stderr)
+                bad += 1
+        return 1 if bad else 0
+    return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
