@@ -27,7 +27,7 @@ cameras:
 decision:
   policy:
     path: ../plugins/dist/patch-threshold.wasm
-    sha256: "0000000000000000000000000000000000000000000000000000000000000000"
+    sha256: "d6316019a75d34ff0be7a2486ee5c4643ef25f2d122d9ee5bd320862f0b56e7b"
   alpha: 0.4
   settings: { ratio: paper }
 dispenser:

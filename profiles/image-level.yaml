@@ -28,7 +28,7 @@ cameras:
 decision:
   policy:
     path: ../plugins/dist/image-level.wasm
-    sha256: "0000000000000000000000000000000000000000000000000000000000000000"
+    sha256: "238262fc7e010120825b738423914057e80e670ae0d1cb250af1826dadb4fd5f"
 dispenser:
   min_spacing_m: 2.0
   inventory: 200

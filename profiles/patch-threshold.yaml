@@ -16,7 +16,7 @@ classifier:
   backbone: mobilenet-v3-small
   model:
     path: ../models/mnv3s-human-patch.onnx
-    sha256: "0000000000000000000000000000000000000000000000000000000000000000"
+    sha256: "7d3239a555cc9eb30155a836c0c90e4a345582459f1ed6734d5a6cf4208294a9"
   classes: [no_deploy, coral, deploy]
   input: { width: 256, height: 256 }
   normalization:
@@ -39,7 +39,7 @@ cameras:
 decision:
   policy:
     path: ../plugins/dist/patch-threshold.wasm
-    sha256: "0000000000000000000000000000000000000000000000000000000000000000"
+    sha256: "d6316019a75d34ff0be7a2486ee5c4643ef25f2d122d9ee5bd320862f0b56e7b"
   alpha: 0.4
   settings:
     ratio: paper

@@ -1,11 +1,12 @@
 # yaml-language-server: $schema=../schemas/profile.schema.json
-# The paper's best pipeline: patch-level MobileNetV3-small and the spatial patch
-# aggregation CNN at alpha = 0.3; thresholding at alpha = 0.4 runs beside it as a shadow
+# The paper's best pipeline: a patch-level classifier and the spatial patch aggregation
+# CNN at alpha = 0.3. The committed CNN was trained on the EfficientNet-Lite0 patch model's
+# outputs (models/spatial-aggregation.md), so this profile pairs the two; thresholding at alpha = 0.4 runs beside it as a shadow
 # policy (logged, never actuating) so both can be compared on the same survey.
 version: 1
 name: spatial-aggregation-a0.3
 description: >-
-  Patch-level MobileNetV3-small (human patch labels), 4 x 7 grid, spatial aggregation CNN
+  Patch-level EfficientNet-Lite0 (human patch labels), 4 x 7 grid, spatial aggregation CNN
   over the probability grid, deploy when its probability exceeds alpha = 0.3 (paper, Table III).
 vessel:
   name: RV Demo
@@ -14,10 +15,10 @@ vessel:
 labeling_scheme: human-patch
 classifier:
   level: patch
-  backbone: mobilenet-v3-small
+  backbone: { other: efficientnet-lite0 }
   model:
-    path: ../models/mnv3s-human-patch.onnx
-    sha256: "0000000000000000000000000000000000000000000000000000000000000000"
+    path: ../models/effnet-lite0-human-patch.onnx
+    sha256: "456a6c6fbf70203b355c67e1e54737a13d3623b89045877cf35d4321dd2d5054"
   classes: [no_deploy, coral, deploy]
   output: logits
   grid: { rows: 4, cols: 7 }
@@ -32,18 +33,18 @@ cameras:
 decision:
   policy:
     path: ../plugins/dist/spatial-aggregation.wasm
-    sha256: "0000000000000000000000000000000000000000000000000000000000000000"
+    sha256: "411359e1dd22628858df4444f5baeafc42cb2ecf2e483d6d034b87e4c32f04a4"
   alpha: 0.3
   assets:
     weights:
       path: ../models/spatial-aggregation.rgsw
-      sha256: "0000000000000000000000000000000000000000000000000000000000000000"
+      sha256: "784ff19c3203ecf3a12b752c67cd72be906f8b5fee6ae3dcd6e2d05fd5755473"
   limits: { memory_mib: 16, time_per_call_ms: 20, fuel: 50000000 }
   shadow:
     - name: threshold-a0-4
       policy:
         path: ../plugins/dist/patch-threshold.wasm
-        sha256: "0000000000000000000000000000000000000000000000000000000000000000"
+        sha256: "d6316019a75d34ff0be7a2486ee5c4643ef25f2d122d9ee5bd320862f0b56e7b"
       alpha: 0.4
       settings: { ratio: paper }
 dispenser:

@@ -13,7 +13,10 @@ fn golden_dir() -> std::path::PathBuf {
 }
 
 fn validate_text(dir: &Path, rel: &str) -> (i32, String) {
-    let out = run_in(dir, &["validate", "--color", "never", rel]);
+    let out = run_in(
+        dir,
+        &["--log-level", "off", "validate", "--color", "never", rel],
+    );
     let code = out.status.code().unwrap_or(-1);
     let mut text = String::from_utf8(out.stdout).expect("utf-8 output");
     text.push_str(&String::from_utf8_lossy(&out.stderr));

@@ -3,29 +3,90 @@
 mod commands;
 
 use clap::{Parser, Subcommand};
+use std::path::PathBuf;
 use std::process::ExitCode;
 
 /// Reef Guidance System: from reef camera frames to coral-device drop decisions.
 #[derive(Debug, Parser)]
 #[command(name = "rgs", version, about, propagate_version = true)]
 struct Cli {
+    /// Log level (error, warn, info, debug, trace) or a tracing filter; RUST_LOG also works.
+    #[arg(long, global = true, default_value = "warn")]
+    log_level: String,
+    /// Log format on stderr: `text`, or `json` (one object per line, for the vessel's log
+    /// collector).
+    #[arg(long, global = true, default_value = "text", value_parser = ["text", "json"])]
+    log_format: String,
     #[command(subcommand)]
     command: Command,
 }
 
 #[derive(Debug, Subcommand)]
 enum Command {
-    /// Check operational profiles (schema, meaning, referenced files).
+    /// Check operational profiles (schema, meaning, referenced files, model, plugins).
     Validate(commands::validate::ValidateArgs),
     /// Print the JSON Schema of the profile format.
     Schema(commands::schema::SchemaArgs),
+    /// Run a survey: frames to drop decisions, decision log, overlays, GeoJSON, report.
+    Run(commands::run::RunArgs),
+    /// Re-decide a recorded survey from its decision log with another profile's policy.
+    Replay(commands::replay::ReplayArgs),
+    /// Print the frame analysis (per-patch probabilities) of frames as JSON lines.
+    Analyze {
+        /// Take the model and its contract from this profile.
+        #[arg(long, short)]
+        profile: Option<PathBuf>,
+        #[command(flatten)]
+        args: commands::analyze::AnalyzeArgs,
+    },
+    /// Measure each stage on a folder of frames, against the Python research path.
+    Bench {
+        /// Take the model and its contract from this profile.
+        #[arg(long, short)]
+        profile: Option<PathBuf>,
+        #[command(flatten)]
+        args: commands::bench::BenchArgs,
+    },
+    /// Measure a profile's model and policy (patch F1, deployment decisions, coverage).
+    #[command(subcommand)]
+    Eval(commands::eval::EvalCmd),
+    /// Inspect ONNX models.
+    Model(commands::model::ModelArgs),
+    /// Inspect, test and scaffold decision policy plugins.
+    #[command(subcommand)]
+    Plugin(commands::plugin::PluginCmd),
+}
+
+fn init_logging(level: &str, format: &str) {
+    use tracing_subscriber::EnvFilter;
+    let filter = EnvFilter::try_from_default_env()
+        .or_else(|_| EnvFilter::try_new(level))
+        .unwrap_or_else(|_| EnvFilter::new("warn"));
+    let builder = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr);
+    if format == "json" {
+        builder.json().init();
+    } else {
+        builder.with_target(false).init();
+    }
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    init_logging(&cli.log_level, &cli.log_format);
     let result = match &cli.command {
         Command::Validate(a) => commands::validate::run(a),
         Command::Schema(a) => commands::schema::run(a),
+        Command::Run(a) => commands::run::run(a),
+        Command::Replay(a) => commands::replay::run(a),
+        Command::Analyze { profile, args } => commands::inference_from_profile(profile.as_deref())
+            .and_then(|cfg| commands::analyze::run(args, cfg)),
+        Command::Bench { profile, args } => commands::inference_from_profile(profile.as_deref())
+            .and_then(|cfg| commands::bench::run(args, cfg)),
+        Command::Eval(c) => commands::eval::run(c),
+        Command::Model(a) => commands::model::run(a, None),
+        Command::Plugin(c) => commands::plugin::run(c),
     };
     match result {
         Ok(code) => code,

@@ -79,6 +79,9 @@ fn human(reports: &[FileReport], color: bool) -> String {
             }
             out.push('\n');
         }
+        for n in &r.notes {
+            let _ = writeln!(out, "  {} {n}", p.wrap("1;36", "note:"));
+        }
         let verdict = if r.is_valid() {
             p.wrap("1;32", "valid")
         } else {
@@ -182,6 +185,7 @@ pub fn json_value(reports: &[FileReport]) -> serde_json::Value {
                 "errors": r.errors(),
                 "warnings": r.warnings(),
                 "diagnostics": r.diagnostics.iter().map(diag_json).collect::<Vec<_>>(),
+                "notes": r.notes,
             })
         })
         .collect();

@@ -4,15 +4,17 @@
 //! the profile means (references, hashes, consistency). Each file gets a [`FileReport`];
 //! the output formats in [`crate::report`] render them.
 
-use rgs_profile::{Diagnostic, SemanticOptions, SourceText};
+use rgs_profile::{Diagnostic, ParsedProfile, Pass, SemanticOptions, SourceText};
 use std::path::{Path, PathBuf};
 
 /// What to check.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
 pub struct ValidateOptions {
     /// Only pass 1 (YAML and the profile's shape, as the JSON Schema sees it): no file
     /// references are opened.
     pub schema_only: bool,
+    /// Explicit ONNX Runtime library for the model checks.
+    pub ort_dylib: Option<PathBuf>,
 }
 
 /// One input as given on the command line.
@@ -35,6 +37,8 @@ pub struct FileReport {
     pub text: Option<String>,
     /// Every finding, errors first, then by position.
     pub diagnostics: Vec<Diagnostic>,
+    /// What the model and plugin checks saw (provider in use, plugin versions), for people.
+    pub notes: Vec<String>,
 }
 
 impl FileReport {
@@ -139,7 +143,7 @@ pub fn read_input(input: &Input) -> Result<SourceText, InputError> {
 }
 
 /// Validates one profile's text.
-pub fn validate_source(src: SourceText, opts: ValidateOptions) -> FileReport {
+pub fn validate_source(src: SourceText, opts: &ValidateOptions) -> FileReport {
     let SourceText {
         name,
         base_dir,
@@ -153,10 +157,12 @@ pub fn validate_source(src: SourceText, opts: ValidateOptions) -> FileReport {
                 profile_name: None,
                 text: None,
                 diagnostics: vec![d],
+                notes: Vec::new(),
             };
         }
     };
     let mut diagnostics = Vec::new();
+    let mut notes = Vec::new();
     let mut profile_name = None;
     match rgs_profile::parse(&text) {
         Err(d) => diagnostics.push(d),
@@ -170,6 +176,11 @@ pub fn validate_source(src: SourceText, opts: ValidateOptions) -> FileReport {
                     SemanticOptions { check_files: true },
                 );
                 diagnostics.extend(report.diagnostics);
+                let verified = |key: &str| report.verified_files.iter().any(|f| f.key == key);
+                if verified("classifier.model") {
+                    model_checks(&parsed, &base_dir, opts, &mut diagnostics, &mut notes);
+                }
+                plugin_checks(&parsed, &base_dir, &verified, &mut diagnostics, &mut notes);
             }
         }
     }
@@ -184,5 +195,187 @@ pub fn validate_source(src: SourceText, opts: ValidateOptions) -> FileReport {
         profile_name,
         text: Some(text),
         diagnostics,
+        notes,
+    }
+}
+
+/// Pass 3 (model): the real model's inputs, outputs and `rgs.*` metadata against the
+/// profile, and the execution provider that will run it.
+fn model_checks(
+    parsed: &ParsedProfile,
+    base: &Path,
+    opts: &ValidateOptions,
+    out: &mut Vec<Diagnostic>,
+    notes: &mut Vec<String>,
+) {
+    let doc = &parsed.document;
+    let mut cfg = crate::pipeline::inference_config(&parsed.profile, base);
+    cfg.dylib_path = opts.ort_dylib.clone();
+    let key = "classifier.model";
+    let info = match rgs_infer::describe(&cfg.model_path, cfg.dylib_path.as_deref()) {
+        Ok(i) => i,
+        Err(e) => {
+            out.push(
+                Diagnostic::error(Pass::Model, "model-unloadable", key, e.to_string())
+                    .at(doc.position_of(key)),
+            );
+            return;
+        }
+    };
+    let mut errors = 0;
+    for f in rgs_infer::check_contract(&info, &cfg) {
+        let d = match f.severity {
+            rgs_infer::Severity::Error => {
+                errors += 1;
+                Diagnostic::error
+            }
+            rgs_infer::Severity::Warning => Diagnostic::warning,
+        };
+        out.push(
+            d(
+                Pass::Model,
+                "model-contract",
+                key,
+                format!(
+                    "{}: the model has {}, the profile has {}",
+                    f.field, f.model, f.config
+                ),
+            )
+            .at(doc.position_of(contract_key(&f.field))),
+        );
+    }
+    if errors > 0 {
+        return;
+    }
+    match rgs_infer::Engine::new(cfg) {
+        Ok(engine) => {
+            for a in engine.provider_attempts() {
+                if let Some(why) = &a.failure {
+                    notes.push(format!(
+                        "execution provider {} not used: {why}",
+                        a.provider.as_str()
+                    ));
+                }
+            }
+            notes.push(format!(
+                "model {} runs on {} ({})",
+                info.path.display(),
+                engine.provider().as_str(),
+                info.onnxruntime
+            ));
+        }
+        Err(e) => out.push(
+            Diagnostic::error(Pass::Model, "model-session", key, e.to_string())
+                .at(doc.position_of(key)),
+        ),
+    }
+}
+
+/// The profile key a contract field is about.
+fn contract_key(field: &str) -> &'static str {
+    let f = field.to_ascii_lowercase();
+    if f.contains("class") {
+        "classifier.classes"
+    } else if f.contains("level") {
+        "classifier.level"
+    } else if f.contains("mean") || f.contains("std") {
+        "classifier.normalization"
+    } else if f.contains("output") {
+        "classifier.output"
+    } else if f.contains("batch") || f.contains("grid") {
+        "classifier.grid"
+    } else if f.contains("input") {
+        "classifier.input"
+    } else if f.contains("backbone") {
+        "classifier.backbone"
+    } else if f.contains("labeling") {
+        "labeling_scheme"
+    } else {
+        "classifier.model"
+    }
+}
+
+/// Pass 3 (plugins): every policy loads, its WIT version is accepted, it supports the
+/// profile's level, its settings are accepted and α is there when it needs it.
+fn plugin_checks(
+    parsed: &ParsedProfile,
+    base: &Path,
+    verified: &dyn Fn(&str) -> bool,
+    out: &mut Vec<Diagnostic>,
+    notes: &mut Vec<String>,
+) {
+    let doc = &parsed.document;
+    let specs = match crate::pipeline::policy_specs(&parsed.profile, base) {
+        Ok(s) => s,
+        Err(e) => {
+            out.push(Diagnostic::error(
+                Pass::Plugin,
+                "asset-unreadable",
+                "decision.assets",
+                e.to_string(),
+            ));
+            return;
+        }
+    };
+    let host = match rgs_policy_host::PolicyHost::new(rgs_policy_host::HostOptions::default()) {
+        Ok(h) => h,
+        Err(e) => {
+            out.push(Diagnostic::error(
+                Pass::Plugin,
+                "plugin-host",
+                "decision.policy",
+                e.to_string(),
+            ));
+            return;
+        }
+    };
+    let level = crate::pipeline::wit_level(parsed.profile.classifier.level);
+    for spec in specs {
+        let key = format!("{}.policy", spec.key);
+        if !verified(&key) {
+            continue;
+        }
+        match host.load(&spec.config) {
+            Err(e) => {
+                let code = match &e {
+                    rgs_policy_host::LoadError::UnsupportedWitVersion { .. } => {
+                        "plugin-wit-version"
+                    }
+                    _ => "plugin-unloadable",
+                };
+                let at = if matches!(e, rgs_policy_host::LoadError::Init { .. }) {
+                    format!("{}.settings", spec.key)
+                } else {
+                    key.clone()
+                };
+                out.push(
+                    Diagnostic::error(Pass::Plugin, code, &at, e.to_string())
+                        .at(doc.position_of(&at)),
+                );
+            }
+            Ok(plugin) => {
+                let m = plugin.metadata();
+                notes.push(format!(
+                    "policy {} ({} {}, WIT rgs:policy@{})",
+                    spec.name,
+                    m.name,
+                    m.version,
+                    plugin.wit_version()
+                ));
+                if let Err(e) = plugin.check_profile(level, spec.alpha) {
+                    let at = match e {
+                        rgs_policy_host::ProfileCheckError::Level { .. } => {
+                            "classifier.level".to_string()
+                        }
+                        _ => format!("{}.alpha", spec.key),
+                    };
+                    let pos = doc.position_of(&at);
+                    out.push(
+                        Diagnostic::error(Pass::Plugin, "plugin-profile", &at, e.to_string())
+                            .at(pos),
+                    );
+                }
+            }
+        }
     }
 }

@@ -4,6 +4,9 @@
 //! - `test`: setup, then formatting, lints and the whole test suite.
 //! - `demo`: setup, then the main job on the bundled default.
 
+mod browser;
+mod ort;
+mod plugins;
 mod python;
 mod util;
 
@@ -17,6 +20,7 @@ fn main() -> Result<()> {
     let root = workspace_root();
     match cmd.as_str() {
         "setup" => setup(&root),
+        "plugins" => plugins::command(&root, &rest),
         "test" => {
             setup(&root)?;
             test(&root, &rest)
@@ -41,6 +45,7 @@ fn print_help() {
         "usage: cargo xtask <command>\n\n\
          commands:\n  \
          setup   install what a fresh machine lacks (idempotent)\n  \
+         plugins build the policy plugins into components (--bless: copy to plugins/dist)\n  \
          test    setup, then cargo fmt --check, clippy -D warnings and every test\n  \
          demo    setup, then run the main job on the bundled default"
     );
@@ -49,14 +54,14 @@ fn print_help() {
 /// The workspace root: the parent of this crate's manifest directory.
 fn workspace_root() -> PathBuf {
     let manifest = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
-    manifest
-        .parent()
-        .map(PathBuf::from)
-        .unwrap_or(manifest)
+    manifest.parent().map(PathBuf::from).unwrap_or(manifest)
 }
 
 fn setup(root: &std::path::Path) -> Result<()> {
     python::ensure_venv(root)?;
+    ort::ensure_onnxruntime(root)?;
+    plugins::ensure_plugins(root)?;
+    browser::ensure_chromium(root)?;
     Ok(())
 }
 
@@ -66,17 +71,73 @@ fn test(root: &std::path::Path, extra: &[String]) -> Result<()> {
     util::run(
         root,
         &cargo,
-        &["clippy", "--workspace", "--all-targets", "--", "-D", "warnings"],
+        &[
+            "clippy",
+            "--workspace",
+            "--all-targets",
+            "--",
+            "-D",
+            "warnings",
+        ],
     )?;
     let mut args = vec!["test", "--workspace"];
     args.extend(extra.iter().map(String::as_str));
-    util::run_with_env(root, &cargo, &args, &python::test_env(root))?;
+    util::run_with_env(
+        root,
+        &cargo,
+        &args,
+        &[python::test_env(root), ort::test_env(root)].concat(),
+    )?;
+    // training/ (Python): pytest, torch-only tests skip with their reason printed (-rs)
+    let py = python::venv_python(root).to_string_lossy().to_string();
+    let pytest = ["-m", "pytest", "training/tests", "-q", "-rs"];
+    let training = root.join("training").display().to_string();
+    let train_env = [("PYTHONPATH".to_string(), training)];
+    util::run_with_env(root, &py, &pytest, &train_env)?;
     Ok(())
 }
 
+/// The bundled default survey: the shipped profile, the committed model and plugins, and a
+/// short synthetic frame sequence made by `demo/make_frames.py` (no data is fetched).
+const DEMO_PROFILE: &str = "profiles/spatial-aggregation.yaml";
+
 fn demo(root: &std::path::Path, extra: &[String]) -> Result<()> {
     let cargo = util::cargo();
-    let mut args = vec!["run", "--quiet", "--package", "rgs", "--", "validate", "profiles"];
+    let frames = root.join("demo").join("frames").join("down");
+    if !frames.join("frame-0015.jpg").exists() {
+        let py = python::venv_python(root).to_string_lossy().to_string();
+        let out = frames.to_string_lossy().to_string();
+        util::run(root, &py, &["demo/make_frames.py", &out])?;
+    }
+    let out = root.join("out").join("demo");
+    if out.exists() {
+        std::fs::remove_dir_all(&out)?;
+    }
+    let mut args = vec![
+        "run",
+        "--quiet",
+        "--package",
+        "rgs",
+        "--",
+        "run",
+        "--profile",
+        DEMO_PROFILE,
+        "--out",
+        "out/demo",
+    ];
     args.extend(extra.iter().map(String::as_str));
-    util::run(root, &cargo, &args)
+    util::run_with_env(root, &cargo, &args, &ort::test_env(root))?;
+    let shared = root
+        .join("..")
+        .join("shared")
+        .join("data")
+        .join("moorea-mcr-lter")
+        .join("images");
+    eprintln!("\ndemo: open out/demo/report.html in a browser; out/demo/track.geojson in QGIS.");
+    if shared.is_dir() {
+        eprintln!(
+            "demo: the same survey on the real Moorea photos:\n  cargo run -p rgs -- run --profile {DEMO_PROFILE} --frames ../shared/data/moorea-mcr-lter/images --out out/moorea"
+        );
+    }
+    Ok(())
 }

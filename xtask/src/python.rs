@@ -13,8 +13,8 @@ pub fn venv_python(root: &Path) -> PathBuf {
 /// Creates `.venv` and installs the requirements when they changed since last time.
 pub fn ensure_venv(root: &Path) -> Result<()> {
     let req = root.join("xtask").join("requirements.txt");
-    let wanted = std::fs::read_to_string(&req)
-        .with_context(|| format!("reading {}", req.display()))?;
+    let wanted =
+        std::fs::read_to_string(&req).with_context(|| format!("reading {}", req.display()))?;
     let stamp = root.join(".venv").join("rgs-requirements.stamp");
     let py = venv_python(root);
     if py.exists() && std::fs::read_to_string(&stamp).ok().as_deref() == Some(wanted.as_str()) {
@@ -28,7 +28,15 @@ pub fn ensure_venv(root: &Path) -> Result<()> {
     util::run(
         root,
         &py_s,
-        &["-m", "pip", "install", "--quiet", "--disable-pip-version-check", "-r", "xtask/requirements.txt"],
+        &[
+            "-m",
+            "pip",
+            "install",
+            "--quiet",
+            "--disable-pip-version-check",
+            "-r",
+            "xtask/requirements.txt",
+        ],
     )?;
     std::fs::write(&stamp, wanted).with_context(|| format!("writing {}", stamp.display()))?;
     Ok(())
@@ -45,7 +53,9 @@ fn find_system_python() -> Result<String> {
             return Ok(cand.to_string());
         }
     }
-    bail!("no python3 found on PATH: install Python 3.10+ (Debian: apt-get install python3 python3-venv)")
+    bail!(
+        "no python3 found on PATH: install Python 3.10+ (Debian: apt-get install python3 python3-venv)"
+    )
 }
 
 /// Environment for the test run: tests find the project's Python through `RGS_PYTHON`.

@@ -6,9 +6,10 @@ pub mod dispenser;
 pub mod frames;
 pub mod geo;
 pub mod log;
+pub mod overlay;
 pub mod record;
 pub mod report;
 pub mod sink;
 
-pub use log::{DecisionLog, LogContents, LogError, Resumed, read_log};
+pub use log::{DecisionLog, LogContents, LogError, LogReader, Resumed, read_log};
 pub use record::*;

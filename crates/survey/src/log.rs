@@ -116,6 +116,68 @@ fn parse_log(path: &Path, bytes: &[u8]) -> Result<LogContents, LogError> {
     })
 }
 
+/// Streams the complete records of a log one at a time (memory stays flat however long
+/// the survey); a torn last line ends the stream, a corrupt complete line is an error.
+#[derive(Debug)]
+pub struct LogReader {
+    path: PathBuf,
+    reader: std::io::BufReader<File>,
+    line: usize,
+    buf: Vec<u8>,
+}
+
+impl LogReader {
+    /// Opens a log for reading.
+    pub fn open(path: &Path) -> Result<LogReader, LogError> {
+        let f = File::open(path).map_err(|source| LogError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Ok(LogReader {
+            path: path.to_path_buf(),
+            reader: std::io::BufReader::with_capacity(1 << 16, f),
+            line: 0,
+            buf: Vec::with_capacity(1 << 14),
+        })
+    }
+}
+
+impl Iterator for LogReader {
+    type Item = Result<DecisionRecord, LogError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        use std::io::BufRead;
+        loop {
+            self.buf.clear();
+            self.line += 1;
+            match self.reader.read_until(b'\n', &mut self.buf) {
+                Err(source) => {
+                    return Some(Err(LogError::Io {
+                        path: self.path.clone(),
+                        source,
+                    }));
+                }
+                Ok(0) => return None,
+                Ok(_) if !self.buf.ends_with(b"\n") => {
+                    tracing::warn!(log = %self.path.display(), line = self.line, "ignoring the torn last line of the decision log");
+                    return None;
+                }
+                Ok(1) => continue,
+                Ok(_) => {
+                    return Some(
+                        serde_json::from_slice::<DecisionRecord>(&self.buf[..self.buf.len() - 1])
+                            .map_err(|e| LogError::Corrupt {
+                                path: self.path.clone(),
+                                line: self.line,
+                                message: e.to_string(),
+                            }),
+                    );
+                }
+            }
+        }
+    }
+}
+
 /// An open decision log.
 #[derive(Debug)]
 pub struct DecisionLog {

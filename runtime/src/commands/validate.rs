@@ -35,6 +35,10 @@ pub struct ValidateArgs {
     /// referenced file.
     #[arg(long)]
     pub schema_only: bool,
+    /// The ONNX Runtime library for the model checks (after ORT_DYLIB_PATH, before the
+    /// project-local default).
+    #[arg(long)]
+    pub onnxruntime: Option<PathBuf>,
 }
 
 /// Runs `rgs validate`.
@@ -48,11 +52,12 @@ pub fn run(args: &ValidateArgs) -> Result<ExitCode> {
     };
     let opts = ValidateOptions {
         schema_only: args.schema_only,
+        ort_dylib: args.onnxruntime.clone(),
     };
     let mut reports = Vec::with_capacity(inputs.len());
     for input in &inputs {
         match validate::read_input(input) {
-            Ok(src) => reports.push(validate::validate_source(src, opts)),
+            Ok(src) => reports.push(validate::validate_source(src, &opts)),
             Err(e) => {
                 eprintln!("rgs validate: {e}");
                 return Ok(ExitCode::from(2));

@@ -10,12 +10,12 @@ vessel:
 labeling_scheme: human-patch
 classifier:
   level: patch
-  backbone: mobilenet-v3-small
+  backbone: { other: tiny-cnn }
   model:
     path: ../fixtures/model.onnx
-    sha256: "c25e9a6339d40876c752d05fce9a5c1e6dcb66d57ae740caae57e6155e87afb2"
+    sha256: "057eb1b1d46f49fc381a0f4a2a6d1dc0f50b9521c3b15da078cc056abdd53e5b"
   classes: [no_deploy, coral, deploy]
-  input: { width: 256, height: 256 }
+  input: { width: 32, height: 32 }
   normalization:
     mean: [0.485, 0.456, 0.406]
     std: [0.229, 0.224, 0.225]
@@ -36,7 +36,7 @@ fusion: unified
 decision:
   policy:
     path: ../fixtures/policy.wasm
-    sha256: "fdc08fa739b6799e6048c41918ea77580a18a9e48e91e24c230191b35acee28c"
+    sha256: "d6316019a75d34ff0be7a2486ee5c4643ef25f2d122d9ee5bd320862f0b56e7b"
   alpha: 0.4
   settings:
     ratio: paper

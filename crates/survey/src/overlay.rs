@@ -1,0 +1,210 @@
+//! Operator feedback (the paper's Fig. 1): the frame rebuilt from its patches, each tinted
+//! by its predicted class, the grid drawn, and the decision and its reason written on it.
+
+use image::{Rgb, RgbImage};
+
+/// Overlay errors.
+#[derive(Debug, thiserror::Error)]
+pub enum OverlayError {
+    /// The pixel buffer does not match its size.
+    #[error("overlay: {width}x{height} RGB needs {expected} bytes, got {got}")]
+    BadBuffer {
+        /// Width.
+        width: u32,
+        /// Height.
+        height: u32,
+        /// Bytes needed.
+        expected: usize,
+        /// Bytes given.
+        got: usize,
+    },
+    /// Writing the image failed.
+    #[error("overlay {path}: {message}")]
+    Write {
+        /// The file.
+        path: String,
+        /// Why.
+        message: String,
+    },
+}
+
+/// The tint of a class: red for no_deploy, yellow for coral, green for deploy, grey else.
+pub fn class_colour(name: &str) -> [u8; 3] {
+    match name {
+        "no_deploy" => [220, 40, 40],
+        "coral" => [250, 200, 0],
+        "deploy" => [30, 200, 70],
+        _ => [150, 150, 150],
+    }
+}
+
+/// What to draw.
+#[derive(Debug, Clone)]
+pub struct OverlaySpec<'a> {
+    /// Grid rows.
+    pub rows: u32,
+    /// Grid columns.
+    pub cols: u32,
+    /// Argmax class index of each patch, row-major.
+    pub patch_classes: &'a [usize],
+    /// Class names.
+    pub classes: &'a [String],
+    /// Deploy or not (banner colour).
+    pub deploy: bool,
+    /// The banner text (decision, score, reason).
+    pub banner: &'a str,
+}
+
+/// Draws the overlay on a copy of the frame, scaled so that its width is at most `max_width`.
+pub fn render(
+    rgb: &[u8],
+    width: u32,
+    height: u32,
+    spec: &OverlaySpec<'_>,
+    max_width: u32,
+) -> Result<RgbImage, OverlayError> {
+    let expected = width as usize * height as usize * 3;
+    if rgb.len() != expected || width == 0 || height == 0 {
+        return Err(OverlayError::BadBuffer {
+            width,
+            height,
+            expected,
+            got: rgb.len(),
+        });
+    }
+    let src = RgbImage::from_raw(width, height, rgb.to_vec()).ok_or(OverlayError::BadBuffer {
+        width,
+        height,
+        expected,
+        got: rgb.len(),
+    })?;
+    let mut img = if width > max_width {
+        let h = (u64::from(height) * u64::from(max_width) / u64::from(width)).max(1) as u32;
+        image::imageops::resize(&src, max_width, h, image::imageops::FilterType::Triangle)
+    } else {
+        src
+    };
+    let (w, h) = img.dimensions();
+    let (rows, cols) = (spec.rows.max(1), spec.cols.max(1));
+    // The research tiling: cell (r, c) is the top-left floor(H/rows) x floor(W/cols) block.
+    let (cw, ch) = (w / cols, h / rows);
+    for r in 0..rows {
+        for c in 0..cols {
+            let k = (r * cols + c) as usize;
+            let class = spec.patch_classes.get(k).copied().unwrap_or(usize::MAX);
+            let tint = spec
+                .classes
+                .get(class)
+                .map(|n| class_colour(n))
+                .unwrap_or([150, 150, 150]);
+            for y in r * ch..(r + 1) * ch {
+                for x in c * cw..(c + 1) * cw {
+                    let p = img.get_pixel_mut(x, y);
+                    for (v, t) in p.0.iter_mut().zip(tint) {
+                        *v = ((u16::from(*v) * 3 + u16::from(t) * 2) / 5) as u8;
+                    }
+                    if x == c * cw || y == r * ch {
+                        *p = Rgb([255, 255, 255]);
+                    }
+                }
+            }
+        }
+    }
+    banner(&mut img, spec.banner, spec.deploy);
+    Ok(img)
+}
+
+fn banner(img: &mut RgbImage, text: &str, deploy: bool) {
+    let (w, h) = img.dimensions();
+    let scale = (w / 480).clamp(1, 4);
+    let band = (8 * scale + 6 * scale).min(h);
+    let bg = if deploy { [20, 110, 40] } else { [140, 20, 20] };
+    for y in 0..band {
+        for x in 0..w {
+            img.put_pixel(x, y, Rgb(bg));
+        }
+    }
+    let mut x0 = 3 * scale;
+    for ch in text.chars() {
+        if x0 + 8 * scale > w {
+            break;
+        }
+        let glyph = font8x8::legacy::BASIC_LEGACY
+            .get(ch as usize)
+            .copied()
+            .unwrap_or(font8x8::legacy::BASIC_LEGACY[b'?' as usize]);
+        for (gy, row) in glyph.iter().enumerate() {
+            for gx in 0..8u32 {
+                if row & (1 << gx) != 0 {
+                    for sy in 0..scale {
+                        for sx in 0..scale {
+                            let x = x0 + gx * scale + sx;
+                            let y = 3 * scale + gy as u32 * scale + sy;
+                            if x < w && y < h {
+                                img.put_pixel(x, y, Rgb([255, 255, 255]));
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        x0 += 8 * scale;
+    }
+}
+
+/// Writes the overlay as JPEG (quality 85) or PNG, by the path's extension.
+pub fn save(img: &RgbImage, path: &std::path::Path) -> Result<(), OverlayError> {
+    let err = |message: String| OverlayError::Write {
+        path: path.display().to_string(),
+        message,
+    };
+    if let Some(dir) = path.parent() {
+        std::fs::create_dir_all(dir).map_err(|e| err(e.to_string()))?;
+    }
+    let is_png = path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("png"));
+    let file = std::fs::File::create(path).map_err(|e| err(e.to_string()))?;
+    let mut w = std::io::BufWriter::new(file);
+    if is_png {
+        img.write_to(&mut w, image::ImageFormat::Png)
+            .map_err(|e| err(e.to_string()))
+    } else {
+        image::codecs::jpeg::JpegEncoder::new_with_quality(&mut w, 85)
+            .encode_image(img)
+            .map_err(|e| err(e.to_string()))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn tints_each_cell_by_its_class() {
+        let (w, h) = (70u32, 40u32);
+        let rgb = vec![128u8; (w * h * 3) as usize];
+        let classes = vec![
+            "no_deploy".to_string(),
+            "coral".to_string(),
+            "deploy".to_string(),
+        ];
+        let pc: Vec<usize> = (0..28).map(|i| i % 3).collect();
+        let spec = OverlaySpec {
+            rows: 4,
+            cols: 7,
+            patch_classes: &pc,
+            classes: &classes,
+            deploy: true,
+            banner: "DEPLOY",
+        };
+        let img = render(&rgb, w, h, &spec, 1000).expect("renders");
+        // Cell (3, 6) is patch 27 -> class 0 (no_deploy, red): red dominates there.
+        let p = img.get_pixel(6 * 10 + 5, 3 * 10 + 5).0;
+        assert!(p[0] > p[1] && p[0] > p[2], "{p:?}");
+        // Cell (3, 5) is patch 26 -> class 2 (deploy, green).
+        let p = img.get_pixel(5 * 10 + 5, 3 * 10 + 5).0;
+        assert!(p[1] > p[0] && p[1] > p[2], "{p:?}");
+        assert!(render(&rgb[1..], w, h, &spec, 100).is_err());
+    }
+}

@@ -1,0 +1,239 @@
+//! `rgs eval patches|decisions|coverage`: the paper's tables for a profile's model and
+//! policy, as a readable table or `--format json` (shape in docs/eval-json.md).
+
+use anyhow::{Context, Result, bail};
+use rgs::eval::{self, LabelMap};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+/// Output format of `rgs eval`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum EvalFormat {
+    /// Tables for people.
+    Table,
+    /// One JSON document.
+    Json,
+}
+
+/// `rgs eval ...`.
+#[derive(Debug, clap::Subcommand)]
+pub enum EvalCmd {
+    /// Patch classification (Table IV): folders of patches per class, or a CSV
+    /// `image,row,col,label` of grid cells.
+    Patches {
+        /// The profile (model, classes, grid).
+        #[arg(long, short)]
+        profile: PathBuf,
+        /// A folder with one sub-folder of patch images per class, or a grid-cell CSV.
+        input: PathBuf,
+        /// Folder the CSV's image names are relative to (default: the CSV's folder).
+        #[arg(long)]
+        images: Option<PathBuf>,
+        /// Label mapping, `LABEL=CLASS` (or `LABEL=ignore`), repeatable.
+        #[arg(long = "map", value_name = "LABEL=CLASS")]
+        map: Vec<String>,
+        /// Output format.
+        #[arg(long, value_enum, default_value_t = EvalFormat::Table)]
+        format: EvalFormat,
+    },
+    /// Deployment decisions (Table III) and the α sweep (PR curve).
+    Decisions {
+        /// The profile (model and policy).
+        #[arg(long, short)]
+        profile: PathBuf,
+        /// Frames in `Deploy/` and `No-Deploy/` folders, or a CSV `image,label`; with
+        /// `--log`, the CSV of labels for the logged frames.
+        input: PathBuf,
+        /// Take the analyses from this decision log instead of running the model.
+        #[arg(long)]
+        log: Option<PathBuf>,
+        /// Write `pr-curve.csv` and `pr-curve.svg` here.
+        #[arg(long)]
+        plots: Option<PathBuf>,
+        /// Output format.
+        #[arg(long, value_enum, default_value_t = EvalFormat::Table)]
+        format: EvalFormat,
+    },
+    /// Coral coverage per frame against point annotations, and its mean absolute error.
+    Coverage {
+        /// The profile (model, grid).
+        #[arg(long, short)]
+        profile: PathBuf,
+        /// Point annotations (CoralNet export: `Name`, `Row`, `Column`, `Label`).
+        #[arg(long)]
+        points: PathBuf,
+        /// The labelset (`Short_Code`, `Functional_Group`): hard corals count as coral.
+        #[arg(long)]
+        labelset: PathBuf,
+        /// Folder of the annotated images.
+        #[arg(long)]
+        images: PathBuf,
+        /// Labels not counted (default: Off, the quadrat frame and tape).
+        #[arg(long, default_value = "Off")]
+        ignore: Vec<String>,
+        /// Output format.
+        #[arg(long, value_enum, default_value_t = EvalFormat::Table)]
+        format: EvalFormat,
+    },
+}
+
+fn label_map(pairs: &[String]) -> Result<LabelMap> {
+    let mut m = LabelMap::default();
+    for p in pairs {
+        let Some((l, c)) = p.split_once('=') else {
+            bail!("--map {p}: write LABEL=CLASS")
+        };
+        m.explicit.insert(l.to_string(), c.to_string());
+    }
+    Ok(m)
+}
+
+fn base(p: &Path) -> PathBuf {
+    p.parent()
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from("."))
+}
+
+/// Runs `rgs eval`.
+pub fn run(cmd: &EvalCmd) -> Result<ExitCode> {
+    match cmd {
+        EvalCmd::Patches {
+            profile,
+            input,
+            images,
+            map,
+            format,
+        } => {
+            let prof = super::load_profile(profile)?;
+            let map = label_map(map)?;
+            let conf = if input.is_dir() {
+                eval::patches_from_folders(&prof, &base(profile), input, &map)?
+            } else {
+                eval::patches_from_csv(&prof, &base(profile), input, images.as_deref(), &map)?
+            };
+            match format {
+                EvalFormat::Table => {
+                    println!(
+                        "patch classification, {} patches ({})",
+                        conf.total(),
+                        input.display()
+                    );
+                    print!("{}", conf.table());
+                }
+                EvalFormat::Json => println!(
+                    "{}",
+                    serde_json::to_string_pretty(
+                        &serde_json::json!({"kind": "patches", "input": input, "metrics": conf.json()})
+                    )?
+                ),
+            }
+        }
+        EvalCmd::Decisions {
+            profile,
+            input,
+            log,
+            plots,
+            format,
+        } => {
+            let prof = super::load_profile(profile)?;
+            let frames = match log {
+                Some(l) => eval::labelled_from_log(l, input)?,
+                None => eval::analyse_labelled_frames(&prof, &base(profile), input)?,
+            };
+            if frames.is_empty() {
+                bail!("no labelled frame found in {}", input.display());
+            }
+            let (conf, sweep) = eval::decisions(&prof, &base(profile), &frames)?;
+            if let Some(dir) = plots {
+                std::fs::create_dir_all(dir)
+                    .with_context(|| format!("creating {}", dir.display()))?;
+                std::fs::write(dir.join("pr-curve.csv"), eval::sweep_csv(&sweep))?;
+                std::fs::write(
+                    dir.join("pr-curve.svg"),
+                    eval::sweep_svg(&sweep, &format!("{}: deploy PR over alpha", prof.name)),
+                )?;
+            }
+            let d = conf.class(1);
+            match format {
+                EvalFormat::Table => {
+                    println!(
+                        "deployment decisions, {} frames, alpha {:?}",
+                        conf.total(),
+                        prof.decision.alpha.map(|a| a.get())
+                    );
+                    println!(
+                        "accuracy {:.2}%  deploy precision {:.2}%  recall {:.2}%  F1 {:.2}%",
+                        conf.accuracy() * 100.0,
+                        d.precision * 100.0,
+                        d.recall * 100.0,
+                        d.f1 * 100.0
+                    );
+                    print!("{}", conf.table());
+                    if !sweep.is_empty() {
+                        println!("\nalpha  precision  recall  accuracy  F1");
+                        for p in &sweep {
+                            println!(
+                                "{:.2}   {:>8.2}%  {:>6.2}%  {:>7.2}%  {:>5.2}%",
+                                p.alpha,
+                                p.precision * 100.0,
+                                p.recall * 100.0,
+                                p.accuracy * 100.0,
+                                p.f1 * 100.0
+                            );
+                        }
+                    }
+                }
+                EvalFormat::Json => println!(
+                    "{}",
+                    serde_json::to_string_pretty(&serde_json::json!({
+                        "kind": "decisions", "input": input, "alpha": prof.decision.alpha.map(|a| a.get()),
+                        "metrics": conf.json(), "deploy": {"precision": d.precision, "recall": d.recall, "f1": d.f1},
+                        "sweep": sweep,
+                    }))?
+                ),
+            }
+        }
+        EvalCmd::Coverage {
+            profile,
+            points,
+            labelset,
+            images,
+            ignore,
+            format,
+        } => {
+            let prof = super::load_profile(profile)?;
+            let truth = eval::point_coverage(points, labelset, ignore)?;
+            let rows = eval::coverage(&prof, &base(profile), images, &truth)?;
+            let mae = eval::coverage_mae(&rows);
+            match format {
+                EvalFormat::Table => {
+                    println!(
+                        "{:60} {:>9} {:>9} {:>6}",
+                        "frame", "predicted", "points", "n"
+                    );
+                    for r in &rows {
+                        println!(
+                            "{:60} {:>8.1}% {:>8.1}% {:>6}",
+                            r.frame,
+                            r.predicted * 100.0,
+                            r.points * 100.0,
+                            r.n_points
+                        );
+                    }
+                    println!(
+                        "mean absolute error: {:.2} percentage points over {} frames",
+                        mae * 100.0,
+                        rows.len()
+                    );
+                }
+                EvalFormat::Json => println!(
+                    "{}",
+                    serde_json::to_string_pretty(
+                        &serde_json::json!({"kind": "coverage", "frames": rows, "mae": mae})
+                    )?
+                ),
+            }
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}

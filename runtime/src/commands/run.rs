@@ -1,0 +1,122 @@
+//! `rgs run --profile P`: a survey from frames to drop decisions.
+
+use anyhow::{Context, Result, bail};
+use rgs::survey::{OutputPaths, RunOptions, Survey};
+use std::collections::BTreeMap;
+use std::io::IsTerminal;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Duration;
+
+/// Arguments of `rgs run`.
+#[derive(Debug, clap::Args)]
+pub struct RunArgs {
+    /// The operational profile.
+    #[arg(long, short)]
+    pub profile: PathBuf,
+    /// Frames folder replacing a camera's source: `DIR` (single-camera profile) or
+    /// `CAMERA=DIR`; repeatable.
+    #[arg(long = "frames", value_name = "[CAMERA=]DIR")]
+    pub frames: Vec<String>,
+    /// Watch the frames folders for new frames (live mode) instead of reading what is there.
+    #[arg(long)]
+    pub live: bool,
+    /// Write every output under this directory instead of the profile's paths.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Continue an existing decision log after its last complete record.
+    #[arg(long)]
+    pub resume: bool,
+    /// Stop after this many frame sets.
+    #[arg(long)]
+    pub max_sets: Option<u64>,
+    /// The ONNX Runtime library (after ORT_DYLIB_PATH, before the project-local default).
+    #[arg(long)]
+    pub onnxruntime: Option<PathBuf>,
+    /// Progress line on stderr: auto (when a terminal), always, never.
+    #[arg(long, default_value = "auto", value_parser = ["auto", "always", "never"])]
+    pub progress: String,
+    /// Pause this many ms after each frame set (for tests that interrupt a run).
+    #[arg(long, hide = true)]
+    pub throttle_ms: Option<u64>,
+}
+
+/// Runs `rgs run`.
+pub fn run(args: &RunArgs) -> Result<ExitCode> {
+    let profile = super::load_profile(&args.profile)?;
+    let mut frames_override = BTreeMap::new();
+    for f in &args.frames {
+        let (cam, dir) = match f.split_once('=') {
+            Some((c, d)) => (c.to_string(), PathBuf::from(d)),
+            None if profile.cameras.len() == 1 => {
+                (profile.cameras[0].id.to_string(), PathBuf::from(f))
+            }
+            None => bail!(
+                "--frames {f}: the profile has {} cameras, write --frames CAMERA=DIR",
+                profile.cameras.len()
+            ),
+        };
+        if !profile.cameras.iter().any(|c| c.id.as_str() == cam) {
+            bail!("--frames {f}: the profile has no camera `{cam}`");
+        }
+        frames_override.insert(cam, dir);
+    }
+    if args.live
+        && frames_override.is_empty()
+        && !profile
+            .cameras
+            .iter()
+            .all(|c| matches!(c.source, rgs_profile::Source::Watch(_)))
+    {
+        bail!("--live needs --frames DIR or `watch` sources for every camera");
+    }
+    let base = args
+        .profile
+        .parent()
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from("."));
+    let out = OutputPaths::from_profile(&profile, &base, args.out.as_deref());
+    let opts = RunOptions {
+        resume: args.resume,
+        live: args.live,
+        frames_override,
+        max_sets: args.max_sets,
+        ort_dylib: args.onnxruntime.clone(),
+        progress: match args.progress.as_str() {
+            "always" => true,
+            "never" => false,
+            _ => std::io::stderr().is_terminal(),
+        },
+        throttle: args.throttle_ms.map(Duration::from_millis),
+    };
+    let mut survey = Survey::load(profile, &args.profile, args.onnxruntime.clone())
+        .with_context(|| format!("loading {}", args.profile.display()))?;
+    tracing::info!(provider = %survey.provider(), "model loaded");
+    let summary = survey.run(&out, &opts)?;
+    eprintln!(
+        "rgs run: {} frame sets decided ({} resumed), {} deploy decisions, {} devices dropped, {} fail-safe, {} dropped under backpressure, {} over budget; provider {}",
+        summary.sets,
+        summary.resumed,
+        summary.deploy_decisions,
+        summary.drops,
+        summary.fail_safe,
+        summary.dropped_sets,
+        summary.over_budget,
+        summary.provider
+    );
+    eprintln!(
+        "rgs run: median per frame set: analysis+decision {:.2} ms, whole loop {:.2} ms (record+fsync {:.2} ms)",
+        summary.median_analysis_decision_ms, summary.median_loop_ms, summary.median_record_ms
+    );
+    eprintln!("rgs run: decision log {}", out.decision_log.display());
+    if let Some(d) = &out.overlays {
+        eprintln!("rgs run: overlays     {}", d.display());
+    }
+    if let Some(g) = &out.geojson {
+        eprintln!("rgs run: GeoJSON      {}", g.display());
+    }
+    if let Some(r) = &out.report {
+        eprintln!("rgs run: report       {}", r.display());
+    }
+    Ok(ExitCode::SUCCESS)
+}

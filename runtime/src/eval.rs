@@ -1,0 +1,599 @@
+//! `rgs eval`: measures a profile's model and policy the way the paper does.
+//!
+//! - patches: per-class precision, recall, F1, macro F1 and the confusion matrix (Table IV)
+//!   from folders of patches per class, or a CSV of `image,row,col,label` grid cells;
+//! - decisions: deploy precision / recall / accuracy / F1 (Table III) from frames in
+//!   `Deploy/` and `No-Deploy/` folders (or a CSV `image,label`), and the same over a sweep
+//!   of α written as a PR curve (CSV and SVG);
+//! - coverage: per frame, predicted coral coverage against the point-count coverage of
+//!   CoralNet-style point annotations, and the mean absolute error.
+//!
+//! Decisions and coverage also work from a recorded decision log (no model needed).
+
+use crate::metrics::Confusion;
+use crate::survey;
+use rgs_policy_host::{Plugin, PolicyHost};
+use rgs_profile::Profile;
+use rgs_survey::{Analysis, CameraAnalysis};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// Evaluation errors.
+#[derive(Debug, thiserror::Error)]
+pub enum EvalError {
+    /// A file could not be read.
+    #[error("{path}: {message}")]
+    Input {
+        /// The file.
+        path: String,
+        /// Why.
+        message: String,
+    },
+    /// A label does not map onto the profile's classes.
+    #[error(
+        "{path}:{line}: label `{label}` is none of the classes ({classes}); map it with --map {label}=CLASS"
+    )]
+    Label {
+        /// The file.
+        path: String,
+        /// Line.
+        line: usize,
+        /// The label.
+        label: String,
+        /// The classes.
+        classes: String,
+    },
+    /// Loading the model or the policy failed.
+    #[error(transparent)]
+    Run(#[from] survey::RunError),
+    /// Inference failed on an image.
+    #[error(transparent)]
+    Infer(#[from] rgs_infer::InferError),
+}
+
+fn input_err(path: &Path, message: impl std::fmt::Display) -> EvalError {
+    EvalError::Input {
+        path: path.display().to_string(),
+        message: message.to_string(),
+    }
+}
+
+/// Maps a dataset label onto a class name: explicit `--map` entries first, then the class
+/// itself, case-insensitive, with `-` and spaces read as `_` (`No-Deploy` -> `no_deploy`).
+#[derive(Debug, Clone, Default)]
+pub struct LabelMap {
+    /// Explicit label -> class.
+    pub explicit: BTreeMap<String, String>,
+}
+
+impl LabelMap {
+    /// The class index of `label`, if any.
+    pub fn class_of(&self, label: &str, classes: &[String]) -> Option<usize> {
+        let name = self
+            .explicit
+            .get(label)
+            .cloned()
+            .unwrap_or_else(|| label.trim().to_ascii_lowercase().replace(['-', ' '], "_"));
+        if name == "-" || name == "ignore" {
+            return None;
+        }
+        classes.iter().position(|c| *c == name)
+    }
+
+    /// True when the label is explicitly dropped (`--map Off=ignore`).
+    pub fn ignored(&self, label: &str) -> bool {
+        self.explicit.get(label).is_some_and(|c| c == "ignore")
+    }
+}
+
+fn read_csv(path: &Path) -> Result<(Vec<String>, Vec<Vec<String>>), EvalError> {
+    let mut r = csv::ReaderBuilder::new()
+        .flexible(true)
+        .from_path(path)
+        .map_err(|e| input_err(path, e))?;
+    let header = r
+        .headers()
+        .map_err(|e| input_err(path, e))?
+        .iter()
+        .map(|h| h.trim().to_string())
+        .collect();
+    let mut rows = Vec::new();
+    for rec in r.records() {
+        rows.push(
+            rec.map_err(|e| input_err(path, e))?
+                .iter()
+                .map(str::to_string)
+                .collect(),
+        );
+    }
+    Ok((header, rows))
+}
+
+fn column(path: &Path, header: &[String], names: &[&str]) -> Result<usize, EvalError> {
+    names
+        .iter()
+        .find_map(|n| header.iter().position(|h| h.eq_ignore_ascii_case(n)))
+        .ok_or_else(|| {
+            input_err(
+                path,
+                format!(
+                    "no column {} (columns: {})",
+                    names.join(" or "),
+                    header.join(", ")
+                ),
+            )
+        })
+}
+
+fn images_in(dir: &Path) -> Result<Vec<PathBuf>, EvalError> {
+    let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
+        .map_err(|e| input_err(dir, e))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            p.extension().and_then(|e| e.to_str()).is_some_and(|e| {
+                ["jpg", "jpeg", "png", "tif", "tiff"].contains(&e.to_ascii_lowercase().as_str())
+            })
+        })
+        .collect();
+    v.sort();
+    Ok(v)
+}
+
+/// Patch classification from folders of patch images, one folder per class (each image is
+/// one patch, resized whole to the model input).
+pub fn patches_from_folders(
+    profile: &Profile,
+    base: &Path,
+    dir: &Path,
+    map: &LabelMap,
+) -> Result<Confusion, EvalError> {
+    let mut cfg = crate::pipeline::inference_config(profile, base);
+    cfg.grid_rows = 1;
+    cfg.grid_cols = 1;
+    let classes = cfg.classes.clone();
+    let mut engine = rgs_infer::Engine::new(cfg).map_err(survey::RunError::Model)?;
+    let mut conf = Confusion::new(classes.clone());
+    let mut folders: Vec<PathBuf> = std::fs::read_dir(dir)
+        .map_err(|e| input_err(dir, e))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.is_dir())
+        .collect();
+    folders.sort();
+    for f in folders {
+        let label = f
+            .file_name()
+            .map(|n| n.to_string_lossy().to_string())
+            .unwrap_or_default();
+        if map.ignored(&label) {
+            continue;
+        }
+        let Some(truth) = map.class_of(&label, &classes) else {
+            return Err(EvalError::Label {
+                path: f.display().to_string(),
+                line: 0,
+                label,
+                classes: classes.join(", "),
+            });
+        };
+        for img in images_in(&f)? {
+            let a = engine.analyze(&img)?;
+            conf.add(truth, a.patches[0].argmax);
+        }
+    }
+    Ok(conf)
+}
+
+/// Patch classification from a CSV of grid cells `image,row,col,label`; image paths are
+/// relative to `images` (default: the CSV's folder).
+pub fn patches_from_csv(
+    profile: &Profile,
+    base: &Path,
+    csv_path: &Path,
+    images: Option<&Path>,
+    map: &LabelMap,
+) -> Result<Confusion, EvalError> {
+    let cfg = crate::pipeline::inference_config(profile, base);
+    let classes = cfg.classes.clone();
+    let cols_n = cfg.grid_cols;
+    let mut engine = rgs_infer::Engine::new(cfg).map_err(survey::RunError::Model)?;
+    let (header, rows) = read_csv(csv_path)?;
+    let (ci, cr, cc, cl) = (
+        column(csv_path, &header, &["image", "name", "file"])?,
+        column(csv_path, &header, &["row"])?,
+        column(csv_path, &header, &["col", "column"])?,
+        column(csv_path, &header, &["label", "class"])?,
+    );
+    let dir = images
+        .map(Path::to_path_buf)
+        .unwrap_or_else(|| csv_path.parent().unwrap_or(Path::new(".")).to_path_buf());
+    let mut by_image: BTreeMap<String, Vec<(usize, u32, u32, usize)>> = BTreeMap::new();
+    for (i, r) in rows.iter().enumerate() {
+        let get = |k: usize| r.get(k).map(String::as_str).unwrap_or("");
+        let label = get(cl).to_string();
+        if map.ignored(&label) {
+            continue;
+        }
+        let truth = map
+            .class_of(&label, &classes)
+            .ok_or_else(|| EvalError::Label {
+                path: csv_path.display().to_string(),
+                line: i + 2,
+                label: label.clone(),
+                classes: classes.join(", "),
+            })?;
+        let parse = |k: usize| {
+            get(k).trim().parse::<u32>().map_err(|_| {
+                input_err(
+                    csv_path,
+                    format!("line {}: `{}` is not a grid index", i + 2, get(k)),
+                )
+            })
+        };
+        by_image
+            .entry(get(ci).to_string())
+            .or_default()
+            .push((i, parse(cr)?, parse(cc)?, truth));
+    }
+    let mut conf = Confusion::new(classes);
+    for (image, cells) in by_image {
+        let a = engine.analyze(&dir.join(&image))?;
+        for (_, r, c, truth) in cells {
+            let k = (r * cols_n + c) as usize;
+            let p = a.patches.get(k).ok_or_else(|| {
+                input_err(
+                    csv_path,
+                    format!("{image}: cell {r},{c} is outside the grid"),
+                )
+            })?;
+            conf.add(truth, p.argmax);
+        }
+    }
+    Ok(conf)
+}
+
+/// A frame with its deploy label, analysed.
+#[derive(Debug, Clone)]
+pub struct LabelledAnalysis {
+    /// The frame.
+    pub frame: String,
+    /// Expert label: deploy or not.
+    pub deploy: bool,
+    /// What the classifier saw.
+    pub analysis: Analysis,
+}
+
+/// Frames from `Deploy/` and `No-Deploy/` folders (or a CSV `image,label`), analysed with
+/// the profile's model.
+pub fn analyse_labelled_frames(
+    profile: &Profile,
+    base: &Path,
+    source: &Path,
+) -> Result<Vec<LabelledAnalysis>, EvalError> {
+    let mut frames: Vec<(PathBuf, bool)> = Vec::new();
+    if source.is_dir() {
+        for (folder, deploy) in [("Deploy", true), ("No-Deploy", false)] {
+            let d = source.join(folder);
+            if d.is_dir() {
+                frames.extend(images_in(&d)?.into_iter().map(|p| (p, deploy)));
+            }
+        }
+        if frames.is_empty() {
+            return Err(input_err(source, "no frames in Deploy/ or No-Deploy/"));
+        }
+    } else {
+        let (header, rows) = read_csv(source)?;
+        let (ci, cl) = (
+            column(source, &header, &["image", "file"])?,
+            column(source, &header, &["label", "deploy"])?,
+        );
+        let dir = source.parent().unwrap_or(Path::new("."));
+        for (i, r) in rows.iter().enumerate() {
+            let l = r
+                .get(cl)
+                .map(|s| s.trim().to_ascii_lowercase().replace(['-', ' '], "_"))
+                .unwrap_or_default();
+            let deploy = match l.as_str() {
+                "deploy" | "1" | "true" | "yes" => true,
+                "no_deploy" | "0" | "false" | "no" => false,
+                _ => {
+                    return Err(input_err(
+                        source,
+                        format!(
+                            "line {}: label `{l}` is neither deploy nor no-deploy",
+                            i + 2
+                        ),
+                    ));
+                }
+            };
+            frames.push((
+                dir.join(r.get(ci).map(String::as_str).unwrap_or("")),
+                deploy,
+            ));
+        }
+    }
+    let cfg = crate::pipeline::inference_config(profile, base);
+    let classes = cfg.classes.clone();
+    let mut engine = rgs_infer::Engine::new(cfg).map_err(survey::RunError::Model)?;
+    let side = profile
+        .cameras
+        .first()
+        .map(|c| c.side.as_str())
+        .unwrap_or("centre")
+        .to_string();
+    let id = profile
+        .cameras
+        .first()
+        .map(|c| c.id.to_string())
+        .unwrap_or_else(|| "camera".into());
+    let mut out = Vec::new();
+    for (p, deploy) in frames {
+        let a = engine.analyze(&p)?;
+        out.push(LabelledAnalysis {
+            frame: p.display().to_string(),
+            deploy,
+            analysis: Analysis {
+                level: profile.classifier.level.as_str().to_string(),
+                classes: classes.clone(),
+                cameras: vec![CameraAnalysis {
+                    id: id.clone(),
+                    side: side.clone(),
+                    rows: a.rows,
+                    cols: a.cols,
+                    probs: a
+                        .patches
+                        .iter()
+                        .flat_map(|p| p.probabilities.iter().copied())
+                        .collect(),
+                }],
+            },
+        });
+    }
+    Ok(out)
+}
+
+/// Frames and labels from a recorded decision log and a CSV `image,label` whose `image`
+/// matches the end of each record's frame source.
+pub fn labelled_from_log(log: &Path, labels: &Path) -> Result<Vec<LabelledAnalysis>, EvalError> {
+    let (header, rows) = read_csv(labels)?;
+    let (ci, cl) = (
+        column(labels, &header, &["image", "file"])?,
+        column(labels, &header, &["label", "deploy"])?,
+    );
+    let mut want: Vec<(String, bool)> = Vec::new();
+    for r in &rows {
+        let l = r
+            .get(cl)
+            .map(|s| s.trim().to_ascii_lowercase().replace(['-', ' '], "_"))
+            .unwrap_or_default();
+        want.push((
+            r.get(ci).cloned().unwrap_or_default(),
+            matches!(l.as_str(), "deploy" | "1" | "true" | "yes"),
+        ));
+    }
+    let mut out = Vec::new();
+    for rec in rgs_survey::LogReader::open(log).map_err(|e| input_err(log, e))? {
+        let rec = rec.map_err(|e| input_err(log, e))?;
+        let (Some(a), Some(f)) = (rec.analysis, rec.frames.first()) else {
+            continue;
+        };
+        if let Some((_, deploy)) = want
+            .iter()
+            .find(|(img, _)| !img.is_empty() && f.source.ends_with(img.as_str()))
+        {
+            out.push(LabelledAnalysis {
+                frame: f.source.clone(),
+                deploy: *deploy,
+                analysis: a,
+            });
+        }
+    }
+    Ok(out)
+}
+
+/// One point of the α sweep.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct SweepPoint {
+    /// α.
+    pub alpha: f32,
+    /// Deploy precision.
+    pub precision: f64,
+    /// Deploy recall.
+    pub recall: f64,
+    /// Accuracy.
+    pub accuracy: f64,
+    /// Deploy F1.
+    pub f1: f64,
+}
+
+fn decide_all(plugin: &mut Plugin, frames: &[LabelledAnalysis], alpha: Option<f32>) -> Confusion {
+    let mut c = Confusion::new(vec!["no_deploy".into(), "deploy".into()]);
+    for (i, f) in frames.iter().enumerate() {
+        let fa = survey::wit_analysis(i as u64, None, &f.analysis, alpha);
+        let d = survey::decide(plugin, "primary", &fa);
+        c.add(usize::from(f.deploy), usize::from(d.deploy));
+    }
+    c
+}
+
+/// Deployment decisions at the profile's α, and the α sweep (0 to 1 by 0.05).
+pub fn decisions(
+    profile: &Profile,
+    base: &Path,
+    frames: &[LabelledAnalysis],
+) -> Result<(Confusion, Vec<SweepPoint>), EvalError> {
+    let host =
+        PolicyHost::new(rgs_policy_host::HostOptions::default()).map_err(survey::RunError::Host)?;
+    let mut policies = survey::load_policies(&host, profile, base)?;
+    let (spec, plugin) = &mut policies[0];
+    let at_profile = decide_all(plugin, frames, spec.alpha);
+    let mut sweep = Vec::new();
+    if plugin.metadata().needs_alpha {
+        for k in 0..=20 {
+            let alpha = k as f32 * 0.05;
+            let c = decide_all(plugin, frames, Some(alpha));
+            let d = c.class(1);
+            sweep.push(SweepPoint {
+                alpha,
+                precision: d.precision,
+                recall: d.recall,
+                accuracy: c.accuracy(),
+                f1: d.f1,
+            });
+        }
+    }
+    Ok((at_profile, sweep))
+}
+
+/// The sweep as CSV.
+pub fn sweep_csv(sweep: &[SweepPoint]) -> String {
+    let mut s = String::from("alpha,precision,recall,accuracy,f1\n");
+    for p in sweep {
+        s.push_str(&format!(
+            "{:.2},{:.6},{:.6},{:.6},{:.6}\n",
+            p.alpha, p.precision, p.recall, p.accuracy, p.f1
+        ));
+    }
+    s
+}
+
+/// The PR curve as an SVG plot (recall on x, precision on y, α labels).
+pub fn sweep_svg(sweep: &[SweepPoint], title: &str) -> String {
+    let (w, h, m) = (480.0, 400.0, 50.0);
+    let x = |r: f64| m + r * (w - 2.0 * m);
+    let y = |p: f64| h - m - p * (h - 2.0 * m);
+    let mut s = format!(
+        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\" viewBox=\"0 0 {w} {h}\">\
+<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\
+<text x=\"{}\" y=\"24\" text-anchor=\"middle\" font-family=\"sans-serif\" font-size=\"14\">{}</text>\
+<line x1=\"{m}\" y1=\"{}\" x2=\"{}\" y2=\"{}\" stroke=\"black\"/><line x1=\"{m}\" y1=\"{m}\" x2=\"{m}\" y2=\"{}\" stroke=\"black\"/>\
+<text x=\"{}\" y=\"{}\" text-anchor=\"middle\" font-family=\"sans-serif\" font-size=\"12\">deploy recall</text>\
+<text x=\"14\" y=\"{}\" font-family=\"sans-serif\" font-size=\"12\" transform=\"rotate(-90 14 {})\" text-anchor=\"middle\">deploy precision</text>",
+        w / 2.0,
+        title.replace('&', "&amp;").replace('<', "&lt;"),
+        h - m,
+        w - m,
+        h - m,
+        h - m,
+        w / 2.0,
+        h - 12.0,
+        h / 2.0,
+        h / 2.0
+    );
+    for t in [0.0, 0.25, 0.5, 0.75, 1.0] {
+        s.push_str(&format!(
+            "<text x=\"{:.1}\" y=\"{:.1}\" font-size=\"10\" font-family=\"sans-serif\" text-anchor=\"middle\">{t}</text><text x=\"{:.1}\" y=\"{:.1}\" font-size=\"10\" font-family=\"sans-serif\" text-anchor=\"end\">{t}</text>",
+            x(t), h - m + 14.0, m - 4.0, y(t) + 3.0
+        ));
+    }
+    let pts: Vec<String> = sweep
+        .iter()
+        .map(|p| format!("{:.1},{:.1}", x(p.recall), y(p.precision)))
+        .collect();
+    s.push_str(&format!(
+        "<polyline fill=\"none\" stroke=\"#1f6feb\" stroke-width=\"2\" points=\"{}\"/>",
+        pts.join(" ")
+    ));
+    for p in sweep {
+        s.push_str(&format!(
+            "<circle cx=\"{:.1}\" cy=\"{:.1}\" r=\"3\" fill=\"#1f6feb\"><title>alpha {:.2}: precision {:.3}, recall {:.3}</title></circle>",
+            x(p.recall), y(p.precision), p.alpha, p.precision, p.recall
+        ));
+    }
+    s.push_str("</svg>\n");
+    s
+}
+
+/// One frame's coverage.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct CoverageRow {
+    /// The frame.
+    pub frame: String,
+    /// Fraction of patches classified coral.
+    pub predicted: f64,
+    /// Fraction of annotated points that are coral.
+    pub points: f64,
+    /// Points used.
+    pub n_points: usize,
+}
+
+/// Point-count coral coverage per image from CoralNet-style annotations (`Name`, `Label`)
+/// and a labelset (`Short_Code`, `Functional_Group`): coral = functional group `Hard coral`;
+/// labels in `ignore` (e.g. `Off`) are not counted.
+pub fn point_coverage(
+    points: &Path,
+    labelset: &Path,
+    ignore: &[String],
+) -> Result<BTreeMap<String, (f64, usize)>, EvalError> {
+    let (lh, lrows) = read_csv(labelset)?;
+    let (code, group) = (
+        column(labelset, &lh, &["short_code"])?,
+        column(labelset, &lh, &["functional_group"])?,
+    );
+    let hard: Vec<String> = lrows
+        .iter()
+        .filter(|r| r.get(group).is_some_and(|g| g.trim() == "Hard coral"))
+        .filter_map(|r| r.get(code).cloned())
+        .collect();
+    let (ph, prows) = read_csv(points)?;
+    let (name, label) = (
+        column(points, &ph, &["name", "image"])?,
+        column(points, &ph, &["label"])?,
+    );
+    let mut per: BTreeMap<String, (usize, usize)> = BTreeMap::new();
+    for r in &prows {
+        let l = r.get(label).map(String::as_str).unwrap_or("");
+        if ignore.iter().any(|i| i == l) {
+            continue;
+        }
+        let e = per
+            .entry(r.get(name).cloned().unwrap_or_default())
+            .or_default();
+        e.1 += 1;
+        if hard.iter().any(|h| h == l) {
+            e.0 += 1;
+        }
+    }
+    Ok(per
+        .into_iter()
+        .map(|(k, (c, n))| (k, (if n > 0 { c as f64 / n as f64 } else { 0.0 }, n)))
+        .collect())
+}
+
+/// Predicted vs point-count coverage for each annotated image in `images`.
+pub fn coverage(
+    profile: &Profile,
+    base: &Path,
+    images: &Path,
+    truth: &BTreeMap<String, (f64, usize)>,
+) -> Result<Vec<CoverageRow>, EvalError> {
+    let cfg = crate::pipeline::inference_config(profile, base);
+    let coral = cfg.classes.iter().position(|c| c == "coral");
+    let mut engine = rgs_infer::Engine::new(cfg).map_err(survey::RunError::Model)?;
+    let mut out = Vec::new();
+    for (name, (pts, n)) in truth {
+        let p = images.join(name);
+        if !p.exists() {
+            continue;
+        }
+        let a = engine.analyze(&p)?;
+        let hits = a.patches.iter().filter(|x| Some(x.argmax) == coral).count();
+        out.push(CoverageRow {
+            frame: name.clone(),
+            predicted: hits as f64 / a.patches.len().max(1) as f64,
+            points: *pts,
+            n_points: *n,
+        });
+    }
+    Ok(out)
+}
+
+/// Mean absolute error of predicted against point coverage.
+pub fn coverage_mae(rows: &[CoverageRow]) -> f64 {
+    if rows.is_empty() {
+        return 0.0;
+    }
+    rows.iter()
+        .map(|r| (r.predicted - r.points).abs())
+        .sum::<f64>()
+        / rows.len() as f64
+}

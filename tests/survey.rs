@@ -1,0 +1,739 @@
+//! `rgs run` and `rgs replay` end to end, with real parts: ONNX Runtime running a model made
+//! by the project's own generator, the built-in WebAssembly policies, frames made by the
+//! demo generator (and the real Moorea photos when `../shared/data` is there), a real
+//! kill -9, loopback UDP, a ROS 2 bag, GeoJSON checked by an independent validator and the
+//! report rendered in headless Chromium.
+
+mod common;
+
+use common::{python, repo_root, rgs};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+fn sha256(path: &Path) -> String {
+    rgs_profile::sha256_file(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+fn run_py(args: &[&str]) {
+    let out = Command::new(python())
+        .args(args)
+        .current_dir(repo_root())
+        .output()
+        .expect("python runs");
+    assert!(
+        out.status.success(),
+        "python {args:?} failed:\n{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// Frames from the demo generator (small, for speed).
+fn make_frames(dir: &Path, count: usize) {
+    let d = dir.to_str().expect("utf-8");
+    let n = count.to_string();
+    run_py(&[
+        "demo/make_frames.py",
+        d,
+        "--count",
+        &n,
+        "--width",
+        "896",
+        "--height",
+        "512",
+    ]);
+}
+
+/// A model from rgs-infer's generator: `tiny` (32x32) or `mobilenetv3_small` (256x256).
+fn make_model(dir: &Path, name: &str) -> PathBuf {
+    let d = dir.to_str().expect("utf-8");
+    run_py(&["crates/infer/scripts/gen_models.py", d, name]);
+    dir.join(format!("{name}.onnx"))
+}
+
+struct Setup {
+    model: PathBuf,
+    input: u32,
+    plugin: &'static str,
+    alpha: f64,
+    cameras: String,
+    fusion: &'static str,
+    trigger: String,
+    extra_decision: String,
+    out: PathBuf,
+}
+
+fn plugin_path(name: &str) -> PathBuf {
+    repo_root()
+        .join("plugins")
+        .join("dist")
+        .join(format!("{name}.wasm"))
+}
+
+fn write_profile(dir: &Path, s: &Setup) -> PathBuf {
+    let plugin = plugin_path(s.plugin);
+    let text = format!(
+        r#"version: 1
+name: e2e
+description: end-to-end test profile
+vessel: {{ name: RV Test, speed_mps: 1.0, footprint_along_track_m: 5.0 }}
+labeling_scheme: human-patch
+classifier:
+  level: patch
+  backbone: {{ other: test-model }}
+  model: {{ path: "{model}", sha256: "{msha}" }}
+  classes: [no_deploy, coral, deploy]
+  input: {{ width: {input}, height: {input} }}
+  output: logits
+  grid: {{ rows: 4, cols: 7 }}
+  execution_providers:
+    - provider: tensorrt
+    - provider: cuda
+    - provider: cpu
+cameras:
+{cameras}
+fusion: {fusion}
+frame_sync: {{ tolerance_ms: 100, on_missing_camera: decide-on-available }}
+decision:
+  policy: {{ path: "{plugin}", sha256: "{psha}" }}
+  alpha: {alpha}
+{extra}
+dispenser:
+  min_spacing_m: 1.0
+  inventory: 5
+  when_empty: continue-survey
+  trigger: {trigger}
+outputs:
+  decision_log: "{out}/decisions.jsonl"
+  overlays: {{ enabled: true, dir: "{out}/overlays" }}
+  geojson: "{out}/track.geojson"
+  report: "{out}/report.html"
+"#,
+        model = s.model.display(),
+        msha = sha256(&s.model),
+        input = s.input,
+        cameras = s.cameras,
+        fusion = s.fusion,
+        plugin = plugin.display(),
+        psha = sha256(&plugin),
+        alpha = s.alpha,
+        extra = s.extra_decision,
+        trigger = s.trigger,
+        out = s.out.display(),
+    );
+    let p = dir.join("profile.yaml");
+    std::fs::write(&p, text).expect("write profile");
+    p
+}
+
+fn one_camera(frames: &Path) -> String {
+    format!(
+        "  - {{ id: down, side: centre, source: {{ folder: \"{}\" }} }}",
+        frames.display()
+    )
+}
+
+fn run_survey(profile: &Path, extra: &[&str]) -> std::process::Output {
+    let mut cmd = rgs();
+    cmd.arg("run")
+        .arg("--profile")
+        .arg(profile)
+        .args(extra)
+        .arg("--progress")
+        .arg("never");
+    let out = cmd.output().expect("rgs run");
+    assert!(
+        out.status.success(),
+        "rgs run failed:\n{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+fn records(log: &Path) -> Vec<rgs_survey::DecisionRecord> {
+    rgs_survey::read_log(log).expect("log reads").records
+}
+
+/// Validates every log line against the committed JSON Schema with Python's `jsonschema`
+/// (installed with check-jsonschema), an implementation independent of ours.
+fn check_log_schema(log: &Path) {
+    let schema = repo_root().join("schemas").join("decision-log.schema.json");
+    let code = r#"
+import json, sys, jsonschema
+s = json.load(open(sys.argv[1]))
+v = jsonschema.Draft202012Validator(s)
+n = 0
+for line in open(sys.argv[2]):
+    errs = list(v.iter_errors(json.loads(line)))
+    assert not errs, errs[0].message
+    n += 1
+print(n)
+"#;
+    let out = Command::new(python())
+        .args(["-c", code])
+        .arg(&schema)
+        .arg(log)
+        .output()
+        .expect("python");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+#[test]
+fn end_to_end_on_project_made_frames() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let frames = tmp.path().join("frames");
+    make_frames(&frames, 8);
+    let model = make_model(tmp.path(), "tiny");
+    let out = tmp.path().join("out");
+    let triggers = tmp.path().join("triggers.jsonl");
+    let profile = write_profile(
+        tmp.path(),
+        &Setup {
+            model,
+            input: 32,
+            plugin: "patch-threshold",
+            alpha: 0.0,
+            cameras: one_camera(&frames),
+            fusion: "unified",
+            trigger: format!("{{ file: \"{}\" }}", triggers.display()),
+            extra_decision: format!(
+                "  shadow:\n    - {{ name: threshold-half, policy: {{ path: \"{}\", sha256: \"{}\" }}, alpha: 0.5 }}",
+                plugin_path("patch-threshold").display(),
+                sha256(&plugin_path("patch-threshold"))
+            ),
+            out: out.clone(),
+        },
+    );
+    let run = run_survey(&profile, &[]);
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(stderr.contains("8 frame sets decided"), "{stderr}");
+    let recs = records(&out.join("decisions.jsonl"));
+    assert_eq!(
+        recs.iter().map(|r| r.seq).collect::<Vec<_>>(),
+        (0..8).collect::<Vec<_>>()
+    );
+    for r in &recs {
+        assert_eq!(
+            r.provider.as_deref(),
+            Some("cpu"),
+            "TensorRT and CUDA fall back to CPU here"
+        );
+        let a = r.analysis.as_ref().expect("analysed");
+        assert_eq!(a.cameras[0].probs.len(), 28 * 3);
+        assert!(
+            r.gps.is_some() && r.timestamp_ms.is_some(),
+            "EXIF GPS and time read"
+        );
+        assert_eq!(r.shadow.len(), 1, "the shadow policy decided too");
+        assert_eq!(r.shadow[0].policy, "threshold-half");
+        assert_eq!(r.actuation.len(), 1);
+        assert!(r.latency_ms.inference > 0.0 && r.latency_ms.total >= r.latency_ms.inference);
+        assert_eq!(r.hashes.plugin, sha256(&plugin_path("patch-threshold")));
+    }
+    check_log_schema(&out.join("decisions.jsonl"));
+    // Every trigger sent is in the sink, and the dispenser never drops closer than 1 m
+    // (frames are 0.5 m apart) nor more than its 5 devices.
+    let drops: usize = recs
+        .iter()
+        .map(|r| r.actuation.iter().filter(|a| a.triggered).count())
+        .sum();
+    let sent = std::fs::read_to_string(&triggers).unwrap_or_default();
+    assert_eq!(sent.lines().count(), drops);
+    assert!(drops <= 5);
+    for w in recs.windows(2) {
+        assert!(
+            !(w[0].actuation[0].triggered && w[1].actuation[0].triggered),
+            "spacing kept"
+        );
+    }
+    let overlays = std::fs::read_dir(out.join("overlays"))
+        .expect("overlays")
+        .count();
+    assert_eq!(overlays, 8);
+    // GeoJSON checked by the `geojson` package.
+    let code = r#"
+import geojson, sys
+g = geojson.load(open(sys.argv[1]))
+assert g.is_valid, g.errors()
+pts = [f for f in g["features"] if f["geometry"]["type"] == "Point"]
+print(len(pts))
+"#;
+    let out_g = Command::new(python())
+        .args(["-c", code])
+        .arg(out.join("track.geojson"))
+        .output()
+        .expect("python");
+    assert!(
+        out_g.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out_g.stderr)
+    );
+    assert_eq!(String::from_utf8_lossy(&out_g.stdout).trim(), "8");
+    render_report_in_chromium(&out.join("report.html"), 8);
+}
+
+fn render_report_in_chromium(report: &Path, rows: usize) {
+    let Some(chromium) = ["chromium", "chromium-browser"].into_iter().find(|c| {
+        Command::new(c)
+            .arg("--version")
+            .output()
+            .is_ok_and(|o| o.status.success())
+    }) else {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "chromium is missing in CI: `cargo xtask setup` installs it"
+        );
+        println!(
+            "SKIPPED report rendering: chromium is not installed (cargo xtask setup installs it)"
+        );
+        return;
+    };
+    let profile_dir = tempfile::tempdir().expect("tempdir");
+    let out = Command::new(chromium)
+        .args([
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--disable-quic",
+            "--no-first-run",
+            "--disable-background-networking",
+            "--disable-component-update",
+            "--disable-sync",
+            "--enable-logging=stderr",
+            "--v=0",
+            "--virtual-time-budget=2000",
+        ])
+        .arg(format!("--user-data-dir={}", profile_dir.path().display()))
+        .arg("--dump-dom")
+        .arg(format!(
+            "file://{}",
+            report.canonicalize().expect("report exists").display()
+        ))
+        .stdin(Stdio::null())
+        .output()
+        .expect("chromium runs");
+    let dom = String::from_utf8_lossy(&out.stdout);
+    let log = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        dom.contains(&format!("data-rgs-rendered=\"{rows}\"")),
+        "the report's script ran and rendered {rows} rows:\n{log}"
+    );
+    assert_eq!(
+        dom.matches("<tr><td").count() - 7,
+        rows,
+        "summary (7) + one row per frame set"
+    );
+    for bad in ["Uncaught", "SyntaxError", "TypeError", "ReferenceError"] {
+        assert!(!log.contains(bad), "console error in the report: {log}");
+    }
+}
+
+#[test]
+fn kill_9_mid_run_leaves_a_valid_log_and_resume_finishes_it() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let frames = tmp.path().join("frames");
+    make_frames(&frames, 12);
+    let model = make_model(tmp.path(), "tiny");
+    let out = tmp.path().join("out");
+    let profile = write_profile(
+        tmp.path(),
+        &Setup {
+            model,
+            input: 32,
+            plugin: "patch-threshold",
+            alpha: 0.2,
+            cameras: one_camera(&frames),
+            fusion: "unified",
+            trigger: format!("{{ file: \"{}\" }}", tmp.path().join("t.jsonl").display()),
+            extra_decision: String::new(),
+            out: out.clone(),
+        },
+    );
+    let log = out.join("decisions.jsonl");
+    let mut child = rgs()
+        .arg("run")
+        .arg("--profile")
+        .arg(&profile)
+        .args(["--progress", "never", "--throttle-ms", "300"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("spawn");
+    let started = Instant::now();
+    loop {
+        let n = std::fs::read_to_string(&log)
+            .map(|t| t.lines().count())
+            .unwrap_or(0);
+        if n >= 3 {
+            break;
+        }
+        assert!(
+            started.elapsed() < Duration::from_secs(120),
+            "the run never wrote 3 records"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    child.kill().expect("SIGKILL");
+    let status = child.wait().expect("wait");
+    assert!(!status.success(), "killed, not finished");
+    let before = rgs_survey::read_log(&log).expect("every complete line is a valid record");
+    let n = before.records.len();
+    assert!((3..12).contains(&n), "killed mid-run: {n} records");
+    println!(
+        "killed after {n} records (torn tail: {} bytes)",
+        before.torn_tail_bytes
+    );
+    // Also cut the last write in half, as a power cut would.
+    let last = serde_json::to_string(&before.records[n - 1]).expect("json");
+    std::fs::OpenOptions::new()
+        .append(true)
+        .open(&log)
+        .and_then(|mut f| std::io::Write::write_all(&mut f, &last.as_bytes()[..last.len() / 2]))
+        .expect("tear");
+
+    // Without --resume the run refuses to overwrite the log.
+    let refused = rgs()
+        .arg("run")
+        .arg("--profile")
+        .arg(&profile)
+        .args(["--progress", "never"])
+        .output()
+        .expect("run");
+    assert!(!refused.status.success());
+    assert!(String::from_utf8_lossy(&refused.stderr).contains("--resume"));
+
+    let resumed = run_survey(&profile, &["--resume"]);
+    let stderr = String::from_utf8_lossy(&resumed.stderr);
+    assert!(stderr.contains(&format!("({n} resumed)")), "{stderr}");
+    let after = records(&log);
+    assert_eq!(
+        after.iter().map(|r| r.seq).collect::<Vec<_>>(),
+        (0..12).collect::<Vec<_>>()
+    );
+    assert_eq!(
+        &after[..n],
+        &before.records[..],
+        "records before the kill are untouched"
+    );
+    check_log_schema(&log);
+}
+
+#[test]
+fn replay_reproduces_every_decision_bit_for_bit_and_redecides_with_another_alpha() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let frames = tmp.path().join("frames");
+    make_frames(&frames, 6);
+    let model = make_model(tmp.path(), "tiny");
+    let out = tmp.path().join("out");
+    let setup = Setup {
+        model,
+        input: 32,
+        plugin: "patch-threshold",
+        alpha: 0.3,
+        cameras: one_camera(&frames),
+        fusion: "unified",
+        trigger: "stdout".into(),
+        extra_decision: String::new(),
+        out: out.clone(),
+    };
+    let profile = write_profile(tmp.path(), &setup);
+    run_survey(&profile, &[]);
+    let log = out.join("decisions.jsonl");
+    let same = rgs()
+        .arg("replay")
+        .arg(&log)
+        .arg("--profile")
+        .arg(&profile)
+        .arg("--json")
+        .output()
+        .expect("replay");
+    assert!(
+        same.status.success(),
+        "{}",
+        String::from_utf8_lossy(&same.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&same.stdout).expect("json");
+    assert_eq!(v["records"], 6);
+    assert_eq!(v["redecided"], 6);
+    assert_eq!(
+        v["not_identical"], 0,
+        "same profile, same decisions, bit for bit: {v}"
+    );
+
+    let other_dir = tempfile::tempdir().expect("tempdir");
+    let everything = write_profile(
+        other_dir.path(),
+        &Setup {
+            alpha: 0.0,
+            out: other_dir.path().join("o"),
+            ..setup
+        },
+    );
+    let re = rgs()
+        .arg("replay")
+        .arg(&log)
+        .arg("--profile")
+        .arg(&everything)
+        .arg("--json")
+        .arg("--out")
+        .arg(other_dir.path().join("redecided.jsonl"))
+        .output()
+        .expect("replay");
+    assert!(
+        re.status.success(),
+        "{}",
+        String::from_utf8_lossy(&re.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&re.stdout).expect("json");
+    assert!(
+        v["deploys_replayed"].as_u64() >= v["deploys_recorded"].as_u64(),
+        "lower alpha never deploys less: {v}"
+    );
+    assert_eq!(records(&other_dir.path().join("redecided.jsonl")).len(), 6);
+}
+
+#[test]
+fn two_cameras_per_side_with_a_missing_camera_and_udp_triggers() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let port = tmp.path().join("port");
+    let stbd = tmp.path().join("starboard");
+    make_frames(&port, 6);
+    make_frames(&stbd, 6);
+    // The starboard camera missed two frames.
+    std::fs::remove_file(stbd.join("frame-0002.jpg")).expect("rm");
+    std::fs::remove_file(stbd.join("frame-0004.jpg")).expect("rm");
+    let model = make_model(tmp.path(), "tiny");
+    let rx = std::net::UdpSocket::bind("127.0.0.1:0").expect("bind");
+    rx.set_read_timeout(Some(Duration::from_millis(500)))
+        .expect("timeout");
+    let out = tmp.path().join("out");
+    let profile = write_profile(
+        tmp.path(),
+        &Setup {
+            model,
+            input: 32,
+            plugin: "patch-threshold",
+            alpha: 0.0,
+            cameras: format!(
+                "  - {{ id: port, side: port, source: {{ folder: \"{}\" }} }}\n  - {{ id: starboard, side: starboard, source: {{ folder: \"{}\" }} }}",
+                port.display(),
+                stbd.display()
+            ),
+            fusion: "{ per-side: [port, starboard] }",
+            trigger: format!("{{ udp: \"{}\" }}", rx.local_addr().expect("addr")),
+            extra_decision: String::new(),
+            out: out.clone(),
+        },
+    );
+    run_survey(&profile, &[]);
+    let recs = records(&out.join("decisions.jsonl"));
+    assert_eq!(recs.len(), 6);
+    let missing: Vec<u64> = recs
+        .iter()
+        .filter(|r| !r.missing_cameras.is_empty())
+        .map(|r| r.seq)
+        .collect();
+    assert_eq!(
+        missing,
+        vec![2, 4],
+        "frame sets 2 and 4 lack the starboard frame"
+    );
+    for r in &recs {
+        let names: Vec<&str> = r.actuation.iter().map(|a| a.dispenser.as_str()).collect();
+        assert_eq!(names, vec!["port", "starboard"], "one dispenser per side");
+        if r.missing_cameras.contains(&"starboard".to_string()) {
+            assert!(
+                !r.actuation[1].triggered,
+                "no drop on a side without a frame"
+            );
+            assert!(
+                r.fail_safe_cause.is_none(),
+                "decide-on-available: decided on the port camera"
+            );
+        }
+    }
+    let drops: usize = recs
+        .iter()
+        .map(|r| r.actuation.iter().filter(|a| a.triggered).count())
+        .sum();
+    let mut got = 0;
+    let mut buf = [0u8; 1024];
+    while let Ok(n) = rx.recv(&mut buf) {
+        let v: serde_json::Value = serde_json::from_slice(&buf[..n]).expect("a JSON line");
+        assert_eq!(v["type"], "drop");
+        got += 1;
+    }
+    assert_eq!(got, drops, "every drop reached the UDP endpoint");
+}
+
+#[test]
+fn a_ros2_bag_is_a_frame_source() {
+    use std::collections::BTreeMap;
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let frames = tmp.path().join("frames");
+    make_frames(&frames, 4);
+    let bag = tmp.path().join("survey.mcap");
+    {
+        let f = std::io::BufWriter::new(std::fs::File::create(&bag).expect("create"));
+        let mut w = mcap::Writer::new(f).expect("writer");
+        let s = w
+            .add_schema("sensor_msgs/msg/CompressedImage", "ros2msg", b"")
+            .expect("schema");
+        let c = w
+            .add_channel(s, "/down/image/compressed", "cdr", &BTreeMap::new())
+            .expect("channel");
+        for i in 0..4u32 {
+            let jpeg = std::fs::read(frames.join(format!("frame-{i:04}.jpg"))).expect("frame");
+            let t = 1_764_579_600_000 + i64::from(i) * 500;
+            let msg = rgs_survey::frames::encode_compressed_image(t, "down", "jpeg", &jpeg);
+            w.write_to_known_channel(
+                &mcap::records::MessageHeader {
+                    channel_id: c,
+                    sequence: i,
+                    log_time: t as u64 * 1_000_000,
+                    publish_time: t as u64 * 1_000_000,
+                },
+                &msg,
+            )
+            .expect("write");
+        }
+        w.finish().expect("finish");
+    }
+    let model = make_model(tmp.path(), "tiny");
+    let out = tmp.path().join("out");
+    let profile = write_profile(
+        tmp.path(),
+        &Setup {
+            model,
+            input: 32,
+            plugin: "patch-threshold",
+            alpha: 0.4,
+            cameras: format!(
+                "  - {{ id: down, side: centre, source: {{ mcap: {{ path: \"{}\", topic: /down/image/compressed }} }} }}",
+                bag.display()
+            ),
+            fusion: "unified",
+            trigger: "stdout".into(),
+            extra_decision: String::new(),
+            out: out.clone(),
+        },
+    );
+    run_survey(&profile, &[]);
+    let recs = records(&out.join("decisions.jsonl"));
+    assert_eq!(recs.len(), 4);
+    assert_eq!(
+        recs[1].timestamp_ms,
+        Some(1_764_579_600_500),
+        "header stamps become frame times"
+    );
+    assert!(
+        recs.iter().all(|r| r.analysis.is_some()),
+        "every message analysed"
+    );
+    assert!(
+        recs[0].frames[0]
+            .source
+            .ends_with("#/down/image/compressed@0")
+    );
+}
+
+#[test]
+fn a_bad_frame_gets_the_fail_safe_decision_and_the_run_goes_on() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let frames = tmp.path().join("frames");
+    make_frames(&frames, 3);
+    std::fs::write(frames.join("frame-0001.jpg"), b"\xff\xd8 truncated").expect("corrupt");
+    let model = make_model(tmp.path(), "tiny");
+    let out = tmp.path().join("out");
+    let profile = write_profile(
+        tmp.path(),
+        &Setup {
+            model,
+            input: 32,
+            plugin: "patch-threshold",
+            alpha: 0.0,
+            cameras: one_camera(&frames),
+            fusion: "unified",
+            trigger: "stdout".into(),
+            extra_decision: String::new(),
+            out: out.clone(),
+        },
+    );
+    run_survey(&profile, &[]);
+    let recs = records(&out.join("decisions.jsonl"));
+    assert_eq!(recs.len(), 3);
+    let bad = recs
+        .iter()
+        .find(|r| r.analysis.is_none())
+        .expect("the corrupt frame's record");
+    assert!(bad.decision.fail_safe && !bad.decision.deploy);
+    let cause = bad.fail_safe_cause.as_deref().expect("cause logged");
+    assert!(cause.contains("frame-0001.jpg"), "{cause}");
+    assert_eq!(
+        recs.iter().filter(|r| r.analysis.is_some()).count(),
+        2,
+        "the others were decided"
+    );
+}
+
+#[test]
+fn real_moorea_photos_end_to_end() {
+    let images = repo_root().join("../shared/data/moorea-mcr-lter/images");
+    if !images.is_dir() {
+        println!(
+            "SKIPPED: {} is absent (the real Moorea photos)",
+            images.display()
+        );
+        return;
+    }
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let frames = tmp.path().join("frames");
+    std::fs::create_dir(&frames).expect("mkdir");
+    let mut photos: Vec<PathBuf> = std::fs::read_dir(&images)
+        .expect("images")
+        .map(|e| e.expect("entry").path())
+        .filter(|p| p.extension().is_some_and(|e| e.eq_ignore_ascii_case("jpg")))
+        .collect();
+    photos.sort();
+    for p in photos.iter().take(3) {
+        // A link, not a copy: the data stays in ../shared/data.
+        std::os::unix::fs::symlink(p, frames.join(p.file_name().expect("name"))).expect("link");
+    }
+    let trained = repo_root().join("models/mnv3s-human-patch.onnx");
+    let model = if trained.exists() {
+        trained
+    } else {
+        make_model(tmp.path(), "mobilenetv3_small")
+    };
+    let out = tmp.path().join("out");
+    let profile = write_profile(
+        tmp.path(),
+        &Setup {
+            model,
+            input: 256,
+            plugin: "patch-threshold",
+            alpha: 0.4,
+            cameras: one_camera(&frames),
+            fusion: "unified",
+            trigger: "stdout".into(),
+            extra_decision: String::new(),
+            out: out.clone(),
+        },
+    );
+    run_survey(&profile, &[]);
+    let recs = records(&out.join("decisions.jsonl"));
+    assert_eq!(recs.len(), 3);
+    for r in &recs {
+        assert!(r.analysis.is_some(), "{r:?}");
+        println!(
+            "{}: coverage {:?}, deploy {} ({})",
+            r.frames[0].source, r.coverage, r.decision.deploy, r.decision.reason
+        );
+    }
+}
