@@ -112,12 +112,16 @@ h1{{font-size:1.4rem}} table{{border-collapse:collapse}} td,th{{border:1px solid
             lo0 = lo0.min(g.lon);
             lo1 = lo1.max(g.lon);
         }
-        let sx = (w - 2.0 * pad) / (lo1 - lo0).max(1e-9);
+        // Equirectangular around the track's middle: longitude shrinks with cos(latitude),
+        // and the track is centred so that a straight line along a parallel stays visible.
+        let k = ((la0 + la1) / 2.0).to_radians().cos().max(1e-6);
+        let (mx, my) = ((lo0 + lo1) / 2.0 * k, (la0 + la1) / 2.0);
+        let sx = (w - 2.0 * pad) / ((lo1 - lo0) * k).max(1e-9);
         let sy = (hgt - 2.0 * pad) / (la1 - la0).max(1e-9);
         let s = sx.min(sy);
         for (r, g) in &with_gps {
-            let x = pad + (g.lon - lo0) * s;
-            let y = hgt - pad - (g.lat - la0) * s;
+            let x = w / 2.0 + (g.lon * k - mx) * s;
+            let y = hgt / 2.0 - (g.lat - my) * s;
             point(&mut h, x, y, r);
         }
     } else {
