@@ -29,6 +29,10 @@ fn main() -> Result<()> {
             setup(&root)?;
             demo(&root, &rest)
         }
+        "bench-replay" => {
+            setup(&root)?;
+            bench_replay(&root)
+        }
         "help" | "--help" | "-h" => {
             print_help();
             Ok(())
@@ -47,7 +51,8 @@ fn print_help() {
          setup   install what a fresh machine lacks (idempotent)\n  \
          plugins build the policy plugins into components (--bless: copy to plugins/dist)\n  \
          test    setup, then cargo fmt --check, clippy -D warnings and every test\n  \
-         demo    setup, then run the main job on the bundled default"
+         demo    setup, then run the main job on the bundled default\n  \
+         bench-replay  memory and time of rgs replay over 1,000 and 10,000 frame sets"
     );
 }
 
@@ -95,6 +100,29 @@ fn test(root: &std::path::Path, extra: &[String]) -> Result<()> {
     let train_env = [("PYTHONPATH".to_string(), training)];
     util::run_with_env(root, &py, &pytest, &train_env)?;
     Ok(())
+}
+
+/// Replays long synthetic surveys (built from the demo's log) and prints peak RSS per length.
+fn bench_replay(root: &std::path::Path) -> Result<()> {
+    let log = root.join("out").join("demo").join("decisions.jsonl");
+    if !log.exists() {
+        demo(root, &[])?;
+    }
+    let cargo = util::cargo();
+    util::run(root, &cargo, &["build", "--quiet", "--package", "rgs"])?;
+    let rgs = root.join("target").join("debug").join("rgs");
+    let py = python::venv_python(root).to_string_lossy().to_string();
+    util::run_with_env(
+        root,
+        &py,
+        &[
+            "demo/bench_replay.py",
+            &rgs.to_string_lossy(),
+            &log.to_string_lossy(),
+            DEMO_PROFILE,
+        ],
+        &ort::test_env(root),
+    )
 }
 
 /// The bundled default survey: the shipped profile, the committed model and plugins, and a
