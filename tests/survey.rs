@@ -64,6 +64,23 @@ struct Setup {
     out: PathBuf,
 }
 
+impl Setup {
+    /// The usual test setup: the tiny model, patch-threshold at alpha 0, unified, stdout.
+    fn new(model: PathBuf, cameras: String, out: PathBuf) -> Setup {
+        Setup {
+            model,
+            input: 32,
+            plugin: "patch-threshold",
+            alpha: 0.0,
+            cameras,
+            fusion: "unified",
+            trigger: "stdout".into(),
+            extra_decision: String::new(),
+            out,
+        }
+    }
+}
+
 fn plugin_path(name: &str) -> PathBuf {
     repo_root()
         .join("plugins")
@@ -195,19 +212,13 @@ fn end_to_end_on_project_made_frames() {
     let profile = write_profile(
         tmp.path(),
         &Setup {
-            model,
-            input: 32,
-            plugin: "patch-threshold",
-            alpha: 0.0,
-            cameras: one_camera(&frames),
-            fusion: "unified",
             trigger: format!("{{ file: \"{}\" }}", triggers.display()),
             extra_decision: format!(
                 "  shadow:\n    - {{ name: threshold-half, policy: {{ path: \"{}\", sha256: \"{}\" }}, alpha: 0.5 }}",
                 plugin_path("patch-threshold").display(),
                 sha256(&plugin_path("patch-threshold"))
             ),
-            out: out.clone(),
+            ..Setup::new(model, one_camera(&frames), out.clone())
         },
     );
     let run = run_survey(&profile, &[]);
@@ -344,15 +355,9 @@ fn kill_9_mid_run_leaves_a_valid_log_and_resume_finishes_it() {
     let profile = write_profile(
         tmp.path(),
         &Setup {
-            model,
-            input: 32,
-            plugin: "patch-threshold",
             alpha: 0.2,
-            cameras: one_camera(&frames),
-            fusion: "unified",
             trigger: format!("{{ file: \"{}\" }}", tmp.path().join("t.jsonl").display()),
-            extra_decision: String::new(),
-            out: out.clone(),
+            ..Setup::new(model, one_camera(&frames), out.clone())
         },
     );
     let log = out.join("decisions.jsonl");
@@ -432,15 +437,8 @@ fn replay_reproduces_every_decision_bit_for_bit_and_redecides_with_another_alpha
     let model = make_model(tmp.path(), "tiny");
     let out = tmp.path().join("out");
     let setup = Setup {
-        model,
-        input: 32,
-        plugin: "patch-threshold",
         alpha: 0.3,
-        cameras: one_camera(&frames),
-        fusion: "unified",
-        trigger: "stdout".into(),
-        extra_decision: String::new(),
-        out: out.clone(),
+        ..Setup::new(model, one_camera(&frames), out.clone())
     };
     let profile = write_profile(tmp.path(), &setup);
     run_survey(&profile, &[]);
@@ -516,19 +514,17 @@ fn two_cameras_per_side_with_a_missing_camera_and_udp_triggers() {
     let profile = write_profile(
         tmp.path(),
         &Setup {
-            model,
-            input: 32,
-            plugin: "patch-threshold",
-            alpha: 0.0,
-            cameras: format!(
-                "  - {{ id: port, side: port, source: {{ folder: \"{}\" }} }}\n  - {{ id: starboard, side: starboard, source: {{ folder: \"{}\" }} }}",
-                port.display(),
-                stbd.display()
-            ),
             fusion: "{ per-side: [port, starboard] }",
             trigger: format!("{{ udp: \"{}\" }}", rx.local_addr().expect("addr")),
-            extra_decision: String::new(),
-            out: out.clone(),
+            ..Setup::new(
+                model,
+                format!(
+                    "  - {{ id: port, side: port, source: {{ folder: \"{}\" }} }}\n  - {{ id: starboard, side: starboard, source: {{ folder: \"{}\" }} }}",
+                    port.display(),
+                    stbd.display()
+                ),
+                out.clone(),
+            )
         },
     );
     run_survey(&profile, &[]);
@@ -610,18 +606,15 @@ fn a_ros2_bag_is_a_frame_source() {
     let profile = write_profile(
         tmp.path(),
         &Setup {
-            model,
-            input: 32,
-            plugin: "patch-threshold",
             alpha: 0.4,
-            cameras: format!(
-                "  - {{ id: down, side: centre, source: {{ mcap: {{ path: \"{}\", topic: /down/image/compressed }} }} }}",
-                bag.display()
-            ),
-            fusion: "unified",
-            trigger: "stdout".into(),
-            extra_decision: String::new(),
-            out: out.clone(),
+            ..Setup::new(
+                model,
+                format!(
+                    "  - {{ id: down, side: centre, source: {{ mcap: {{ path: \"{}\", topic: /down/image/compressed }} }} }}",
+                    bag.display()
+                ),
+                out.clone(),
+            )
         },
     );
     run_survey(&profile, &[]);
@@ -654,15 +647,7 @@ fn a_bad_frame_gets_the_fail_safe_decision_and_the_run_goes_on() {
     let profile = write_profile(
         tmp.path(),
         &Setup {
-            model,
-            input: 32,
-            plugin: "patch-threshold",
-            alpha: 0.0,
-            cameras: one_camera(&frames),
-            fusion: "unified",
-            trigger: "stdout".into(),
-            extra_decision: String::new(),
-            out: out.clone(),
+            ..Setup::new(model, one_camera(&frames), out.clone())
         },
     );
     run_survey(&profile, &[]);
@@ -715,15 +700,9 @@ fn real_moorea_photos_end_to_end() {
     let profile = write_profile(
         tmp.path(),
         &Setup {
-            model,
             input: 256,
-            plugin: "patch-threshold",
             alpha: 0.4,
-            cameras: one_camera(&frames),
-            fusion: "unified",
-            trigger: "stdout".into(),
-            extra_decision: String::new(),
-            out: out.clone(),
+            ..Setup::new(model, one_camera(&frames), out.clone())
         },
     );
     run_survey(&profile, &[]);
