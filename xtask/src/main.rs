@@ -5,6 +5,7 @@
 //! - `demo`: setup, then the main job on the bundled default.
 
 mod browser;
+mod examples;
 mod ort;
 mod plugins;
 mod python;
@@ -20,7 +21,11 @@ fn main() -> Result<()> {
     let root = workspace_root();
     match cmd.as_str() {
         "setup" => setup(&root),
-        "plugins" => plugins::command(&root, &rest),
+        "plugins" => {
+            plugins::command(&root, &rest)?;
+            python::ensure_venv(&root)?;
+            examples::ensure_python_examples(&root)
+        }
         "test" => {
             setup(&root)?;
             test(&root, &rest)
@@ -49,7 +54,7 @@ fn print_help() {
         "usage: cargo xtask <command>\n\n\
          commands:\n  \
          setup   install what a fresh machine lacks (idempotent)\n  \
-         plugins build the policy plugins into components (--bless: copy to plugins/dist)\n  \
+         plugins build the policy plugins into components (--bless: copy to plugins/dist)\n          and the Python examples of plugins/examples/ (componentize-py)\n  \
          test    setup, then cargo fmt --check, clippy -D warnings and every test\n  \
          demo    setup, then run the main job on the bundled default\n  \
          bench-replay  memory and time of rgs replay over 1,000 and 10,000 frame sets"
@@ -66,6 +71,7 @@ fn setup(root: &std::path::Path) -> Result<()> {
     python::ensure_venv(root)?;
     ort::ensure_onnxruntime(root)?;
     plugins::ensure_plugins(root)?;
+    examples::ensure_python_examples(root)?;
     browser::ensure_chromium(root)?;
     Ok(())
 }

@@ -35,11 +35,15 @@ pub struct PluginConfig {
     pub fail_safe: FailSafe,
     /// Failures in a row after which the outcome raises its alarm.
     pub max_consecutive_failures: u32,
+    /// Seed of the deny-all WASI context's random generators (WASI plugins only),
+    /// mixed with the frame index: the same frame always sees the same bytes.
+    pub random_seed: u64,
 }
 
 impl PluginConfig {
     /// A config with the defaults: empty settings, no assets, 64 MiB memory,
-    /// 50 ms and 100 M fuel per frame, fail-safe no-deploy, alarm after 3 failures.
+    /// 50 ms and 100 M fuel per frame, fail-safe no-deploy, alarm after 3 failures,
+    /// random seed 0.
     pub fn new(wasm_path: impl Into<PathBuf>, sha256: impl Into<String>) -> Self {
         PluginConfig {
             wasm_path: wasm_path.into(),
@@ -51,6 +55,7 @@ impl PluginConfig {
             fuel_per_call: 100_000_000,
             fail_safe: FailSafe::NoDeploy,
             max_consecutive_failures: 3,
+            random_seed: 0,
         }
     }
 }

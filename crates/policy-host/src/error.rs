@@ -40,7 +40,7 @@ pub enum LoadError {
     )]
     MissingExport { path: PathBuf, exports: String },
     #[error(
-        "plugin {path}: imports `{import}`; policy plugins may import nothing (no WASI, no host functions)"
+        "plugin {path}: imports `{import}`; policy plugins may import nothing but WASI 0.2 (wasi:io, wasi:clocks, wasi:random, wasi:cli, wasi:filesystem, wasi:sockets), which the host answers with a deny-all context"
     )]
     ForbiddenImport { path: PathBuf, import: String },
     #[error("plugin {path}: cannot be instantiated: {message}")]
@@ -84,7 +84,31 @@ pub enum FailureCause {
     Instantiate(String),
 }
 
+/// Longest stderr tail quoted in a failure cause.
+const STDERR_TAIL: usize = 600;
+
 impl FailureCause {
+    /// Appends the tail of what a WASI plugin wrote to stderr (a Python traceback,
+    /// say) to a trap's or an error's text.
+    pub(crate) fn with_stderr(self, stderr: &str) -> FailureCause {
+        let stderr = stderr.trim();
+        if stderr.is_empty() {
+            return self;
+        }
+        let mut start = stderr.len().saturating_sub(STDERR_TAIL);
+        while !stderr.is_char_boundary(start) {
+            start += 1;
+        }
+        let tail = format!("{}{}", if start > 0 { "..." } else { "" }, &stderr[start..]);
+        match self {
+            FailureCause::Trap(m) => FailureCause::Trap(format!("{m}; plugin stderr: {tail}")),
+            FailureCause::Instantiate(m) => {
+                FailureCause::Instantiate(format!("{m}; plugin stderr: {tail}"))
+            }
+            other => other,
+        }
+    }
+
     /// Short stable name of the kind of failure (for counters and logs).
     pub fn kind(&self) -> &'static str {
         match self {

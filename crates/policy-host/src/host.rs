@@ -4,6 +4,7 @@ use crate::bindings::{Plugin as PluginBindings, PluginPre};
 use crate::config::{FailSafe, PluginConfig};
 use crate::error::{FailureCause, LoadError};
 use crate::validate::{check_decision, check_metadata};
+use crate::wasi::{DenyAllWasi, is_allowed_wasi_import};
 use crate::{
     ACCEPTED_WIT_VERSIONS, Asset, Decision, FrameAnalysis, POLICY_INTERFACE, PluginMetadata,
     SideDecision, sha256_hex,
@@ -76,7 +77,47 @@ impl std::fmt::Debug for PolicyHost {
     }
 }
 
-/// Per-store state: the memory cap.
+/// What a plugin's imports ask of the host.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Sandbox {
+    /// It imports nothing (plugins built with the SDK): no WASI at all.
+    Pure,
+    /// It imports WASI 0.2 interfaces only (a Python or JavaScript runtime): it runs
+    /// in the deny-all WASI context of [`crate::wasi`].
+    DenyAllWasi,
+}
+
+impl Sandbox {
+    /// Lowercase name, for inspection output.
+    pub fn name(self) -> &'static str {
+        match self {
+            Sandbox::Pure => "pure (no imports)",
+            Sandbox::DenyAllWasi => {
+                "deny-all WASI 0.2 (no files, no network, fixed clock, seeded random)"
+            }
+        }
+    }
+}
+
+/// Per-store state: the memory cap and, for WASI plugins, their deny-all context.
+struct StoreState {
+    limits: Limits,
+    wasi: Option<DenyAllWasi>,
+}
+
+impl wasmtime_wasi::WasiView for StoreState {
+    fn ctx(&mut self) -> wasmtime_wasi::WasiCtxView<'_> {
+        // Only the linker of a WASI plugin calls this, and its stores always carry a
+        // context; a fresh deny-all one is the safe answer should that ever change.
+        let w = self.wasi.get_or_insert_with(|| DenyAllWasi::new(0, 0));
+        wasmtime_wasi::WasiCtxView {
+            ctx: &mut w.ctx,
+            table: &mut w.table,
+        }
+    }
+}
+
+/// The memory cap of one store.
 struct Limits {
     memory_limit: usize,
     /// Set when a growth was refused (the trap's cause).
@@ -205,7 +246,7 @@ impl PolicyHost {
         // Probe `init` once so that bad settings or assets are refused at load time.
         let (settings, assets) = (plugin.settings.clone(), plugin.assets.clone());
         plugin
-            .run(load_budget(cfg), |p, store| {
+            .run(load_budget(cfg), 0, |p, store| {
                 Ok(p.rgs_policy_policy()
                     .call_init(&mut *store, &settings, &assets)?
                     .map_err(FailureCause::InitFailed))
@@ -254,9 +295,15 @@ impl PolicyHost {
             });
         }
         let component = self.compile(&path, bytes, sha)?;
-        let wit_version = check_world(&self.engine, &component, &path)?;
+        let (wit_version, sandbox) = check_world(&self.engine, &component, &path)?;
 
-        let linker: Linker<Limits> = Linker::new(&self.engine);
+        let mut linker: Linker<StoreState> = Linker::new(&self.engine);
+        if sandbox == Sandbox::DenyAllWasi {
+            wasmtime_wasi::p2::add_to_linker_sync(&mut linker).map_err(|e| LoadError::Link {
+                path: path.clone(),
+                message: format!("cannot set up the deny-all WASI context: {e:#}"),
+            })?;
+        }
         let pre = linker
             .instantiate_pre(&component)
             .and_then(PluginPre::new)
@@ -281,6 +328,7 @@ impl PolicyHost {
             path: path.clone(),
             sha256: sha.to_string(),
             wit_version,
+            sandbox,
             metadata: PluginMetadata {
                 name: String::new(),
                 version: String::new(),
@@ -296,7 +344,7 @@ impl PolicyHost {
             epoch_tick: self.options.epoch_tick,
         };
         let metadata = plugin
-            .run(load_budget(cfg), |p, store| {
+            .run(load_budget(cfg), 0, |p, store| {
                 p.rgs_policy_policy().call_metadata(store).map(Ok)
             })
             .map_err(|cause| LoadError::Metadata {
@@ -374,14 +422,23 @@ fn load_budget(cfg: &PluginConfig) -> Duration {
     cfg.time_per_call.max(MIN_LOAD_BUDGET)
 }
 
-/// Checks the component's imports (none allowed) and exports (an accepted WIT version).
-fn check_world(engine: &Engine, component: &Component, path: &Path) -> Result<String, LoadError> {
+/// Checks the component's imports (none, or WASI 0.2 only) and exports (an accepted
+/// WIT version).
+fn check_world(
+    engine: &Engine,
+    component: &Component,
+    path: &Path,
+) -> Result<(String, Sandbox), LoadError> {
     let ty = component.component_type();
-    if let Some((name, _)) = ty.imports(engine).next() {
-        return Err(LoadError::ForbiddenImport {
-            path: path.to_path_buf(),
-            import: name.to_string(),
-        });
+    let mut sandbox = Sandbox::Pure;
+    for (name, _) in ty.imports(engine) {
+        if !is_allowed_wasi_import(name) {
+            return Err(LoadError::ForbiddenImport {
+                path: path.to_path_buf(),
+                import: name.to_string(),
+            });
+        }
+        sandbox = Sandbox::DenyAllWasi;
     }
     let exports: Vec<String> = ty.exports(engine).map(|(n, _)| n.to_string()).collect();
     let prefix = format!("{POLICY_INTERFACE}@");
@@ -389,7 +446,7 @@ fn check_world(engine: &Engine, component: &Component, path: &Path) -> Result<St
     for name in &exports {
         if let Some(v) = name.strip_prefix(&prefix) {
             if ACCEPTED_WIT_VERSIONS.contains(&v) {
-                return Ok(v.to_string());
+                return Ok((v.to_string(), sandbox));
             }
             found = Some(v.to_string());
         }
@@ -436,10 +493,11 @@ pub struct Outcome {
 
 /// A loaded, checked, pre-instantiated plugin.
 pub struct Plugin {
-    pre: PluginPre<Limits>,
+    pre: PluginPre<StoreState>,
     path: PathBuf,
     sha256: String,
     wit_version: String,
+    sandbox: Sandbox,
     metadata: PluginMetadata,
     settings: String,
     assets: Vec<Asset>,
@@ -455,6 +513,7 @@ impl std::fmt::Debug for Plugin {
             .field("path", &self.path)
             .field("sha256", &self.sha256)
             .field("wit_version", &self.wit_version)
+            .field("sandbox", &self.sandbox)
             .field("metadata", &self.metadata)
             .field("stats", &self.stats)
             .finish_non_exhaustive()
@@ -472,6 +531,11 @@ impl Plugin {
         &self.wit_version
     }
 
+    /// What its imports ask of the host (none, or the deny-all WASI context).
+    pub fn sandbox(&self) -> Sandbox {
+        self.sandbox
+    }
+
     /// sha256 of the component file.
     pub fn sha256(&self) -> &str {
         &self.sha256
@@ -487,20 +551,30 @@ impl Plugin {
         &self.stats
     }
 
-    /// Runs `f` on a fresh instance in a fresh, limited store.
+    /// Runs `f` on a fresh instance in a fresh, limited store; `frame_index` seeds the
+    /// deny-all WASI context's generators (WASI plugins only).
     fn run<R>(
         &self,
         budget: Duration,
-        f: impl FnOnce(&PluginBindings, &mut Store<Limits>) -> wasmtime::Result<Result<R, FailureCause>>,
+        frame_index: u64,
+        f: impl FnOnce(
+            &PluginBindings,
+            &mut Store<StoreState>,
+        ) -> wasmtime::Result<Result<R, FailureCause>>,
     ) -> Result<R, FailureCause> {
+        let wasi = (self.sandbox == Sandbox::DenyAllWasi)
+            .then(|| DenyAllWasi::new(self.cfg.random_seed, frame_index));
         let mut store = Store::new(
             self.pre.engine(),
-            Limits {
-                memory_limit: self.cfg.memory_limit_bytes,
-                refused: None,
+            StoreState {
+                limits: Limits {
+                    memory_limit: self.cfg.memory_limit_bytes,
+                    refused: None,
+                },
+                wasi,
             },
         );
-        store.limiter(|l| l);
+        store.limiter(|s| &mut s.limits);
         // Fuel is enabled on the engine, so this cannot fail.
         let _ = store.set_fuel(self.cfg.fuel_per_call);
         store.set_epoch_deadline(self.deadline_ticks(budget));
@@ -510,10 +584,22 @@ impl Plugin {
             .instantiate(&mut store)
             .map_err(|e| (true, e))
             .and_then(|inst| f(&inst, &mut store).map_err(|e| (false, e)));
-        match result {
+        let result = match result {
             Ok(r) => r,
             Err((instantiating, e)) => Err(self.classify(&store, instantiating, budget, e)),
+        };
+        if let Some(w) = &store.data().wasi {
+            let (out, err) = w.output();
+            let name = &self.metadata.name;
+            if !out.is_empty() {
+                tracing::debug!(plugin = %name, frame = frame_index, "plugin stdout: {}", out.trim_end());
+            }
+            if !err.is_empty() {
+                tracing::debug!(plugin = %name, frame = frame_index, "plugin stderr: {}", err.trim_end());
+                return result.map_err(|cause| cause.with_stderr(&err));
+            }
         }
+        result
     }
 
     fn deadline_ticks(&self, budget: Duration) -> u64 {
@@ -528,12 +614,12 @@ impl Plugin {
 
     fn classify(
         &self,
-        store: &Store<Limits>,
+        store: &Store<StoreState>,
         instantiating: bool,
         budget: Duration,
         e: wasmtime::Error,
     ) -> FailureCause {
-        if let Some((requested, limit)) = store.data().refused {
+        if let Some((requested, limit)) = store.data().limits.refused {
             return FailureCause::MemoryLimit { requested, limit };
         }
         if let Some(m) = e.downcast_ref::<MemoryRefused>() {
@@ -559,7 +645,7 @@ impl Plugin {
     pub fn decide(&mut self, analysis: &FrameAnalysis) -> Outcome {
         let start = Instant::now();
         let (settings, assets) = (&self.settings, &self.assets);
-        let result = self.run(self.cfg.time_per_call, |p, store| {
+        let result = self.run(self.cfg.time_per_call, analysis.frame_index, |p, store| {
             let g = p.rgs_policy_policy();
             if let Err(e) = g.call_init(&mut *store, settings, assets)? {
                 return Ok(Err(FailureCause::InitFailed(e)));

@@ -4,7 +4,10 @@
 //! - A plugin is pinned by sha256 (mismatch refused), compiled once (with a
 //!   precompiled cache keyed by sha256 + engine settings), pre-instantiated,
 //!   and every frame runs in a fresh `Store` with a memory cap, a wall-clock
-//!   epoch deadline and a fuel budget. It gets no imports at all (no WASI).
+//!   epoch deadline and a fuel budget. A plugin built with the SDK imports
+//!   nothing; one with a language runtime (Python via componentize-py, JS via
+//!   jco) may import WASI 0.2 only, answered by a deny-all context ([`wasi`]):
+//!   no files, no network, no environment, a fixed clock, seeded randomness.
 //! - Every fault (trap, timeout, fuel, memory refusal, `Err`, malformed
 //!   decision) becomes the profile's fail-safe decision, with a typed
 //!   [`FailureCause`], logged with `tracing` and counted; after N consecutive
@@ -27,10 +30,11 @@ mod host;
 mod inspect;
 pub mod scaffold;
 mod validate;
+pub mod wasi;
 
 pub use config::{FailSafe, PluginConfig};
 pub use error::{FailureCause, LoadError};
-pub use host::{HostOptions, Outcome, Plugin, PluginStats, PolicyHost};
+pub use host::{HostOptions, Outcome, Plugin, PluginStats, PolicyHost, Sandbox};
 pub use inspect::{Inspection, inspect_file};
 pub use validate::{MAX_REASON_BYTES, ProfileCheckError};
 

@@ -218,7 +218,7 @@ fn corpus() -> Vec<Case> {
                 "wasi:filesystem/types@0.2.0",
             );
             case(
-                "imports WASI filesystem",
+                "imports a forged WASI fs call",
                 component(
                     &[&dep, &wit],
                     "plugin",
@@ -230,7 +230,11 @@ fn corpus() -> Vec<Case> {
                         1,
                     ),
                 ),
-                Want::Refused("imports `wasi:filesystem/types@0.2.0`"),
+                // WASI imports are answered by the deny-all context only; a function
+                // the real interface lacks finds no implementation.
+                Want::Refused(
+                    "imports instance `wasi:filesystem/types@0.2.0`, but a matching implementation was not found",
+                ),
             )
         },
         {
@@ -239,7 +243,7 @@ fn corpus() -> Vec<Case> {
                 "wasi:sockets/tcp@0.2.0",
             );
             case(
-                "imports WASI sockets",
+                "imports a forged WASI socket",
                 component(
                     &[&dep, &wit],
                     "plugin",
@@ -251,7 +255,53 @@ fn corpus() -> Vec<Case> {
                         1,
                     ),
                 ),
-                Want::Refused("imports `wasi:sockets/tcp@0.2.0`"),
+                Want::Refused(
+                    "imports instance `wasi:sockets/tcp@0.2.0`, but a matching implementation was not found",
+                ),
+            )
+        },
+        {
+            let (dep, wit) = wasi_world(
+                "package acme:net@1.0.0;\ninterface http {\n  get: func(port: u16);\n}\n",
+                "acme:net/http@1.0.0",
+            );
+            case(
+                "imports a host interface",
+                component(
+                    &[&dep, &wit],
+                    "plugin",
+                    &module(
+                        "1.0.0",
+                        "",
+                        "(call $get (i32.const 80))",
+                        r#"(import "acme:net/http@1.0.0" "get" (func $get (param i32)))"#,
+                        1,
+                    ),
+                ),
+                Want::Refused(
+                    "imports `acme:net/http@1.0.0`; policy plugins may import nothing but WASI 0.2",
+                ),
+            )
+        },
+        {
+            let (dep, wit) = wasi_world(
+                "package wasi:http@0.2.0;\ninterface outgoing-handler {\n  handle: func(port: u16);\n}\n",
+                "wasi:http/outgoing-handler@0.2.0",
+            );
+            case(
+                "imports WASI HTTP",
+                component(
+                    &[&dep, &wit],
+                    "plugin",
+                    &module(
+                        "1.0.0",
+                        "",
+                        "(call $h (i32.const 80))",
+                        r#"(import "wasi:http/outgoing-handler@0.2.0" "handle" (func $h (param i32)))"#,
+                        1,
+                    ),
+                ),
+                Want::Refused("imports `wasi:http/outgoing-handler@0.2.0`"),
             )
         },
         case(
