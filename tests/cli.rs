@@ -245,3 +245,111 @@ fn schema_only_skips_file_checks() {
         Some(1)
     );
 }
+
+fn stdout_of(out: &std::process::Output) -> String {
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+#[test]
+fn plugin_inspect_names_the_sandbox_and_the_pin() {
+    let root = repo_root();
+    let wasm = root.join("plugins/dist/patch-threshold.wasm");
+    let sha = rgs_policy_host::sha256_hex(&std::fs::read(&wasm).expect("dist plugin"));
+    let out = run_in(
+        &root,
+        &["plugin", "inspect", "plugins/dist/patch-threshold.wasm"],
+    );
+    let text = stdout_of(&out);
+    println!("{text}");
+    assert!(out.status.success(), "{text}");
+    assert!(text.contains(&format!("sha256:   {sha}")), "{text}");
+    assert!(text.contains("imports:  none"), "{text}");
+    assert!(text.contains("sandbox:  pure (no imports)"), "{text}");
+    assert!(text.contains("patch-threshold"), "{text}");
+}
+
+#[test]
+fn plugin_test_passes_the_shipped_cases_and_fails_a_wrong_expectation() {
+    let root = repo_root();
+    let out = run_in(
+        &root,
+        &[
+            "plugin",
+            "test",
+            "plugins/dist/patch-threshold.wasm",
+            "--cases",
+            "plugins/patch-threshold/cases.yaml",
+        ],
+    );
+    println!("{}", stdout_of(&out));
+    assert_eq!(out.status.code(), Some(0), "{}", stdout_of(&out));
+
+    // The same file with one expectation flipped: the table shows it and the exit code is 1.
+    let text = std::fs::read_to_string(root.join("plugins/patch-threshold/cases.yaml")).unwrap();
+    let flipped = text.replacen("deploy: true", "deploy: false", 1);
+    assert_ne!(flipped, text, "the cases file has a deploying case");
+    let dir = tempfile::tempdir().unwrap();
+    let cases = dir.path().join("cases.yaml");
+    std::fs::write(&cases, flipped).unwrap();
+    let out = run_in(
+        &root,
+        &[
+            "plugin",
+            "test",
+            "plugins/dist/patch-threshold.wasm",
+            "--cases",
+            cases.to_str().unwrap(),
+        ],
+    );
+    println!("{}", stdout_of(&out));
+    assert_eq!(out.status.code(), Some(1), "{}", stdout_of(&out));
+}
+
+#[test]
+fn plugin_test_runs_the_python_example() {
+    let root = repo_root();
+    let wasm = root.join("target-plugins/examples/coral-guard-py.wasm");
+    if !wasm.exists() {
+        assert!(
+            std::env::var_os("RGS_REQUIRE_PYTHON_PLUGINS").is_none(),
+            "{} is missing although RGS_REQUIRE_PYTHON_PLUGINS is set (cargo xtask setup builds it)",
+            wasm.display()
+        );
+        println!(
+            "SKIPPED: {} not built (needs componentize-py: cargo xtask setup)",
+            wasm.display()
+        );
+        return;
+    }
+    let out = run_in(
+        &root,
+        &[
+            "plugin",
+            "test",
+            "target-plugins/examples/coral-guard-py.wasm",
+            "--cases",
+            "plugins/examples/coral-guard-py/cases.yaml",
+        ],
+    );
+    println!("{}", stdout_of(&out));
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}{}",
+        stdout_of(&out),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let inspect = run_in(
+        &root,
+        &[
+            "plugin",
+            "inspect",
+            "target-plugins/examples/coral-guard-py.wasm",
+        ],
+    );
+    assert!(
+        stdout_of(&inspect).contains("sandbox:  deny-all WASI 0.2"),
+        "{}",
+        stdout_of(&inspect)
+    );
+}

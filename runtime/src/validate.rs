@@ -295,6 +295,21 @@ fn contract_key(field: &str) -> &'static str {
     }
 }
 
+/// A JSON Pointer inside the settings (`/a/0/b`) as a profile key path suffix (`.a[0].b`).
+fn pointer_to_path(pointer: &str) -> String {
+    let mut out = String::new();
+    for seg in pointer.split('/').skip(1) {
+        let seg = seg.replace("~1", "/").replace("~0", "~");
+        if !seg.is_empty() && seg.bytes().all(|b| b.is_ascii_digit()) {
+            out.push_str(&format!("[{seg}]"));
+        } else {
+            out.push('.');
+            out.push_str(&seg);
+        }
+    }
+    out
+}
+
 /// Pass 3 (plugins): every policy loads, its WIT version is accepted, it supports the
 /// profile's level, its settings are accepted and α is there when it needs it.
 fn plugin_checks(
@@ -336,6 +351,19 @@ fn plugin_checks(
             continue;
         }
         match host.load(&spec.config) {
+            Err(rgs_policy_host::LoadError::SettingsRejected { name, problems, .. }) => {
+                for pr in problems {
+                    let at = format!("{}.settings{}", spec.key, pointer_to_path(&pr.pointer));
+                    let msg = format!(
+                        "the setting does not match the schema that plugin `{name}` declares: {}",
+                        pr.message
+                    );
+                    out.push(
+                        Diagnostic::error(Pass::Plugin, "plugin-settings", &at, msg)
+                            .at(doc.value_position_of(&at)),
+                    );
+                }
+            }
             Err(e) => {
                 let code = match &e {
                     rgs_policy_host::LoadError::UnsupportedWitVersion { .. } => {

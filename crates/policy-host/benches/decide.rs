@@ -55,21 +55,40 @@ fn main() {
                     .map(|(s, _)| s.to_string())
             })
             .expect("pin");
-        let mut p = host
-            .load(&PluginConfig::new(dist.join(file), sha))
-            .expect("load");
-        for f in frames.iter().take(200) {
-            p.decide(f);
-        }
-        let mut t = Vec::with_capacity(n);
-        for i in 0..n {
-            let f = &frames[i % frames.len()];
-            let s = Instant::now();
-            let o = p.decide(f);
-            t.push(s.elapsed());
-            assert!(!o.fail_safe, "{:?}", o.cause);
-        }
-        let (med, p99) = stats(t);
+        let time_host = |host: &PolicyHost| {
+            let mut p = host
+                .load(&PluginConfig::new(dist.join(file), sha.clone()))
+                .expect("load");
+            for f in frames.iter().take(200) {
+                p.decide(f);
+            }
+            let mut t = Vec::with_capacity(n);
+            for i in 0..n {
+                let f = &frames[i % frames.len()];
+                let s = Instant::now();
+                let o = p.decide(f);
+                t.push(s.elapsed());
+                assert!(!o.fail_safe, "{:?}", o.cause);
+            }
+            stats(t)
+        };
+        let (med, p99) = time_host(&host);
+        // The same plugin with the pool resetting memory by madvise (keep-resident 0) and
+        // with no pool at all: what the default settings buy.
+        let (mmed, _) = time_host(
+            &PolicyHost::new(HostOptions {
+                keep_resident_bytes: 0,
+                ..HostOptions::default()
+            })
+            .expect("host"),
+        );
+        let (omed, _) = time_host(
+            &PolicyHost::new(HostOptions {
+                pooling: false,
+                ..HostOptions::default()
+            })
+            .expect("host"),
+        );
 
         let mut native =
             rgs_policy_patch_threshold::PatchThreshold::init("{}", vec![]).expect("init");
@@ -106,6 +125,13 @@ fn main() {
             "  {name:<18} host (wasm component): median {:>8.2} us  p99 {:>8.2} us  (target <= 20 us median)",
             med.as_secs_f64() * 1e6,
             p99.as_secs_f64() * 1e6
+        );
+        println!(
+            "  {name:<18} pool, madvise reset:   median {:>8.2} us ({:.2}x the default); no pool: median {:>8.2} us ({:.2}x)",
+            mmed.as_secs_f64() * 1e6,
+            mmed.as_secs_f64() / med.as_secs_f64().max(1e-12),
+            omed.as_secs_f64() * 1e6,
+            omed.as_secs_f64() / med.as_secs_f64().max(1e-12)
         );
         println!(
             "  {name:<18} native baseline:       median {:>8.2} us  p99 {:>8.2} us  -> host/native = {:.1}x",

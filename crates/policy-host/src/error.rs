@@ -51,6 +51,15 @@ pub enum LoadError {
     BadMetadata { path: PathBuf, message: String },
     #[error("plugin {path}: settings could not be serialized: {message}")]
     Settings { path: PathBuf, message: String },
+    #[error(
+        "plugin {path} (`{name}`): the settings do not match the schema the plugin declares: {}",
+        problems.iter().map(ToString::to_string).collect::<Vec<_>>().join("; ")
+    )]
+    SettingsRejected {
+        path: PathBuf,
+        name: String,
+        problems: Vec<crate::SettingsProblem>,
+    },
     #[error("plugin {path} (`{name}`): `init` refused the settings/assets: {cause}")]
     Init {
         path: PathBuf,

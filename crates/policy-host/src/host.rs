@@ -32,6 +32,10 @@ pub struct HostOptions {
     pub max_memory_bytes: usize,
     /// Guest call-stack cap.
     pub max_wasm_stack: usize,
+    /// Bytes of each pooled linear memory (and table) reset with `memset` instead of
+    /// `madvise` when an instance ends: a small plugin's next fresh instance then takes no
+    /// page faults. 0: always `madvise`.
+    pub keep_resident_bytes: usize,
 }
 
 impl Default for HostOptions {
@@ -42,6 +46,7 @@ impl Default for HostOptions {
             pooling: true,
             max_memory_bytes: 256 << 20,
             max_wasm_stack: 512 << 10,
+            keep_resident_bytes: 1 << 20,
         }
     }
 }
@@ -184,7 +189,9 @@ impl PolicyHost {
                 .total_core_instances(128)
                 .total_memories(64)
                 .total_tables(128)
-                .max_memory_size(options.max_memory_bytes);
+                .max_memory_size(options.max_memory_bytes)
+                .linear_memory_keep_resident(options.keep_resident_bytes)
+                .table_keep_resident(options.keep_resident_bytes.min(64 << 10));
             cfg.allocation_strategy(InstanceAllocationStrategy::Pooling(pool));
         }
         let engine = Engine::new(&cfg)
@@ -243,6 +250,19 @@ impl PolicyHost {
             });
         }
         let plugin = self.prepare(cfg, &bytes, &actual)?;
+        // The host checks the settings against the plugin's declared schema itself.
+        let problems = crate::settings::problems(&plugin.metadata.settings_schema, &cfg.settings)
+            .map_err(|message| LoadError::BadMetadata {
+            path: path.clone(),
+            message,
+        })?;
+        if !problems.is_empty() {
+            return Err(LoadError::SettingsRejected {
+                path,
+                name: plugin.metadata.name.clone(),
+                problems,
+            });
+        }
         // Probe `init` once so that bad settings or assets are refused at load time.
         let (settings, assets) = (plugin.settings.clone(), plugin.assets.clone());
         plugin

@@ -29,6 +29,7 @@ mod error;
 mod host;
 mod inspect;
 pub mod scaffold;
+mod settings;
 mod validate;
 pub mod wasi;
 
@@ -36,6 +37,7 @@ pub use config::{FailSafe, PluginConfig};
 pub use error::{FailureCause, LoadError};
 pub use host::{HostOptions, Outcome, Plugin, PluginStats, PolicyHost, Sandbox};
 pub use inspect::{Inspection, inspect_file};
+pub use settings::SettingsProblem;
 pub use validate::{MAX_REASON_BYTES, ProfileCheckError};
 
 /// WIT package versions of `rgs:policy` this host accepts.

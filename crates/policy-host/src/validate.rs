@@ -72,11 +72,7 @@ pub(crate) fn check_metadata(m: &PluginMetadata) -> Result<(), String> {
     if m.levels.is_empty() {
         return Err("supports no classifier level".to_string());
     }
-    match serde_json::from_str::<serde_json::Value>(&m.settings_schema) {
-        Ok(serde_json::Value::Object(_)) | Ok(serde_json::Value::Bool(_)) => Ok(()),
-        Ok(_) => Err("settings schema is not a JSON Schema (object or boolean)".to_string()),
-        Err(e) => Err(format!("settings schema is not JSON: {e}")),
-    }
+    crate::settings::check_schema(&m.settings_schema)
 }
 
 /// A profile asks something of a plugin that it does not offer.

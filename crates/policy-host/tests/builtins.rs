@@ -6,7 +6,7 @@ mod common;
 
 use common::{dist, frame, workspace_root};
 use rgs_policy_host::cases::{CasesFile, run};
-use rgs_policy_host::{HostOptions, Level, PluginConfig, PolicyHost, ProfileCheckError};
+use rgs_policy_host::{HostOptions, Level, LoadError, PluginConfig, PolicyHost, ProfileCheckError};
 
 fn host() -> PolicyHost {
     PolicyHost::new(HostOptions::default()).expect("host")
@@ -67,8 +67,16 @@ fn bad_settings_and_missing_assets_are_refused_at_load() {
     let (path, sha) = dist("patch-threshold");
     let mut cfg = PluginConfig::new(&path, &sha);
     cfg.settings = serde_json::json!({"ratio": "median"});
-    let e = host.load(&cfg).unwrap_err().to_string();
-    assert!(e.contains("init") && e.contains("median"), "{e}");
+    // The host checks the settings against the plugin's declared schema before `init`.
+    let e = host.load(&cfg).unwrap_err();
+    match &e {
+        LoadError::SettingsRejected { problems, .. } => {
+            assert_eq!(problems.len(), 1, "{e}");
+            assert_eq!(problems[0].pointer, "/ratio");
+            assert!(problems[0].message.contains("median"), "{e}");
+        }
+        other => panic!("expected SettingsRejected, got {other}"),
+    }
 
     let (path, sha) = dist("spatial-aggregation");
     let e = host

@@ -47,10 +47,10 @@ fn python_cfg(path: &Path, bytes: &[u8]) -> PluginConfig {
 
 fn componentize_py() -> Option<PathBuf> {
     let mut cands = Vec::new();
-    if let Some(py) = std::env::var_os("RGS_PYTHON") {
-        if let Some(bin) = Path::new(&py).parent() {
-            cands.push(bin.join("componentize-py"));
-        }
+    if let Some(py) = std::env::var_os("RGS_PYTHON")
+        && let Some(bin) = Path::new(&py).parent()
+    {
+        cands.push(bin.join("componentize-py"));
     }
     cands.push(workspace_root().join(".venv/bin/componentize-py"));
     cands.into_iter().find(|p| p.is_file())
@@ -132,11 +132,14 @@ fn python_example_loads_and_passes_its_cases() {
     println!("{}", report.table());
     assert!(report.all_passed(), "coral-guard-py cases failed");
 
-    // Its own init refuses bad settings at load, with its message.
+    // Bad settings are refused at load by the host, against the schema the plugin declares.
     let mut bad = cfg.clone();
-    bad.settings = serde_json::json!({"max_coral": 3});
+    bad.settings = serde_json::json!({"max_coral": 3, "ratio": "median"});
     let e = host.load(&bad).unwrap_err().to_string();
-    assert!(e.contains("max_coral must be in [0, 1], got 3"), "{e}");
+    assert!(
+        e.contains("/max_coral: 3 is greater than the maximum of 1") && e.contains("/ratio"),
+        "{e}"
+    );
 }
 
 #[test]

@@ -47,6 +47,15 @@ pub enum PluginCmd {
     },
 }
 
+/// Inspecting and testing check behaviour, not budgets: limits with room enough for an
+/// interpreter (componentize-py's CPython starts afresh for every call).
+fn roomy(mut cfg: PluginConfig) -> PluginConfig {
+    cfg.time_per_call = std::time::Duration::from_secs(10);
+    cfg.memory_limit_bytes = 256 << 20;
+    cfg.fuel_per_call = 50_000_000_000;
+    cfg
+}
+
 fn default_sdk() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
         .join("..")
@@ -61,9 +70,7 @@ pub fn run(cmd: &PluginCmd) -> Result<ExitCode> {
         PluginCmd::Test { plugin, cases } => {
             let host = PolicyHost::new(HostOptions::default())?;
             let file = CasesFile::load(cases)?;
-            // Cases check decisions, not timing: a generous budget.
-            let mut base = PluginConfig::new(plugin, String::new());
-            base.time_per_call = std::time::Duration::from_secs(2);
+            let base = roomy(PluginConfig::new(plugin, String::new()));
             let report = run_cases(&host, plugin, &file, &base)?;
             print!("{}", report.table());
             Ok(if report.all_passed() {
@@ -113,8 +120,18 @@ fn inspect(plugin: &std::path::Path) -> Result<ExitCode> {
         }
     );
     println!("exports:  {}", info.exports.join(", "));
+    let sandbox = match info
+        .imports
+        .iter()
+        .find(|i| !rgs_policy_host::wasi::is_allowed_wasi_import(i))
+    {
+        _ if info.imports.is_empty() => rgs_policy_host::Sandbox::Pure.name().to_string(),
+        None => rgs_policy_host::Sandbox::DenyAllWasi.name().to_string(),
+        Some(bad) => format!("refused: `{bad}` is neither a policy type nor WASI 0.2"),
+    };
+    println!("sandbox:  {sandbox}");
     let host = PolicyHost::new(HostOptions::default())?;
-    let mut cfg = PluginConfig::new(plugin, info.sha256.clone());
+    let mut cfg = roomy(PluginConfig::new(plugin, info.sha256.clone()));
     // Inspection must not need the plugin's settings or assets: metadata is read
     // before `init`, so an `init` refusal still shows the metadata.
     cfg.settings = serde_json::json!({});

@@ -1,0 +1,107 @@
+//! The host's own check of a profile's plugin settings against the JSON Schema the
+//! plugin declares in its metadata (before `init` ever sees them), so that a bad
+//! setting is named by its path in the profile rather than by the plugin's wording.
+
+use serde_json::Value;
+
+/// One way the settings break the plugin's schema.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct SettingsProblem {
+    /// JSON Pointer of the offending value inside the settings (`""` for the object itself).
+    pub pointer: String,
+    /// What is wrong, as the validator says it.
+    pub message: String,
+}
+
+impl std::fmt::Display for SettingsProblem {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        if self.pointer.is_empty() {
+            write!(f, "{}", self.message)
+        } else {
+            write!(f, "{}: {}", self.pointer, self.message)
+        }
+    }
+}
+
+/// Compiles a declared schema (draft taken from its `$schema`, 2020-12 otherwise).
+fn compile(schema_text: &str) -> Result<jsonschema::Validator, String> {
+    let schema: Value = serde_json::from_str(schema_text)
+        .map_err(|e| format!("settings schema is not JSON: {e}"))?;
+    if !matches!(schema, Value::Object(_) | Value::Bool(_)) {
+        return Err("settings schema is not a JSON Schema (object or boolean)".to_string());
+    }
+    jsonschema::options()
+        .with_draft(jsonschema::Draft::Draft202012)
+        .build(&schema)
+        .map_err(|e| format!("settings schema is not a valid JSON Schema: {e}"))
+}
+
+/// Whether a declared schema is usable.
+pub(crate) fn check_schema(schema_text: &str) -> Result<(), String> {
+    compile(schema_text).map(|_| ())
+}
+
+/// Every problem of `settings` against the declared schema (empty: valid).
+pub(crate) fn problems(
+    schema_text: &str,
+    settings: &Value,
+) -> Result<Vec<SettingsProblem>, String> {
+    let validator = compile(schema_text)?;
+    let mut out: Vec<SettingsProblem> = validator
+        .iter_errors(settings)
+        .map(|e| SettingsProblem {
+            pointer: e.instance_path().as_str().to_string(),
+            message: e.to_string(),
+        })
+        .collect();
+    out.sort_by(|a, b| a.pointer.cmp(&b.pointer).then(a.message.cmp(&b.message)));
+    out.dedup();
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde_json::json;
+
+    const SCHEMA: &str = r#"{"$schema": "https://json-schema.org/draft/2020-12/schema",
+        "type": "object", "additionalProperties": false,
+        "properties": {"ratio": {"enum": ["paper", "research"]},
+                       "max": {"type": "number", "minimum": 0, "maximum": 1}}}"#;
+
+    #[test]
+    fn good_settings_have_no_problem() {
+        assert_eq!(problems(SCHEMA, &json!({})).unwrap(), vec![]);
+        assert_eq!(
+            problems(SCHEMA, &json!({"ratio": "paper", "max": 0.5})).unwrap(),
+            vec![]
+        );
+    }
+
+    #[test]
+    fn every_problem_is_named_by_its_pointer() {
+        let p = problems(SCHEMA, &json!({"ratio": "median", "max": 3, "extra": 1})).unwrap();
+        let pointers: Vec<&str> = p.iter().map(|p| p.pointer.as_str()).collect();
+        assert_eq!(pointers, vec!["", "/max", "/ratio"], "{p:?}");
+        assert!(p[0].message.contains("extra"), "{}", p[0]);
+        assert!(p[1].message.contains('3'), "{}", p[1]);
+        assert!(p[2].message.contains("median"), "{}", p[2]);
+        assert_eq!(p[2].to_string(), format!("/ratio: {}", p[2].message));
+    }
+
+    #[test]
+    fn broken_schemas_are_reported() {
+        assert!(check_schema("{").unwrap_err().contains("not JSON"));
+        assert!(
+            check_schema("[1]")
+                .unwrap_err()
+                .contains("object or boolean")
+        );
+        assert!(
+            check_schema(r#"{"type": "no-such-type"}"#)
+                .unwrap_err()
+                .contains("not a valid JSON Schema")
+        );
+        assert!(check_schema("true").is_ok());
+    }
+}
