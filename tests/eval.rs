@@ -70,3 +70,131 @@ fn eval_patches_reproduces_the_model_cards() {
         assert_eq!(v["metrics"]["samples"], 111);
     }
 }
+
+#[test]
+fn eval_decisions_reproduces_the_image_level_card_on_windows_of_the_held_out_photos() {
+    let images = repo_root().join("../shared/data/moorea-mcr-lter/images");
+    if !images.is_dir() {
+        println!(
+            "SKIPPED: {} is absent (the real Moorea photos)",
+            images.display()
+        );
+        return;
+    }
+    let name = "effnet-lite0-human-image";
+    let card: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(repo_root().join(format!("models/{name}.json")))
+            .expect("model card JSON"),
+    )
+    .expect("JSON");
+    let c = &card["results"]["fp32"]["test"]["decisions"]["confusion"];
+    let want = serde_json::json!([[c["tn"], c["fp"]], [c["fn"], c["tp"]]]);
+    let out = rgs()
+        .current_dir(repo_root())
+        .args([
+            "--log-level",
+            "error",
+            "eval",
+            "decisions",
+            "--profile",
+            "profiles/image-level.yaml",
+            "--split",
+            "test",
+            "--format",
+            "json",
+        ])
+        .arg(format!("models/{name}.frames.csv"))
+        .arg("--images")
+        .arg(&images)
+        .output()
+        .expect("rgs eval");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    println!(
+        "{name}: rgs eval confusion {} (accuracy {}), model card {want}",
+        v["metrics"]["confusion"], v["metrics"]["accuracy"]
+    );
+    assert_eq!(
+        v["metrics"]["samples"],
+        card["results"]["fp32"]["test"]["frames"]
+    );
+    // The runtime resizes with fast_image_resize's Catmull-Rom, the card's figures come from
+    // PIL's bicubic: the same filter, different fixed-point rounding, so a frame near the
+    // decision boundary may flip. At most 2 of the ~200 frames may move.
+    let moved: i64 = (0..2)
+        .flat_map(|t| (0..2).map(move |p| (t, p)))
+        .map(|(t, p)| {
+            (v["metrics"]["confusion"][t][p].as_i64().expect("count")
+                - want[t][p].as_i64().expect("count"))
+            .abs()
+        })
+        .sum::<i64>()
+        / 2;
+    println!("{moved} frame(s) decided differently from the card");
+    assert!(
+        moved <= 2,
+        "{moved} frames differ: {} vs {want}",
+        v["metrics"]["confusion"]
+    );
+}
+
+#[test]
+fn eval_decisions_refuses_a_window_outside_the_photo_and_a_half_box() {
+    let images = repo_root().join("../shared/data/moorea-mcr-lter/images");
+    if !images.is_dir() {
+        println!(
+            "SKIPPED: {} is absent (the real Moorea photos)",
+            images.display()
+        );
+        return;
+    }
+    let photo = std::fs::read_dir(&images)
+        .expect("images")
+        .filter_map(|e| e.ok())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .find(|n| n.ends_with(".jpg"))
+        .expect("a photo");
+    let dir = tempfile::tempdir().unwrap();
+    for (file, text, needle) in [
+        (
+            "outside.csv",
+            format!("image,label,top,left,height,width\n{photo},deploy,0,0,100000,10\n"),
+            "reaches outside the",
+        ),
+        (
+            "half.csv",
+            format!("image,label,top,left\n{photo},deploy,0,0\n"),
+            "missing height,width",
+        ),
+        (
+            "words.csv",
+            format!("image,label,top,left,height,width\n{photo},deploy,0,zero,10,10\n"),
+            "line 2: left `zero` is not a whole number of pixels",
+        ),
+    ] {
+        let csv = dir.path().join(file);
+        std::fs::write(&csv, text).unwrap();
+        let out = rgs()
+            .current_dir(repo_root())
+            .args([
+                "eval",
+                "decisions",
+                "--profile",
+                "profiles/image-level.yaml",
+            ])
+            .arg(&csv)
+            .arg("--images")
+            .arg(&images)
+            .output()
+            .expect("rgs eval");
+        let err = String::from_utf8_lossy(&out.stderr);
+        println!("{file}: {}", err.trim());
+        assert!(!out.status.success());
+        assert!(err.contains(needle), "{file}: {err}");
+        assert!(err.contains(file), "names the file: {err}");
+    }
+}

@@ -262,19 +262,21 @@ pub struct LabelledAnalysis {
     pub analysis: Analysis,
 }
 
-/// Frames from `Deploy/` and `No-Deploy/` folders (or a CSV `image,label`), analysed with
-/// the profile's model.
+/// Frames from `Deploy/` and `No-Deploy/` folders (or a CSV `image,label`, optionally with
+/// a window `top,left,height,width` in pixels per row: that part of the photo is the frame),
+/// analysed with the profile's model; `sel` picks the CSV's rows and image folder.
 pub fn analyse_labelled_frames(
     profile: &Profile,
     base: &Path,
     source: &Path,
+    sel: &CsvSelection<'_>,
 ) -> Result<Vec<LabelledAnalysis>, EvalError> {
-    let mut frames: Vec<(PathBuf, bool)> = Vec::new();
+    let mut frames: Vec<(PathBuf, bool, Option<Window>)> = Vec::new();
     if source.is_dir() {
         for (folder, deploy) in [("Deploy", true), ("No-Deploy", false)] {
             let d = source.join(folder);
             if d.is_dir() {
-                frames.extend(images_in(&d)?.into_iter().map(|p| (p, deploy)));
+                frames.extend(images_in(&d)?.into_iter().map(|p| (p, deploy, None)));
             }
         }
         if frames.is_empty() {
@@ -286,8 +288,25 @@ pub fn analyse_labelled_frames(
             column(source, &header, &["image", "file"])?,
             column(source, &header, &["label", "deploy"])?,
         );
-        let dir = source.parent().unwrap_or(Path::new("."));
+        let dir = sel
+            .images
+            .map(Path::to_path_buf)
+            .unwrap_or_else(|| source.parent().unwrap_or(Path::new(".")).to_path_buf());
+        let boxes = region_columns(source, &header)?;
+        let split_col = match sel.split {
+            Some(_) => Some(column(source, &header, &["split"])?),
+            None => None,
+        };
         for (i, r) in rows.iter().enumerate() {
+            if let (Some(want), Some(c)) = (sel.split, split_col)
+                && r.get(c).map(|v| v.trim()) != Some(want)
+            {
+                continue;
+            }
+            let region = match &boxes {
+                Some(cols) => Some((region_of(source, i + 2, r, cols)?, i + 2)),
+                None => None,
+            };
             let l = r
                 .get(cl)
                 .map(|s| s.trim().to_ascii_lowercase().replace(['-', ' '], "_"))
@@ -308,6 +327,7 @@ pub fn analyse_labelled_frames(
             frames.push((
                 dir.join(r.get(ci).map(String::as_str).unwrap_or("")),
                 deploy,
+                region,
             ));
         }
     }
@@ -326,10 +346,30 @@ pub fn analyse_labelled_frames(
         .map(|c| c.id.to_string())
         .unwrap_or_else(|| "camera".into());
     let mut out = Vec::new();
-    for (p, deploy) in frames {
-        let a = engine.analyze(&p)?;
+    let mut photo = FullFrame::default();
+    for (p, deploy, region) in frames {
+        let (a, frame) = match region {
+            None => (engine.analyze(&p)?, p.display().to_string()),
+            Some((reg, line)) => {
+                let name = PathBuf::from(format!(
+                    "{}[top {}, left {}, {} x {}]",
+                    p.display(),
+                    reg.top,
+                    reg.left,
+                    reg.height,
+                    reg.width
+                ));
+                let (w, h, rgb) = photo
+                    .crop(&p, &reg, engine.config())
+                    .map_err(|e| input_err(source, format!("line {line}: {e}")))?;
+                (
+                    engine.analyze_rgb(&name, w, h, &rgb)?,
+                    name.display().to_string(),
+                )
+            }
+        };
         out.push(LabelledAnalysis {
-            frame: p.display().to_string(),
+            frame,
             deploy,
             analysis: Analysis {
                 level: profile.classifier.level.as_str().to_string(),
@@ -349,6 +389,153 @@ pub fn analyse_labelled_frames(
         });
     }
     Ok(out)
+}
+
+/// A window of a photo with the CSV line that asked for it.
+type Window = (Region, usize);
+
+/// Which rows of a frame CSV are read, and where their images are.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct CsvSelection<'a> {
+    /// Folder the CSV's image names are relative to (default: the CSV's folder).
+    pub images: Option<&'a Path>,
+    /// Only rows whose `split` column is this.
+    pub split: Option<&'a str>,
+}
+
+/// A window of a photo, in pixels of the decoded (orientation-corrected) photo.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Region {
+    /// First row.
+    pub top: u32,
+    /// First column.
+    pub left: u32,
+    /// Rows.
+    pub height: u32,
+    /// Columns.
+    pub width: u32,
+}
+
+const REGION_COLUMNS: [&str; 4] = ["top", "left", "height", "width"];
+
+/// Indices of the `top,left,height,width` columns: all four or none.
+fn region_columns(path: &Path, header: &[String]) -> Result<Option<[usize; 4]>, EvalError> {
+    let found: Vec<Option<usize>> = REGION_COLUMNS
+        .iter()
+        .map(|c| header.iter().position(|h| h.trim().eq_ignore_ascii_case(c)))
+        .collect();
+    if found.iter().all(Option::is_none) {
+        return Ok(None);
+    }
+    let missing: Vec<&str> = REGION_COLUMNS
+        .iter()
+        .zip(&found)
+        .filter(|(_, f)| f.is_none())
+        .map(|(c, _)| *c)
+        .collect();
+    if !missing.is_empty() {
+        return Err(input_err(
+            path,
+            format!(
+                "a window needs all of top,left,height,width; missing {}",
+                missing.join(",")
+            ),
+        ));
+    }
+    Ok(Some([
+        found[0].unwrap_or_default(),
+        found[1].unwrap_or_default(),
+        found[2].unwrap_or_default(),
+        found[3].unwrap_or_default(),
+    ]))
+}
+
+fn region_of(
+    path: &Path,
+    line: usize,
+    row: &[String],
+    cols: &[usize; 4],
+) -> Result<Region, EvalError> {
+    let mut v = [0u32; 4];
+    for (k, (&c, name)) in cols.iter().zip(REGION_COLUMNS).enumerate() {
+        let cell = row.get(c).map(|s| s.trim()).unwrap_or("");
+        v[k] = cell.parse().map_err(|_| {
+            input_err(
+                path,
+                format!("line {line}: {name} `{cell}` is not a whole number of pixels"),
+            )
+        })?;
+    }
+    if v[2] == 0 || v[3] == 0 {
+        return Err(input_err(
+            path,
+            format!("line {line}: the window is empty ({} x {})", v[2], v[3]),
+        ));
+    }
+    Ok(Region {
+        top: v[0],
+        left: v[1],
+        height: v[2],
+        width: v[3],
+    })
+}
+
+/// The last photo decoded at full resolution, kept while consecutive rows crop it.
+#[derive(Default)]
+struct FullFrame {
+    path: Option<PathBuf>,
+    bytes: Vec<u8>,
+    frame: rgs_infer::frame::DecodedFrame,
+    decoder: rgs_infer::frame::FrameDecoder,
+}
+
+impl FullFrame {
+    fn crop(
+        &mut self,
+        path: &Path,
+        reg: &Region,
+        cfg: &rgs_infer::InferenceConfig,
+    ) -> Result<(u32, u32, Vec<u8>), EvalError> {
+        let limits = rgs_infer::frame::Limits {
+            max_pixels: cfg.max_pixels,
+            max_bytes: cfg.max_bytes,
+        };
+        if self.path.as_deref() != Some(path) {
+            self.path = None;
+            let frame_err = |source| {
+                EvalError::Infer(rgs_infer::InferError::Frame {
+                    path: path.to_path_buf(),
+                    source,
+                })
+            };
+            rgs_infer::frame::read_file(path, &limits, &mut self.bytes).map_err(frame_err)?;
+            self.decoder
+                .decode(&self.bytes, &limits, None, &mut self.frame)
+                .map_err(frame_err)?;
+            self.path = Some(path.to_path_buf());
+        }
+        let f = &self.frame;
+        let (bottom, right) = (
+            u64::from(reg.top) + u64::from(reg.height),
+            u64::from(reg.left) + u64::from(reg.width),
+        );
+        if bottom > u64::from(f.height) || right > u64::from(f.width) {
+            return Err(input_err(
+                path,
+                format!(
+                    "window top {}, left {}, {} x {} reaches outside the {} x {} photo",
+                    reg.top, reg.left, reg.height, reg.width, f.height, f.width
+                ),
+            ));
+        }
+        let (w, h) = (reg.width as usize, reg.height as usize);
+        let mut rgb = Vec::with_capacity(w * h * 3);
+        for y in reg.top as usize..reg.top as usize + h {
+            let start = (y * f.width as usize + reg.left as usize) * 3;
+            rgb.extend_from_slice(&f.rgb[start..start + w * 3]);
+        }
+        Ok((reg.width, reg.height, rgb))
+    }
 }
 
 /// Frames and labels from a recorded decision log and a CSV `image,label` whose `image`

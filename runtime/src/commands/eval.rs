@@ -41,12 +41,19 @@ pub enum EvalCmd {
         /// The profile (model and policy).
         #[arg(long, short)]
         profile: PathBuf,
-        /// Frames in `Deploy/` and `No-Deploy/` folders, or a CSV `image,label`; with
-        /// `--log`, the CSV of labels for the logged frames.
+        /// Frames in `Deploy/` and `No-Deploy/` folders, or a CSV `image,label` (with
+        /// optional `top,left,height,width` columns: a window of the photo is the frame);
+        /// with `--log`, the CSV of labels for the logged frames.
         input: PathBuf,
         /// Take the analyses from this decision log instead of running the model.
         #[arg(long)]
         log: Option<PathBuf>,
+        /// Folder the CSV's image names are relative to (default: the CSV's folder).
+        #[arg(long, conflicts_with = "log")]
+        images: Option<PathBuf>,
+        /// Only the CSV rows whose `split` column is this (e.g. `test`).
+        #[arg(long, conflicts_with = "log")]
+        split: Option<String>,
         /// Write `pr-curve.csv` and `pr-curve.svg` here.
         #[arg(long)]
         plots: Option<PathBuf>,
@@ -132,13 +139,21 @@ pub fn run(cmd: &EvalCmd) -> Result<ExitCode> {
             profile,
             input,
             log,
+            images,
+            split,
             plots,
             format,
         } => {
             let prof = super::load_profile(profile)?;
             let frames = match log {
                 Some(l) => eval::labelled_from_log(l, input)?,
-                None => eval::analyse_labelled_frames(&prof, &base(profile), input)?,
+                None => {
+                    let sel = eval::CsvSelection {
+                        images: images.as_deref(),
+                        split: split.as_deref(),
+                    };
+                    eval::analyse_labelled_frames(&prof, &base(profile), input, &sel)?
+                }
             };
             if frames.is_empty() {
                 bail!("no labelled frame found in {}", input.display());
