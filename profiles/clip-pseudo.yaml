@@ -1,4 +1,7 @@
 # yaml-language-server: $schema=../schemas/profile.schema.json
+# NOT RUNNABLE YET: its model needs the weights of CLIP to make the labels, and no
+# model hub can be reached from this project (issue 6 is blocked on that); `rgs validate`
+# reports the missing model and nothing else. Everything else in it is checked.
 # Patch classifier trained on CLIP pseudo-labels made from image-level labels (patches
 # matching sand/water -> no_deploy, coral -> coral, the rest of a Deploy image -> deploy),
 # with thresholding at alpha = 0.4.

@@ -1,11 +1,13 @@
 # yaml-language-server: $schema=../schemas/profile.schema.json
-# The paper's image-level pipeline: one class for the whole frame, human image labels;
-# deploy iff the predicted class is deploy. No alpha, no grid.
+# The paper's image-level pipeline: one class for the whole frame; deploy iff the predicted
+# class is deploy. No alpha, no grid. The model (models/effnet-lite0-human-image.md) learnt
+# frame classes derived from the Moorea expert points, not an ecologist's per-frame call.
 version: 1
 name: image-level
 description: >-
-  Image-level MobileNetV3-small classifier trained on human image-level Deploy / No-Deploy
-  labels; deploy iff the frame's argmax class is deploy (paper, Table III).
+  Image-level EfficientNet-Lite0 classifier (ImageNet features, head trained on Moorea frames
+  labelled from the expert points); deploy iff the frame's argmax class is deploy (paper,
+  Table III).
 vessel:
   name: RV Demo
   speed_mps: 1.0
@@ -13,10 +15,10 @@ vessel:
 labeling_scheme: human-image
 classifier:
   level: image
-  backbone: mobilenet-v3-small
+  backbone: { other: efficientnet-lite0 }
   model:
-    path: ../models/mnv3s-human-image.onnx
-    sha256: "0000000000000000000000000000000000000000000000000000000000000000"
+    path: ../models/effnet-lite0-human-image.onnx
+    sha256: "34469a4612ce360da182a9f92b7820915faf4d81b421e3aa52df7442a8c417d6"
   classes: [no_deploy, coral, deploy]
   output: logits
   execution_providers:

@@ -1,4 +1,7 @@
 # yaml-language-server: $schema=../schemas/profile.schema.json
+# NOT RUNNABLE YET: its model needs the weights of a vision-language model to make the labels, and no
+# model hub can be reached from this project (issue 6 is blocked on that); `rgs validate`
+# reports the missing model and nothing else. Everything else in it is checked.
 # Patch classifier trained on fully unsupervised labels from a vision-language model
 # (0 = other/no_deploy, 1 = coral, 2 = rocky substrate/deploy), thresholding at 0.4.
 version: 1

@@ -169,15 +169,20 @@ fn shipped_profiles_parse_round_trip_and_carry_the_schema_line() {
 
 #[test]
 fn shipped_profiles_have_no_error_but_the_artifacts_later_issues_add() {
-    // Models (issue 6) do not exist yet: until they land, a missing model is the only
-    // error a shipped profile may have. Everything else must be clean.
+    // The CLIP pseudo-label and VLM-label models need weights no reachable registry has
+    // (issue 6, blocked): for those two profiles a missing model is the only error allowed.
+    // Every other profile must be clean.
     let root = repo_root();
     let out = run_in(&root, &["validate", "--format", "json", "profiles"]);
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
     let mut unexpected = Vec::new();
     for f in v["files"].as_array().expect("files") {
         for d in f["diagnostics"].as_array().expect("diagnostics") {
-            let pending = d["code"] == "missing-file"
+            let file = f["file"].as_str().unwrap_or_default();
+            let blocked =
+                file.ends_with("clip-pseudo.yaml") || file.ends_with("vlm-unsupervised.yaml");
+            let pending = blocked
+                && d["code"] == "missing-file"
                 && d["path"]
                     .as_str()
                     .is_some_and(|p| p.starts_with("classifier.model") || p.contains("assets."));

@@ -19,7 +19,7 @@ def _common(p):
                    help="cap of CoralNet D3 train/val patches per class (test is used whole)")
 
 
-def main(argv=None) -> int:
+def parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="rgs-train", description=__doc__)
     sub = ap.add_subparsers(dest="cmd", required=True)
 
@@ -58,13 +58,38 @@ def main(argv=None) -> int:
     p.add_argument("--epochs", type=int, default=60)
     p.add_argument("--threads", type=int, default=2)
 
-    p = sub.add_parser("card", help="rewrite a patch model's card from its results JSON")
+    p = sub.add_parser("image", help="train the image-level classifier on whole frames and sub-windows")
+    _common(p)
+    p.add_argument("--backbone", choices=["mnv3s", "effnet-lite0"], default="effnet-lite0")
+    p.add_argument("--name", required=True, help="file stem under --out, e.g. effnet-lite0-human-image")
+    p.add_argument("--out", default="models")
+    p.add_argument("--windows", type=int, default=48, help="random sub-windows per photo")
+    p.add_argument("--frame-alpha", type=float, default=0.4, help="frame class deploy iff deploy / all points > this")
+    p.add_argument("--train-size", type=int, default=256, help="resolution the network trains at")
+    p.add_argument("--epochs", type=int, default=30)
+    p.add_argument("--epoch-size", type=int, default=2048)
+    p.add_argument("--batch-size", type=int, default=64)
+    p.add_argument("--lr", type=float, default=1e-3)
+    p.add_argument("--weight-decay", type=float, default=1e-4)
+    p.add_argument("--views", type=int, default=3, help="augmented copies per frame (frozen features)")
+    p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--bench-threads", type=int, default=2)
+    p.add_argument("--scratch", action="store_true", help="no pretrained weights even where available")
+
+    p = sub.add_parser("card", help="rewrite a patch or image model's card from its results JSON")
     p.add_argument("json", help="models/<name>.json written by `rgs-train patch`")
 
     p = sub.add_parser("check", help="check ONNX models against the rgs model contract")
     p.add_argument("models", nargs="+")
 
-    a = ap.parse_args(argv)
+    p = sub.add_parser("requantize", help="rewrite a committed model's int8 variant and re-measure both variants")
+    p.add_argument("json", help="models/<name>.json of the run")
+    p.add_argument("--data", help="shared/data folder (default: the run's)")
+    return ap
+
+
+def main(argv=None) -> int:
+    a = parser().parse_args(argv)
     if a.cmd == "dataset":
         from .dataset import build_splits, format_counts, write_test_split_csv
 
@@ -87,16 +112,26 @@ def main(argv=None) -> int:
 
         run_spatial(a, log=lambda m: print(m, flush=True))
         return 0
+    if a.cmd == "image":
+        from .image import run_image
+
+        run_image(a, log=lambda m: print(m, flush=True))
+        return 0
     if a.cmd == "card":
         import json
 
-        from .card import write_patch_card
+        from .card import write_image_card, write_patch_card
 
         src = Path(a.json)
         run = json.loads(src.read_text())
         out = src.with_name(f"{run['name']}.md")
-        write_patch_card(out, run)
+        (write_image_card if run.get("kind") == "image" else write_patch_card)(out, run)
         print(f"wrote {out}")
+        return 0
+    if a.cmd == "requantize":
+        from .requant import requantize
+
+        requantize(Path(a.json), Path(a.data) if a.data else None, log=lambda m: print(m, flush=True))
         return 0
     if a.cmd == "check":
         from .onnx_meta import ModelCheckError, check_model

@@ -71,7 +71,14 @@ class _Calib:
 
 def quantize_int8(fp32: Path, int8: Path, calib_x: np.ndarray) -> None:
     """Static int8 quantisation (QDQ, per-channel weights, calibrated on training patches)
-    with `onnxruntime.quantization`; copies the `rgs.*` metadata."""
+    with `onnxruntime.quantization`; copies the `rgs.*` metadata.
+
+    Weights use the reduced 7-bit range: x86 CPUs without VNNI (AVX2 only) multiply u8 x s8
+    with a 16-bit intermediate that saturates on full-range weights, so a full-range model
+    gives different outputs on such a CPU than on one with VNNI (seen here: the committed
+    MobileNetV3-small lost 11 points of macro F1 in int8 on an AMD EPYC and none on a Xeon
+    with VNNI). The reduced range is ONNX Runtime's remedy (`rgs.int8=qdq-s8-reduced-range`
+    records it)."""
     import onnx
     from onnxruntime.quantization import CalibrationMethod, QuantFormat, QuantType, quantize_static
     from onnxruntime.quantization.shape_inference import quant_pre_process
@@ -82,13 +89,13 @@ def quantize_int8(fp32: Path, int8: Path, calib_x: np.ndarray) -> None:
         quantize_static(
             str(pre), str(int8), _Calib(calib_x, INPUT_NAME), quant_format=QuantFormat.QDQ,
             per_channel=True, activation_type=QuantType.QUInt8, weight_type=QuantType.QInt8,
-            calibrate_method=CalibrationMethod.MinMax,
+            calibrate_method=CalibrationMethod.MinMax, reduce_range=True,
         )
     finally:
         pre.unlink(missing_ok=True)
     md = get_metadata(onnx.load(str(fp32)))
     m = onnx.load(str(int8))
-    set_metadata(m, {k: v for k, v in md.items() if k.startswith("rgs.")})
+    set_metadata(m, {**{k: v for k, v in md.items() if k.startswith("rgs.")}, "rgs.int8": "qdq-s8-reduced-range"})
     onnx.save(m, str(int8))
     check_model(int8)
 

@@ -55,6 +55,23 @@ def evaluate_groups(sess, splits: Splits, split: str, x: np.ndarray, y: np.ndarr
     return out
 
 
+def patch_calibration(xtr: np.ndarray, seed: int) -> np.ndarray:
+    """The int8 calibration batch: 128 training patches drawn with the run's seed."""
+    rng = np.random.default_rng(seed)
+    return normalize(xtr[rng.choice(len(xtr), size=min(128, len(xtr)), replace=False)])
+
+
+def evaluate_patch_variant(path: Path, splits: Splits, xte: np.ndarray, yte: np.ndarray, threads: int) -> dict:
+    """Test metrics per source group, the 28-patch timing and the file size of one ONNX file."""
+    from .export import session, time_batch
+
+    sess = session(path, threads)
+    cells = [i for i, s in enumerate(splits.samples["test"]) if s.source == "moorea-cell"]
+    x28 = normalize(xte[np.resize(np.array(cells), 28)])
+    return {"test": evaluate_groups(sess, splits, "test", xte, yte), "timing": time_batch(path, x28, threads=threads),
+            "size_mb": path.stat().st_size / 1e6}
+
+
 def machine() -> str:
     import os
 
@@ -73,7 +90,7 @@ def run_patch(args, log=print) -> dict:
     import torch
 
     from . import models
-    from .export import export_onnx, max_abs_diff_vs_torch, quantize_int8, session, time_batch
+    from .export import export_onnx, max_abs_diff_vs_torch, quantize_int8
     from .onnx_meta import rgs_metadata
     from .train import fit, fit_frozen
 
@@ -118,19 +135,12 @@ def run_patch(args, log=print) -> dict:
     if diff > 1e-4:
         raise RuntimeError(f"{fp32}: ONNX Runtime differs from PyTorch by {diff:.2e} > 1e-4")
     log(f"exported {fp32} ({fp32.stat().st_size / 1e6:.2f} MB); max |ORT - torch| = {diff:.2e}")
-    rng = np.random.default_rng(args.seed)
-    calib = normalize(xtr[rng.choice(len(xtr), size=min(128, len(xtr)), replace=False)])
-    quantize_int8(fp32, int8, calib)
+    quantize_int8(fp32, int8, patch_calibration(xtr, args.seed))
     log(f"quantised {int8} ({int8.stat().st_size / 1e6:.2f} MB)")
 
-    results = {"fp32": {}, "int8": {}}
+    results = {}
     for tag, path in (("fp32", fp32), ("int8", int8)):
-        sess = session(path, args.bench_threads)
-        results[tag]["test"] = evaluate_groups(sess, splits, "test", xte, yte)
-        cells = [i for i, s in enumerate(splits.samples["test"]) if s.source == "moorea-cell"]
-        x28 = normalize(xte[np.resize(np.array(cells), 28)])
-        results[tag]["timing"] = time_batch(path, x28, threads=args.bench_threads)
-        results[tag]["size_mb"] = path.stat().st_size / 1e6
+        results[tag] = evaluate_patch_variant(path, splits, xte, yte, args.bench_threads)
         log(f"{tag}: test macro F1 (Moorea grid cells) "
             f"{results[tag]['test']['moorea-cell']['macro_f1']:.4f}; 28-patch batch "
             f"{1000 * results[tag]['timing']['median_s']:.1f} ms")
@@ -144,6 +154,7 @@ def run_patch(args, log=print) -> dict:
         "max_abs_diff": diff, "results": results, "test_csv_rows": n_csv, "machine": machine(),
         "command": "rgs-train " + " ".join(shlex.quote(a) for a in sys.argv[1:]),
         "torch": torch.__version__,
+        "int8": "qdq-s8-reduced-range",
     }
     from .card import write_patch_card
 

@@ -16,7 +16,16 @@ from rgs_train.metrics import report
 from rgs_train.onnx_meta import check_model
 
 REQUIRED = ["mnv3s-human-patch"]
-PATCH = sorted({p.name[: -len(".onnx")] for p in MODELS.glob("*.onnx") if not p.name.endswith(".int8.onnx")})
+ALL = sorted({p.name[: -len(".onnx")] for p in MODELS.glob("*.onnx") if not p.name.endswith(".int8.onnx")})
+
+
+def _kind(name):
+    j = MODELS / f"{name}.json"
+    return json.loads(j.read_text()).get("kind", "patch") if j.exists() else "patch"
+
+
+PATCH = [n for n in ALL if _kind(n) == "patch"]
+IMAGE = [n for n in ALL if _kind(n) == "image"]
 
 
 def test_required_models_present():
@@ -119,6 +128,62 @@ def test_spatial_aggregation_weights():
 @pytest.mark.parametrize("name", PATCH)
 def test_card_is_what_the_tool_writes(name, tmp_path):
     """No hand edits: the committed card is exactly what `rgs-train card` writes from the JSON."""
+    from rgs_train.cli import main
+
+    src = tmp_path / f"{name}.json"
+    src.write_text((MODELS / f"{name}.json").read_text())
+    assert main(["card", str(src)]) == 0
+    assert (tmp_path / f"{name}.md").read_text() == (MODELS / f"{name}.md").read_text()
+
+
+@pytest.mark.parametrize("name", IMAGE)
+def test_image_model_files(name):
+    from rgs_train.image import CSV_COLUMNS
+
+    for variant in (f"{name}.onnx", f"{name}.int8.onnx"):
+        md = check_model(MODELS / variant)
+        assert md["rgs.classes"] == ",".join(CLASSES)
+        assert md["rgs.level"] == "image" and md["rgs.labeling_scheme"] == "human-image"
+        assert (MODELS / variant).stat().st_size < 20e6
+    with open(MODELS / f"{name}.frames.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert rows and list(rows[0]) == CSV_COLUMNS
+    assert {r["split"] for r in rows} == {"train", "val", "test"}
+    assert all((r["label"] == "deploy") == (r["class"] == "deploy") for r in rows)
+
+
+@pytest.mark.parametrize("name", IMAGE)
+def test_image_card_figures_reproduce(name, data_root):
+    """The frames of the CSV, cut from the photos alone, give the card's test decisions."""
+    from PIL import Image
+
+    from rgs_train.image import crop_resized
+
+    run = json.loads((MODELS / f"{name}.json").read_text())
+    assert build_splits(data_root, seed=run["seed"], coralnet=False).images == run["splits"]
+    with open(MODELS / f"{name}.frames.csv") as f:
+        rows = [r for r in csv.DictReader(f) if r["split"] == "test"]
+    xs, photos = [], {}
+    for r in rows:
+        if r["image"] not in photos:
+            photos[r["image"]] = Image.open(data_root / "moorea-mcr-lter" / "images" / r["image"]).convert("RGB")
+        xs.append(crop_resized(photos[r["image"]], {k: int(r[k]) for k in ("top", "left", "height", "width")}))
+    x = normalize(np.stack(xs))
+    y = np.array([CLASSES.index(r["class"]) for r in rows])
+    for variant in ("fp32", "int8"):
+        path = MODELS / (f"{name}.onnx" if variant == "fp32" else f"{name}.int8.onnx")
+        sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+        pred = np.concatenate([sess.run(None, {"input": x[i : i + 16]})[0] for i in range(0, len(x), 16)]).argmax(1)
+        card = run["results"][variant]["test"]
+        assert report(y, pred)["confusion"] == card["classes"]["confusion"], variant
+        c = card["decisions"]["confusion"]
+        tp = int(((y == 2) & (pred == 2)).sum())
+        fp = int(((y != 2) & (pred == 2)).sum())
+        assert (tp, fp) == (c["tp"], c["fp"]), variant
+
+
+@pytest.mark.parametrize("name", IMAGE)
+def test_image_card_is_what_the_tool_writes(name, tmp_path):
     from rgs_train.cli import main
 
     src = tmp_path / f"{name}.json"
