@@ -1,8 +1,9 @@
 """RGS training toolkit: patch data sets from real reef imagery, training, evaluation and
 ONNX export with the `rgs.*` metadata of the project's model contract.
 
-Modules that need PyTorch (`models`, `train`, `export`, `spatial`) import it lazily; the rest
-(data sets, label mapping, focal-loss reference, metrics, metadata) runs with numpy only.
+Modules that need PyTorch (`models`, `train`, `export`, `spatial`, the training part of
+`image`) import it lazily; the rest (data sets, label mapping, frame labels, focal-loss
+reference, metrics, metadata, `requant` with ONNX Runtime) runs with numpy only.
 """
 
 CLASSES = ("no_deploy", "coral", "deploy")
