@@ -73,11 +73,11 @@ fn main() {
             stats(t)
         };
         let (med, p99) = time_host(&host);
-        // The same plugin with the pool resetting memory by madvise (keep-resident 0) and
-        // with no pool at all: what the default settings buy.
+        // The same plugin with the pool resetting 1 MiB of memory by memset instead of
+        // madvise, and with no pool at all: what the default settings buy.
         let (mmed, _) = time_host(
             &PolicyHost::new(HostOptions {
-                keep_resident_bytes: 0,
+                keep_resident_bytes: 1 << 20,
                 ..HostOptions::default()
             })
             .expect("host"),
@@ -127,7 +127,7 @@ fn main() {
             p99.as_secs_f64() * 1e6
         );
         println!(
-            "  {name:<18} pool, madvise reset:   median {:>8.2} us ({:.2}x the default); no pool: median {:>8.2} us ({:.2}x)",
+            "  {name:<18} pool, 1 MiB memset:    median {:>8.2} us ({:.2}x the default); no pool: median {:>8.2} us ({:.2}x)",
             mmed.as_secs_f64() * 1e6,
             mmed.as_secs_f64() / med.as_secs_f64().max(1e-12),
             omed.as_secs_f64() * 1e6,

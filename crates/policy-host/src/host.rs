@@ -33,8 +33,9 @@ pub struct HostOptions {
     /// Guest call-stack cap.
     pub max_wasm_stack: usize,
     /// Bytes of each pooled linear memory (and table) reset with `memset` instead of
-    /// `madvise` when an instance ends: a small plugin's next fresh instance then takes no
-    /// page faults. 0: always `madvise`.
+    /// `madvise` when an instance ends. 0 (the default): always `madvise`, measured faster
+    /// by the decide bench for the built-ins (30.7 us against 45.8 us with 1 MiB: a Rust
+    /// plugin's memory starts with a 1 MiB stack, so the memset clears far more than it dirtied).
     pub keep_resident_bytes: usize,
 }
 
@@ -46,7 +47,7 @@ impl Default for HostOptions {
             pooling: true,
             max_memory_bytes: 256 << 20,
             max_wasm_stack: 512 << 10,
-            keep_resident_bytes: 1 << 20,
+            keep_resident_bytes: 0,
         }
     }
 }
