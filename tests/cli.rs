@@ -250,6 +250,13 @@ fn stdout_of(out: &std::process::Output) -> String {
     String::from_utf8_lossy(&out.stdout).into_owned()
 }
 
+/// `rgs plugin test WASM --cases CASES` from the repository root; prints its table.
+fn plugin_test(wasm: &str, cases: &str) -> std::process::Output {
+    let out = run_in(&repo_root(), &["plugin", "test", wasm, "--cases", cases]);
+    println!("{}", stdout_of(&out));
+    out
+}
+
 #[test]
 fn plugin_inspect_names_the_sandbox_and_the_pin() {
     let root = repo_root();
@@ -271,18 +278,10 @@ fn plugin_inspect_names_the_sandbox_and_the_pin() {
 #[test]
 fn plugin_test_passes_the_shipped_cases_and_fails_a_wrong_expectation() {
     let root = repo_root();
-    let out = run_in(
-        &root,
-        &[
-            "plugin",
-            "test",
-            "plugins/dist/patch-threshold.wasm",
-            "--cases",
-            "plugins/patch-threshold/cases.yaml",
-        ],
-    );
-    println!("{}", stdout_of(&out));
+    let wasm = "plugins/dist/patch-threshold.wasm";
+    let out = plugin_test(wasm, "plugins/patch-threshold/cases.yaml");
     assert_eq!(out.status.code(), Some(0), "{}", stdout_of(&out));
+    assert!(!stdout_of(&out).contains("FAIL"), "{}", stdout_of(&out));
 
     // The same file with one expectation flipped: the table shows it and the exit code is 1.
     let text = std::fs::read_to_string(root.join("plugins/patch-threshold/cases.yaml")).unwrap();
@@ -291,18 +290,14 @@ fn plugin_test_passes_the_shipped_cases_and_fails_a_wrong_expectation() {
     let dir = tempfile::tempdir().unwrap();
     let cases = dir.path().join("cases.yaml");
     std::fs::write(&cases, flipped).unwrap();
-    let out = run_in(
-        &root,
-        &[
-            "plugin",
-            "test",
-            "plugins/dist/patch-threshold.wasm",
-            "--cases",
-            cases.to_str().unwrap(),
-        ],
-    );
-    println!("{}", stdout_of(&out));
+    let out = plugin_test(wasm, cases.to_str().unwrap());
     assert_eq!(out.status.code(), Some(1), "{}", stdout_of(&out));
+    assert_eq!(
+        stdout_of(&out).matches("FAIL").count(),
+        1,
+        "{}",
+        stdout_of(&out)
+    );
 }
 
 #[test]
@@ -321,17 +316,10 @@ fn plugin_test_runs_the_python_example() {
         );
         return;
     }
-    let out = run_in(
-        &root,
-        &[
-            "plugin",
-            "test",
-            "target-plugins/examples/coral-guard-py.wasm",
-            "--cases",
-            "plugins/examples/coral-guard-py/cases.yaml",
-        ],
+    let out = plugin_test(
+        "target-plugins/examples/coral-guard-py.wasm",
+        "plugins/examples/coral-guard-py/cases.yaml",
     );
-    println!("{}", stdout_of(&out));
     assert_eq!(
         out.status.code(),
         Some(0),

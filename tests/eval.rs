@@ -3,7 +3,7 @@
 
 mod common;
 
-use common::{repo_root, rgs};
+use common::{moorea_images, repo_root, rgs};
 
 fn card_macro_f1(model: &str) -> f64 {
     let p = repo_root().join("models").join(format!("{model}.json"));
@@ -14,16 +14,29 @@ fn card_macro_f1(model: &str) -> f64 {
         .expect("the card's held-out grid-cell macro F1")
 }
 
+/// `rgs eval ARGS... --format json REST...` from the repository root; must succeed.
+fn eval_json(args: &[&str], rest: &[&std::ffi::OsStr]) -> serde_json::Value {
+    let out = rgs()
+        .current_dir(repo_root())
+        .args(["--log-level", "error", "eval"])
+        .args(args)
+        .args(["--format", "json"])
+        .args(rest)
+        .output()
+        .expect("rgs eval");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).expect("JSON")
+}
+
 #[test]
 fn eval_patches_reproduces_the_model_cards() {
-    let images = repo_root().join("../shared/data/moorea-mcr-lter/images");
-    if !images.is_dir() {
-        println!(
-            "SKIPPED: {} is absent (the real Moorea photos)",
-            images.display()
-        );
+    let Some(images) = moorea_images() else {
         return;
-    }
+    };
     for (model, profile) in [
         ("mnv3s-human-patch", "profiles/patch-threshold.yaml"),
         (
@@ -34,29 +47,10 @@ fn eval_patches_reproduces_the_model_cards() {
         let csv = repo_root()
             .join("models")
             .join(format!("{model}.test-split.csv"));
-        let out = rgs()
-            .current_dir(repo_root())
-            .args([
-                "--log-level",
-                "error",
-                "eval",
-                "patches",
-                "--profile",
-                profile,
-                "--format",
-                "json",
-            ])
-            .arg(&csv)
-            .arg("--images")
-            .arg(&images)
-            .output()
-            .expect("rgs eval");
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
+        let v = eval_json(
+            &["patches", "--profile", profile],
+            &[csv.as_os_str(), "--images".as_ref(), images.as_os_str()],
         );
-        let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
         let got = v["metrics"]["macro_f1"].as_f64().expect("macro_f1");
         let card = card_macro_f1(model);
         println!(
@@ -73,14 +67,9 @@ fn eval_patches_reproduces_the_model_cards() {
 
 #[test]
 fn eval_decisions_reproduces_the_image_level_card_on_windows_of_the_held_out_photos() {
-    let images = repo_root().join("../shared/data/moorea-mcr-lter/images");
-    if !images.is_dir() {
-        println!(
-            "SKIPPED: {} is absent (the real Moorea photos)",
-            images.display()
-        );
+    let Some(images) = moorea_images() else {
         return;
-    }
+    };
     let name = "effnet-lite0-human-image";
     let card: serde_json::Value = serde_json::from_str(
         &std::fs::read_to_string(repo_root().join(format!("models/{name}.json")))
@@ -89,31 +78,17 @@ fn eval_decisions_reproduces_the_image_level_card_on_windows_of_the_held_out_pho
     .expect("JSON");
     let c = &card["results"]["fp32"]["test"]["decisions"]["confusion"];
     let want = serde_json::json!([[c["tn"], c["fp"]], [c["fn"], c["tp"]]]);
-    let out = rgs()
-        .current_dir(repo_root())
-        .args([
-            "--log-level",
-            "error",
-            "eval",
+    let csv = format!("models/{name}.frames.csv");
+    let v = eval_json(
+        &[
             "decisions",
             "--profile",
             "profiles/image-level.yaml",
             "--split",
             "test",
-            "--format",
-            "json",
-        ])
-        .arg(format!("models/{name}.frames.csv"))
-        .arg("--images")
-        .arg(&images)
-        .output()
-        .expect("rgs eval");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+        ],
+        &[csv.as_ref(), "--images".as_ref(), images.as_os_str()],
     );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
     println!(
         "{name}: rgs eval confusion {} (accuracy {}), model card {want}",
         v["metrics"]["confusion"], v["metrics"]["accuracy"]
@@ -144,14 +119,9 @@ fn eval_decisions_reproduces_the_image_level_card_on_windows_of_the_held_out_pho
 
 #[test]
 fn eval_decisions_refuses_a_window_outside_the_photo_and_a_half_box() {
-    let images = repo_root().join("../shared/data/moorea-mcr-lter/images");
-    if !images.is_dir() {
-        println!(
-            "SKIPPED: {} is absent (the real Moorea photos)",
-            images.display()
-        );
+    let Some(images) = moorea_images() else {
         return;
-    }
+    };
     let photo = std::fs::read_dir(&images)
         .expect("images")
         .filter_map(|e| e.ok())

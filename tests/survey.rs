@@ -6,7 +6,7 @@
 
 mod common;
 
-use common::{python, repo_root, rgs};
+use common::{moorea_images, python, repo_root, rgs};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -669,14 +669,9 @@ fn a_bad_frame_gets_the_fail_safe_decision_and_the_run_goes_on() {
 
 #[test]
 fn real_moorea_photos_end_to_end() {
-    let images = repo_root().join("../shared/data/moorea-mcr-lter/images");
-    if !images.is_dir() {
-        println!(
-            "SKIPPED: {} is absent (the real Moorea photos)",
-            images.display()
-        );
+    let Some(images) = moorea_images() else {
         return;
-    }
+    };
     let tmp = tempfile::tempdir().expect("tempdir");
     let frames = tmp.path().join("frames");
     std::fs::create_dir(&frames).expect("mkdir");

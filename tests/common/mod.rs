@@ -12,6 +12,21 @@ pub fn repo_root() -> PathBuf {
         .unwrap_or_else(|| PathBuf::from(".."))
 }
 
+/// The real Moorea photos of `../shared/data`, or `None` (with the skip message printed)
+/// when they are absent.
+pub fn moorea_images() -> Option<PathBuf> {
+    let images = repo_root().join("../shared/data/moorea-mcr-lter/images");
+    if images.is_dir() {
+        Some(images)
+    } else {
+        println!(
+            "SKIPPED: {} is absent (the real Moorea photos)",
+            images.display()
+        );
+        None
+    }
+}
+
 /// The `rgs` binary built for these tests.
 pub fn rgs() -> Command {
     Command::new(env!("CARGO_BIN_EXE_rgs"))

@@ -54,6 +54,13 @@ def _pct(x):
     return f"{100 * x:.2f}"
 
 
+def _history(run: dict) -> str:
+    """The rows of the per-epoch training table."""
+    return "\n".join(
+        f"| {h['epoch']} | {h['loss']:.4f} | {_pct(h['val_macro_f1'])} | {h['seconds']:.0f} |" for h in run["train"]["history"]
+    )
+
+
 def write_patch_card(path: Path, run: dict) -> None:
     r = run["results"]
     fp, q = r["fp32"], r["int8"]
@@ -62,9 +69,7 @@ def write_patch_card(path: Path, run: dict) -> None:
             "checked by its ImageNet head naming coral patches `brain coral` / `coral reef`)"
             if run["pretrained"] else "random (from scratch): no ImageNet weights for this backbone can be "
             "reached from this project (torchvision `weights=None`)")
-    hist = "\n".join(
-        f"| {h['epoch']} | {h['loss']:.4f} | {_pct(h['val_macro_f1'])} | {h['seconds']:.0f} |" for h in run["train"]["history"]
-    )
+    hist = _history(run)
     lines = [
         f"# Model card: `{run['name']}`",
         "",
@@ -233,9 +238,7 @@ def write_image_card(path: Path, run: dict) -> None:
     res = run["results"]
     fp, q = res["fp32"], res["int8"]
     name = run["name"]
-    hist = "\n".join(
-        f"| {h['epoch']} | {h['loss']:.4f} | {_pct(h['val_macro_f1'])} | {h['seconds']:.0f} |" for h in run["train"]["history"]
-    )
+    hist = _history(run)
     lines = [
         f"# Model card: `{name}`",
         "",

@@ -125,7 +125,7 @@ def test_spatial_aggregation_weights():
             assert np.array_equal(r[k], st[k]), k
 
 
-@pytest.mark.parametrize("name", PATCH)
+@pytest.mark.parametrize("name", ALL)
 def test_card_is_what_the_tool_writes(name, tmp_path):
     """No hand edits: the committed card is exactly what `rgs-train card` writes from the JSON."""
     from rgs_train.cli import main
@@ -181,12 +181,3 @@ def test_image_card_figures_reproduce(name, data_root):
         fp = int(((y != 2) & (pred == 2)).sum())
         assert (tp, fp) == (c["tp"], c["fp"]), variant
 
-
-@pytest.mark.parametrize("name", IMAGE)
-def test_image_card_is_what_the_tool_writes(name, tmp_path):
-    from rgs_train.cli import main
-
-    src = tmp_path / f"{name}.json"
-    src.write_text((MODELS / f"{name}.json").read_text())
-    assert main(["card", str(src)]) == 0
-    assert (tmp_path / f"{name}.md").read_text() == (MODELS / f"{name}.md").read_text()
