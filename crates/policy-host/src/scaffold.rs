@@ -131,6 +131,25 @@ mod tests {
 }
 "##;
 
+const CASES_YAML: &str = r#"# `rgs plugin test {{name}}.wasm --cases cases.yaml`: frames in, expected decisions out.
+# Patch letters: N no_deploy, C coral, D deploy (p = 0.8 for that class, 0.1 for the others).
+plugin: {{name}}
+classes: [no_deploy, coral, deploy]
+level: patch
+settings: {}
+cases:
+  - name: every patch deploy, mean 0.8 > 0.5 deploys
+    alpha: 0.5
+    cameras:
+      - {id: down, side: centre, rows: 1, cols: 2, patches: "DD"}
+    expect: {deploy: true, score: 0.8}
+  - name: half deploy, mean 0.45 <= 0.5 holds
+    alpha: 0.5
+    cameras:
+      - {id: down, side: centre, rows: 1, cols: 2, patches: "DN"}
+    expect: {deploy: false, score: 0.45}
+"#;
+
 /// Writes a new plugin crate `dir` (which must not exist) depending on the SDK at `sdk`.
 /// Returns the files written.
 pub fn new_plugin(dir: &Path, name: &str, sdk: &Path) -> Result<Vec<PathBuf>, ScaffoldError> {
@@ -160,6 +179,7 @@ pub fn new_plugin(dir: &Path, name: &str, sdk: &Path) -> Result<Vec<PathBuf>, Sc
             LIB_RS.replace("{{name}}", name),
         ),
         (dir.join("README.md"), readme),
+        (dir.join("cases.yaml"), CASES_YAML.replace("{{name}}", name)),
         (dir.join(".gitignore"), "/target/\n/*.wasm\n".to_string()),
     ];
     std::fs::create_dir_all(dir.join("src")).map_err(io(dir))?;

@@ -58,4 +58,10 @@ fn generated_plugin_builds_tests_and_loads() {
     assert!(o.decision.deploy, "{}", o.decision.reason);
     let o = p.decide(&frame(1, Some(0.5), &[("port", 10, 0)]));
     assert!(!o.decision.deploy, "{}", o.decision.reason);
+    // The generated cases file passes as generated.
+    let file = rgs_policy_host::cases::CasesFile::load(&crate_dir.join("cases.yaml"))
+        .expect("generated cases.yaml");
+    let report = rgs_policy_host::cases::run(&host, &wasm, &file, &cfg).expect("cases run");
+    println!("{}", report.table());
+    assert!(report.all_passed(), "{}", report.table());
 }
