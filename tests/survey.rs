@@ -53,6 +53,7 @@ fn make_model(dir: &Path, name: &str) -> PathBuf {
 }
 
 struct Setup {
+    vessel: String,
     model: PathBuf,
     input: u32,
     plugin: &'static str,
@@ -68,6 +69,7 @@ impl Setup {
     /// The usual test setup: the tiny model, patch-threshold at alpha 0, unified, stdout.
     fn new(model: PathBuf, cameras: String, out: PathBuf) -> Setup {
         Setup {
+            vessel: "{ name: RV Test, speed_mps: 1.0, footprint_along_track_m: 5.0 }".into(),
             model,
             input: 32,
             plugin: "patch-threshold",
@@ -94,7 +96,7 @@ fn write_profile(dir: &Path, s: &Setup) -> PathBuf {
         r#"version: 1
 name: e2e
 description: end-to-end test profile
-vessel: {{ name: RV Test, speed_mps: 1.0, footprint_along_track_m: 5.0 }}
+vessel: {vessel}
 labeling_scheme: human-patch
 classifier:
   level: patch
@@ -127,6 +129,7 @@ outputs:
   geojson: "{out}/track.geojson"
   report: "{out}/report.html"
 "#,
+        vessel = s.vessel,
         model = s.model.display(),
         msha = sha256(&s.model),
         input = s.input,
@@ -710,4 +713,326 @@ fn real_moorea_photos_end_to_end() {
             r.frames[0].source, r.coverage, r.decision.deploy, r.decision.reason
         );
     }
+}
+
+/// Demo frames with their own seed (a different scene per seed).
+fn make_frames_seeded(dir: &Path, count: usize, seed: u32) {
+    let d = dir.to_str().expect("utf-8");
+    let (n, s) = (count.to_string(), seed.to_string());
+    run_py(&[
+        "demo/make_frames.py",
+        d,
+        "--count",
+        &n,
+        "--width",
+        "896",
+        "--height",
+        "512",
+        "--seed",
+        &s,
+    ]);
+}
+
+/// The committed, trained MobileNetV3-small (sees coral everywhere in the demo frames).
+fn trained_model() -> PathBuf {
+    repo_root().join("models").join("mnv3s-human-patch.onnx")
+}
+
+/// The committed, trained EfficientNet-Lite0 patch model (finds deploy patches in some
+/// demo frames).
+fn trained_effnet() -> PathBuf {
+    repo_root()
+        .join("models")
+        .join("effnet-lite0-human-patch.onnx")
+}
+
+fn rgs_run(profile: &Path, extra: &[&str]) -> std::process::Output {
+    rgs()
+        .arg("run")
+        .arg("--profile")
+        .arg(profile)
+        .args(extra)
+        .args(["--progress", "never"])
+        .output()
+        .expect("rgs run")
+}
+
+#[test]
+fn a_model_swapped_after_pinning_is_refused_before_the_first_frame() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let frames = tmp.path().join("frames");
+    make_frames(&frames, 2);
+    let model = make_model(tmp.path(), "tiny");
+    let out = tmp.path().join("out");
+    let profile = write_profile(
+        tmp.path(),
+        &Setup::new(model.clone(), one_camera(&frames), out.clone()),
+    );
+    // The profile pins the model as it was; then the file changes.
+    let mut swapped = std::fs::read(&model).expect("model");
+    swapped.extend_from_slice(b"\0swapped");
+    std::fs::write(&model, &swapped).expect("swap");
+    for cmd in [
+        vec!["run"],
+        vec!["analyze", "--profile"],
+        vec!["eval", "coverage", "--profile"],
+    ] {
+        let mut c = rgs();
+        c.args(&cmd);
+        if cmd == ["run"] {
+            c.arg("--profile");
+        }
+        c.arg(&profile);
+        match cmd[0] {
+            "analyze" => {
+                c.arg(frames.join("frame-0000.jpg"));
+            }
+            "eval" => {
+                c.args(["--points", "p.csv", "--labelset", "l.csv", "--images"])
+                    .arg(&frames);
+            }
+            _ => {}
+        }
+        let o = c.output().expect("rgs");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{cmd:?} must refuse: {err}");
+        assert!(
+            err.contains("sha256-mismatch") && err.contains("classifier.model.sha256"),
+            "{cmd:?}: the validator's own diagnostic, with its key path: {err}"
+        );
+        assert!(
+            err.contains(&format!("{}:", profile.display())),
+            "{cmd:?}: names the profile file and line: {err}"
+        );
+        assert_eq!(
+            err.matches("is not a valid profile").count(),
+            1,
+            "{cmd:?}: said once: {err}"
+        );
+    }
+    assert!(
+        !out.join("decisions.jsonl").exists(),
+        "no frame set was decided"
+    );
+    // The log's hashes are the hashes of the bytes that ran.
+    let model = make_model(tmp.path(), "tiny");
+    let bytes = std::fs::read(&model).expect("model");
+    let profile = write_profile(
+        tmp.path(),
+        &Setup::new(model.clone(), one_camera(&frames), out.clone()),
+    );
+    let ran = rgs_run(&profile, &[]);
+    assert_eq!(
+        ran.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&ran.stderr)
+    );
+    let recs = records(&out.join("decisions.jsonl"));
+    assert_eq!(recs.len(), 2);
+    let profile_text = std::fs::read(&profile).expect("profile");
+    for r in &recs {
+        assert_eq!(r.hashes.model, rgs_policy_host::sha256_hex(&bytes));
+        assert_eq!(r.hashes.profile, rgs_policy_host::sha256_hex(&profile_text));
+    }
+}
+
+#[test]
+fn a_run_that_cannot_start_says_why_once() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let model = make_model(tmp.path(), "tiny");
+    let missing = tmp.path().join("no-such-frames");
+    let profile = write_profile(
+        tmp.path(),
+        &Setup::new(model, one_camera(&missing), tmp.path().join("out")),
+    );
+    let o = rgs_run(&profile, &[]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    let line = err
+        .lines()
+        .find(|l| l.starts_with("rgs: error:"))
+        .unwrap_or_else(|| panic!("an error line: {err}"));
+    assert!(line.contains("no-such-frames"), "{line}");
+    let mut parts: Vec<&str> = line.split(": ").collect();
+    let n = parts.len();
+    parts.sort();
+    parts.dedup();
+    assert_eq!(parts.len(), n, "no part of the message repeated: {line}");
+}
+
+#[test]
+fn two_cameras_each_overlay_shows_its_own_frame() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let port = tmp.path().join("port");
+    let stbd = tmp.path().join("starboard");
+    make_frames_seeded(&port, 3, 11);
+    make_frames_seeded(&stbd, 3, 29);
+    let out = tmp.path().join("out");
+    let profile = write_profile(
+        tmp.path(),
+        &Setup {
+            input: 256,
+            fusion: "{ per-side: [port, starboard] }",
+            ..Setup::new(
+                trained_model(),
+                format!(
+                    "  - {{ id: port, side: port, source: {{ folder: \"{}\" }} }}\n  - {{ id: starboard, side: starboard, source: {{ folder: \"{}\" }} }}",
+                    port.display(),
+                    stbd.display()
+                ),
+                out.clone(),
+            )
+        },
+    );
+    run_survey(&profile, &[]);
+    // A grey thumbnail of the picture below the banner.
+    let thumb = |p: &Path| -> Vec<f32> {
+        let img = image::open(p)
+            .unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+            .to_luma8();
+        let (w, h) = img.dimensions();
+        let body = image::imageops::crop_imm(&img, 0, h / 4, w, h - h / 4).to_image();
+        image::imageops::resize(&body, 32, 16, image::imageops::FilterType::Triangle)
+            .pixels()
+            .map(|p| f32::from(p.0[0]))
+            .collect()
+    };
+    let dist = |a: &[f32], b: &[f32]| -> f32 {
+        a.iter().zip(b).map(|(x, y)| (x - y).abs()).sum::<f32>() / a.len() as f32
+    };
+    let recs = records(&out.join("decisions.jsonl"));
+    assert_eq!(recs.len(), 3);
+    let mut compared = 0;
+    for r in &recs {
+        for f in &r.frames {
+            let other = r
+                .frames
+                .iter()
+                .find(|g| g.camera != f.camera)
+                .expect("both cameras in the set");
+            let overlay = out
+                .join("overlays")
+                .join(format!("{:06}-{}.jpg", r.seq, f.camera));
+            let o = thumb(&overlay);
+            let own = dist(&o, &thumb(Path::new(&f.source)));
+            let theirs = dist(&o, &thumb(Path::new(&other.source)));
+            assert!(
+                own < theirs,
+                "overlay {} is closer to {} ({theirs:.1}) than to its own frame {} ({own:.1})",
+                overlay.display(),
+                other.source,
+                f.source
+            );
+            compared += 1;
+        }
+    }
+    assert_eq!(compared, 6);
+}
+
+#[test]
+fn a_late_frame_set_does_not_actuate_unless_the_profile_says_so() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let frames = tmp.path().join("frames");
+    make_frames(&frames, 6);
+    let mut drops_by_mode = Vec::new();
+    for on_late in ["skip", "actuate"] {
+        let dir = tmp.path().join(on_late);
+        std::fs::create_dir_all(&dir).expect("mkdir");
+        let out = dir.join("out");
+        // A 5 ms budget: no frame set is analysed and decided that fast here.
+        let profile = write_profile(
+            &dir,
+            &Setup {
+                vessel: format!(
+                    "{{ name: RV Late, speed_mps: 1.0, latency_budget_ms: 5, on_late: {on_late} }}"
+                ),
+                input: 256,
+                extra_decision:
+                    "  limits: { memory_mib: 64, time_per_call_ms: 5, fuel: 100000000 }".into(),
+                ..Setup::new(trained_effnet(), one_camera(&frames), out.clone())
+            },
+        );
+        let run = run_survey(&profile, &[]);
+        let err = String::from_utf8_lossy(&run.stderr);
+        let recs = records(&out.join("decisions.jsonl"));
+        assert_eq!(recs.len(), 6);
+        assert!(
+            recs.iter().all(|r| r.late_by_ms.is_some_and(|ms| ms > 0.0)),
+            "every record says it was late, by how much"
+        );
+        assert!(
+            err.contains("6 late"),
+            "the summary counts late sets: {err}"
+        );
+        let deploys = recs.iter().filter(|r| r.decision.deploy).count();
+        assert!(
+            deploys > 0,
+            "the policy wanted to drop somewhere ({on_late})"
+        );
+        let drops: usize = recs
+            .iter()
+            .map(|r| r.actuation.iter().filter(|a| a.triggered).count())
+            .sum();
+        if on_late == "skip" {
+            assert_eq!(drops, 0, "late: nothing dropped");
+            for r in recs.iter().filter(|r| r.decision.deploy) {
+                assert_eq!(r.actuation[0].outcome, "late", "{:?}", r.actuation);
+            }
+        }
+        drops_by_mode.push(drops);
+    }
+    assert!(
+        drops_by_mode[1] > 0,
+        "on_late: actuate drops anyway: {drops_by_mode:?}"
+    );
+}
+
+#[test]
+fn replay_check_exits_1_when_a_decision_differs() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let frames = tmp.path().join("frames");
+    make_frames(&frames, 6);
+    let out = tmp.path().join("out");
+    let setup = Setup {
+        input: 256,
+        alpha: 0.4,
+        ..Setup::new(trained_model(), one_camera(&frames), out.clone())
+    };
+    let profile = write_profile(tmp.path(), &setup);
+    run_survey(&profile, &[]);
+    let log = out.join("decisions.jsonl");
+    let check = |p: &Path| {
+        rgs()
+            .arg("replay")
+            .arg(&log)
+            .arg("--profile")
+            .arg(p)
+            .arg("--check")
+            .output()
+            .expect("replay")
+    };
+    let same = check(&profile);
+    assert_eq!(
+        same.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&same.stderr)
+    );
+    let other = tempfile::tempdir().expect("tempdir");
+    let changed = write_profile(
+        other.path(),
+        &Setup {
+            alpha: 0.0,
+            out: other.path().join("o"),
+            ..setup
+        },
+    );
+    let diff = check(&changed);
+    let text = String::from_utf8_lossy(&diff.stdout);
+    assert!(
+        !text.contains(" 0 not bit-identical"),
+        "alpha 0 changes at least one decision: {text}"
+    );
+    assert_eq!(diff.status.code(), Some(1), "{text}");
 }

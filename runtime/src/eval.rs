@@ -10,10 +10,10 @@
 //!
 //! Decisions and coverage also work from a recorded decision log (no model needed).
 
+use crate::decide::{self, Policies, PolicyLoadError};
 use crate::metrics::Confusion;
-use crate::survey;
-use rgs_policy_host::{Plugin, PolicyHost};
-use rgs_profile::Profile;
+use crate::plan::RunPlan;
+use rgs_policy_host::Plugin;
 use rgs_survey::{Analysis, CameraAnalysis};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -43,9 +43,12 @@ pub enum EvalError {
         /// The classes.
         classes: String,
     },
-    /// Loading the model or the policy failed.
+    /// Loading the model failed.
+    #[error("classifier.model: {0}")]
+    Model(rgs_infer::InferError),
+    /// Loading the policy failed.
     #[error(transparent)]
-    Run(#[from] survey::RunError),
+    Policies(#[from] PolicyLoadError),
     /// Inference failed on an image.
     #[error(transparent)]
     Infer(#[from] rgs_infer::InferError),
@@ -142,16 +145,15 @@ fn images_in(dir: &Path) -> Result<Vec<PathBuf>, EvalError> {
 /// Patch classification from folders of patch images, one folder per class (each image is
 /// one patch, resized whole to the model input).
 pub fn patches_from_folders(
-    profile: &Profile,
-    base: &Path,
+    plan: &RunPlan,
     dir: &Path,
     map: &LabelMap,
 ) -> Result<Confusion, EvalError> {
-    let mut cfg = crate::pipeline::inference_config(profile, base);
+    let mut cfg = plan.inference.clone();
     cfg.grid_rows = 1;
     cfg.grid_cols = 1;
     let classes = cfg.classes.clone();
-    let mut engine = rgs_infer::Engine::new(cfg).map_err(survey::RunError::Model)?;
+    let mut engine = rgs_infer::Engine::new(cfg).map_err(EvalError::Model)?;
     let mut conf = Confusion::new(classes.clone());
     let mut folders: Vec<PathBuf> = std::fs::read_dir(dir)
         .map_err(|e| input_err(dir, e))?
@@ -186,16 +188,15 @@ pub fn patches_from_folders(
 /// Patch classification from a CSV of grid cells `image,row,col,label`; image paths are
 /// relative to `images` (default: the CSV's folder).
 pub fn patches_from_csv(
-    profile: &Profile,
-    base: &Path,
+    plan: &RunPlan,
     csv_path: &Path,
     images: Option<&Path>,
     map: &LabelMap,
 ) -> Result<Confusion, EvalError> {
-    let cfg = crate::pipeline::inference_config(profile, base);
+    let cfg = plan.inference.clone();
     let classes = cfg.classes.clone();
     let cols_n = cfg.grid_cols;
-    let mut engine = rgs_infer::Engine::new(cfg).map_err(survey::RunError::Model)?;
+    let mut engine = rgs_infer::Engine::new(cfg).map_err(EvalError::Model)?;
     let (header, rows) = read_csv(csv_path)?;
     let (ci, cr, cc, cl) = (
         column(csv_path, &header, &["image", "name", "file"])?,
@@ -266,8 +267,7 @@ pub struct LabelledAnalysis {
 /// a window `top,left,height,width` in pixels per row: that part of the photo is the frame),
 /// analysed with the profile's model; `sel` picks the CSV's rows and image folder.
 pub fn analyse_labelled_frames(
-    profile: &Profile,
-    base: &Path,
+    plan: &RunPlan,
     source: &Path,
     sel: &CsvSelection<'_>,
 ) -> Result<Vec<LabelledAnalysis>, EvalError> {
@@ -331,16 +331,17 @@ pub fn analyse_labelled_frames(
             ));
         }
     }
-    let cfg = crate::pipeline::inference_config(profile, base);
+    let cfg = plan.inference.clone();
     let classes = cfg.classes.clone();
-    let mut engine = rgs_infer::Engine::new(cfg).map_err(survey::RunError::Model)?;
-    let side = profile
+    let mut engine = rgs_infer::Engine::new(cfg).map_err(EvalError::Model)?;
+    let side = plan
+        .profile
         .cameras
         .first()
-        .map(|c| c.side.as_str())
-        .unwrap_or("centre")
-        .to_string();
-    let id = profile
+        .map(|c| c.side)
+        .unwrap_or(rgs_profile::Side::Centre);
+    let id = plan
+        .profile
         .cameras
         .first()
         .map(|c| c.id.to_string())
@@ -372,11 +373,11 @@ pub fn analyse_labelled_frames(
             frame,
             deploy,
             analysis: Analysis {
-                level: profile.classifier.level.as_str().to_string(),
+                level: plan.profile.classifier.level,
                 classes: classes.clone(),
                 cameras: vec![CameraAnalysis {
                     id: id.clone(),
-                    side: side.clone(),
+                    side,
                     rows: a.rows,
                     cols: a.cols,
                     probs: a
@@ -595,8 +596,8 @@ pub struct SweepPoint {
 fn decide_all(plugin: &mut Plugin, frames: &[LabelledAnalysis], alpha: Option<f32>) -> Confusion {
     let mut c = Confusion::new(vec!["no_deploy".into(), "deploy".into()]);
     for (i, f) in frames.iter().enumerate() {
-        let fa = survey::wit_analysis(i as u64, None, &f.analysis, alpha);
-        let d = survey::decide(plugin, "primary", &fa);
+        let fa = decide::wit_analysis(i as u64, None, &f.analysis, alpha);
+        let d = decide::decide(plugin, "primary", &fa);
         c.add(usize::from(f.deploy), usize::from(d.deploy));
     }
     c
@@ -604,15 +605,13 @@ fn decide_all(plugin: &mut Plugin, frames: &[LabelledAnalysis], alpha: Option<f3
 
 /// Deployment decisions at the profile's α, and the α sweep (0 to 1 by 0.05).
 pub fn decisions(
-    profile: &Profile,
-    base: &Path,
+    plan: &RunPlan,
     frames: &[LabelledAnalysis],
 ) -> Result<(Confusion, Vec<SweepPoint>), EvalError> {
-    let host =
-        PolicyHost::new(rgs_policy_host::HostOptions::default()).map_err(survey::RunError::Host)?;
-    let mut policies = survey::load_policies(&host, profile, base)?;
-    let (spec, plugin) = &mut policies[0];
-    let at_profile = decide_all(plugin, frames, spec.alpha);
+    let mut policies = Policies::load(plan)?;
+    let primary = policies.primary();
+    let (alpha, plugin) = (primary.spec.alpha, &mut primary.plugin);
+    let at_profile = decide_all(plugin, frames, alpha);
     let mut sweep = Vec::new();
     if plugin.metadata().needs_alpha {
         for k in 0..=20 {
@@ -748,14 +747,13 @@ pub fn point_coverage(
 
 /// Predicted vs point-count coverage for each annotated image in `images`.
 pub fn coverage(
-    profile: &Profile,
-    base: &Path,
+    plan: &RunPlan,
     images: &Path,
     truth: &BTreeMap<String, (f64, usize)>,
 ) -> Result<Vec<CoverageRow>, EvalError> {
-    let cfg = crate::pipeline::inference_config(profile, base);
+    let cfg = plan.inference.clone();
     let coral = cfg.classes.iter().position(|c| c == "coral");
-    let mut engine = rgs_infer::Engine::new(cfg).map_err(survey::RunError::Model)?;
+    let mut engine = rgs_infer::Engine::new(cfg).map_err(EvalError::Model)?;
     let mut out = Vec::new();
     for (name, (pts, n)) in truth {
         let p = images.join(name);

@@ -1,13 +1,14 @@
-//! The RGS runtime: profile validation, the mapping of a profile onto inference and
-//! policies, the survey loop and replay. The `rgs` binary is a thin command-line layer over
-//! these modules.
+//! The RGS runtime: load, check and plan a profile ([`plan`]), validate it ([`validate`]),
+//! decide frame sets ([`decide`]), run a survey ([`run`]), replay and evaluate. The `rgs`
+//! binary is a thin command-line layer over these modules.
 
+pub mod decide;
 pub mod eval;
 pub mod metrics;
-pub mod pipeline;
+pub mod plan;
 pub mod replay;
 pub mod report;
-pub mod survey;
+pub mod run;
 pub mod validate;
 
 pub use rgs_profile as profile;

@@ -2,10 +2,9 @@
 //! model needed) with another α, policy or plugin, and reports where decisions differ.
 //! Replaying with the profile that recorded the log reproduces every decision bit for bit.
 
-use crate::survey::{self, RunError};
-use rgs_policy_host::PolicyHost;
-use rgs_profile::{OnMissingCamera, Profile};
-use rgs_survey::{DecisionLog, LogReader, PolicyDecision};
+use crate::decide::{Policies, PolicyLoadError};
+use crate::plan::RunPlan;
+use rgs_survey::{DecisionLog, LogError, LogReader, PolicyDecision};
 use serde::Serialize;
 use std::path::Path;
 
@@ -52,22 +51,32 @@ fn identical(a: &PolicyDecision, b: &PolicyDecision) -> bool {
         && a.fail_safe == b.fail_safe
 }
 
-/// Re-decides every record of `log` with `profile`'s actuating policy; with `out`, writes
-/// the re-decided records as a new log.
-pub fn replay(
-    log: &Path,
-    profile: &Profile,
-    profile_path: &Path,
-    out: Option<&Path>,
-) -> Result<ReplayReport, RunError> {
-    let base = profile_path.parent().unwrap_or(Path::new("."));
-    let host = PolicyHost::new(rgs_policy_host::HostOptions::default()).map_err(RunError::Host)?;
-    let mut policies = survey::load_policies(&host, profile, base)?;
+/// Why a replay could not run or went wrong.
+#[derive(Debug, thiserror::Error)]
+pub enum ReplayError {
+    /// The plan's policies could not be loaded.
+    #[error(transparent)]
+    Policies(#[from] PolicyLoadError),
+    /// The log could not be read, or the new log written.
+    #[error(transparent)]
+    Log(#[from] LogError),
+}
+
+impl ReplayReport {
+    /// True when every re-decided record is bit-identical to the recorded one.
+    pub fn identical(&self) -> bool {
+        self.not_identical == 0
+    }
+}
+
+/// Re-decides every record of `log` with the plan's policies (the same decide path as
+/// `rgs run`); with `out`, writes the re-decided records as a new log.
+pub fn replay(log: &Path, plan: &RunPlan, out: Option<&Path>) -> Result<ReplayReport, ReplayError> {
+    let mut policies = Policies::load(plan)?;
     let mut writer = match out {
         Some(p) => Some(DecisionLog::open(p, false)?.0),
         None => None,
     };
-    let plugin_sha = profile.decision.policy.sha256.to_string();
     let mut rep = ReplayReport::default();
     for rec in LogReader::open(log)? {
         let mut rec = rec?;
@@ -79,26 +88,16 @@ pub fn replay(
             continue;
         };
         rep.redecided += 1;
-        // The runtime (not the policy) took the fail-safe decision for a frame set with a
-        // missing camera when the profile says so: replay does the same.
-        let forced = (!rec.missing_cameras.is_empty()
-            && profile.frame_sync.on_missing_camera == OnMissingCamera::FailSafe)
-            .then(|| {
-                rec.fail_safe_cause
-                    .clone()
-                    .unwrap_or_else(|| "missing camera".into())
-            });
-        let mut decisions = Vec::with_capacity(policies.len());
-        for (spec, plugin) in policies.iter_mut() {
-            decisions.push(match &forced {
-                Some(cause) => survey::fail_safe_decision(&spec.name, cause),
-                None => {
-                    let fa = survey::wit_analysis(rec.seq, rec.timestamp_ms, a, spec.alpha);
-                    survey::decide(plugin, &spec.name, &fa)
-                }
-            });
-        }
-        let mut new = decisions.remove(0);
+        // The runtime's fail-safe rule (a missing camera when the profile says so), as in
+        // `rgs run`; the recorded cause stands for the fault that caused it.
+        let decided = policies.decide(
+            rec.seq,
+            rec.timestamp_ms,
+            Some(a),
+            &rec.missing_cameras,
+            rec.fail_safe_cause.as_deref(),
+        );
+        let (mut new, decisions) = (decided.decision, decided.shadow);
         // Latency is a measurement, not part of the decision.
         new.latency_us = rec.decision.latency_us;
         rep.deploys_replayed += u64::from(new.deploy);
@@ -119,7 +118,7 @@ pub fn replay(
         if let Some(w) = writer.as_mut() {
             rec.decision = new;
             rec.shadow = decisions;
-            rec.hashes.plugin = plugin_sha.clone();
+            rec.hashes.plugin = plan.hashes.plugin.clone();
             w.append(&rec)?;
         }
     }

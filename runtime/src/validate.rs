@@ -4,7 +4,8 @@
 //! the profile means (references, hashes, consistency). Each file gets a [`FileReport`];
 //! the output formats in [`crate::report`] render them.
 
-use rgs_profile::{Diagnostic, ParsedProfile, Pass, SemanticOptions, SourceText};
+use crate::plan;
+use rgs_profile::{Checked, Diagnostic, Pass, SourceText};
 use std::path::{Path, PathBuf};
 
 /// What to check.
@@ -42,6 +43,40 @@ pub struct FileReport {
 }
 
 impl FileReport {
+    /// The report of a profile whose text or shape is wrong.
+    pub fn unloadable(u: rgs_profile::Unloadable) -> FileReport {
+        FileReport {
+            name: u.name,
+            profile_name: None,
+            text: u.text,
+            diagnostics: vec![u.diagnostic],
+            notes: Vec::new(),
+        }
+    }
+
+    /// The report of the semantic pass (and the pins) of a loaded profile.
+    pub fn checked(c: &Checked) -> FileReport {
+        let mut r = FileReport {
+            name: c.loaded.name.clone(),
+            profile_name: Some(c.loaded.profile.name.to_string()),
+            text: Some(c.loaded.text.clone()),
+            diagnostics: c.diagnostics.clone(),
+            notes: Vec::new(),
+        };
+        r.sort();
+        r
+    }
+
+    /// Errors first, then by position.
+    fn sort(&mut self) {
+        self.diagnostics.sort_by_key(|d| {
+            (
+                d.severity,
+                d.position.map(|p| (p.line, p.column)).unwrap_or((0, 0)),
+            )
+        });
+    }
+
     /// True when no finding is an error.
     pub fn is_valid(&self) -> bool {
         !self.diagnostics.iter().any(Diagnostic::is_error)
@@ -142,77 +177,52 @@ pub fn read_input(input: &Input) -> Result<SourceText, InputError> {
     })
 }
 
-/// Validates one profile's text.
+/// Validates one profile's text: the load and check of every command that runs a profile
+/// ([`crate::plan`]), then the model and plugin passes.
 pub fn validate_source(src: SourceText, opts: &ValidateOptions) -> FileReport {
-    let SourceText {
-        name,
-        base_dir,
-        text,
-    } = src;
-    let text = match text {
-        Ok(t) => t,
-        Err(d) => {
-            return FileReport {
-                name,
-                profile_name: None,
-                text: None,
-                diagnostics: vec![d],
-                notes: Vec::new(),
-            };
-        }
+    let loaded = match rgs_profile::load_source(src) {
+        Ok(l) => l,
+        Err(u) => return FileReport::unloadable(u),
     };
-    let mut diagnostics = Vec::new();
-    let mut notes = Vec::new();
-    let mut profile_name = None;
-    match rgs_profile::parse(&text) {
-        Err(d) => diagnostics.push(d),
-        Ok(parsed) => {
-            profile_name = Some(parsed.profile.name.to_string());
-            if !opts.schema_only {
-                let report = rgs_profile::check(
-                    &parsed.profile,
-                    &parsed.document,
-                    &base_dir,
-                    SemanticOptions { check_files: true },
-                );
-                diagnostics.extend(report.diagnostics);
-                let verified = |key: &str| report.verified_files.iter().any(|f| f.key == key);
-                if verified("classifier.model") {
-                    model_checks(&parsed, &base_dir, opts, &mut diagnostics, &mut notes);
-                }
-                plugin_checks(&parsed, &base_dir, &verified, &mut diagnostics, &mut notes);
-            }
-        }
+    if opts.schema_only {
+        return FileReport {
+            name: loaded.name,
+            profile_name: Some(loaded.profile.name.to_string()),
+            text: Some(loaded.text),
+            diagnostics: Vec::new(),
+            notes: Vec::new(),
+        };
     }
-    diagnostics.sort_by_key(|d| {
-        (
-            d.severity,
-            d.position.map(|p| (p.line, p.column)).unwrap_or((0, 0)),
-        )
-    });
-    FileReport {
-        name,
-        profile_name,
-        text: Some(text),
-        diagnostics,
-        notes,
+    let checked = rgs_profile::check_profile(loaded);
+    let mut report = FileReport::checked(&checked);
+    if let Some(cfg) = plan::inference_config(&checked) {
+        model_checks(
+            &checked,
+            cfg,
+            opts,
+            &mut report.diagnostics,
+            &mut report.notes,
+        );
     }
+    plugin_checks(&checked, &mut report.diagnostics, &mut report.notes);
+    report.sort();
+    report
 }
 
 /// Pass 3 (model): the real model's inputs, outputs and `rgs.*` metadata against the
 /// profile, and the execution provider that will run it.
 fn model_checks(
-    parsed: &ParsedProfile,
-    base: &Path,
+    checked: &Checked,
+    mut cfg: rgs_infer::InferenceConfig,
     opts: &ValidateOptions,
     out: &mut Vec<Diagnostic>,
     notes: &mut Vec<String>,
 ) {
-    let doc = &parsed.document;
-    let mut cfg = crate::pipeline::inference_config(&parsed.profile, base);
+    let doc = &checked.loaded.document;
     cfg.dylib_path = opts.ort_dylib.clone();
     let key = "classifier.model";
-    let info = match rgs_infer::describe(&cfg.model_path, cfg.dylib_path.as_deref()) {
+    let bytes = cfg.model_bytes.clone().unwrap_or_default();
+    let info = match rgs_infer::describe_bytes(&cfg.model_path, &bytes, cfg.dylib_path.as_deref()) {
         Ok(i) => i,
         Err(e) => {
             out.push(
@@ -312,26 +322,16 @@ fn pointer_to_path(pointer: &str) -> String {
 
 /// Pass 3 (plugins): every policy loads, its WIT version is accepted, it supports the
 /// profile's level, its settings are accepted and α is there when it needs it.
-fn plugin_checks(
-    parsed: &ParsedProfile,
-    base: &Path,
-    verified: &dyn Fn(&str) -> bool,
-    out: &mut Vec<Diagnostic>,
-    notes: &mut Vec<String>,
-) {
-    let doc = &parsed.document;
-    let specs = match crate::pipeline::policy_specs(&parsed.profile, base) {
-        Ok(s) => s,
-        Err(e) => {
-            out.push(Diagnostic::error(
-                Pass::Plugin,
-                "asset-unreadable",
-                "decision.assets",
-                e.to_string(),
-            ));
-            return;
-        }
-    };
+fn plugin_checks(checked: &Checked, out: &mut Vec<Diagnostic>, notes: &mut Vec<String>) {
+    let doc = &checked.loaded.document;
+    // A policy whose component or an asset did not verify has its semantic finding already.
+    let specs: Vec<_> = plan::policy_specs(checked)
+        .into_iter()
+        .filter_map(Result::ok)
+        .collect();
+    if specs.is_empty() {
+        return;
+    }
     let host = match rgs_policy_host::PolicyHost::new(rgs_policy_host::HostOptions::default()) {
         Ok(h) => h,
         Err(e) => {
@@ -344,12 +344,9 @@ fn plugin_checks(
             return;
         }
     };
-    let level = crate::pipeline::wit_level(parsed.profile.classifier.level);
+    let level = plan::wit_level(checked.profile().classifier.level);
     for spec in specs {
         let key = format!("{}.policy", spec.key);
-        if !verified(&key) {
-            continue;
-        }
         match host.load(&spec.config) {
             Err(rgs_policy_host::LoadError::SettingsRejected { name, problems, .. }) => {
                 for pr in problems {

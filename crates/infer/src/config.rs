@@ -101,8 +101,13 @@ impl ProviderSpec {
 /// Everything rgs-infer needs to turn frames into per-patch class probabilities.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct InferenceConfig {
-    /// The ONNX model.
+    /// The ONNX model (named in messages; read from disk only when `model_bytes` is `None`).
     pub model_path: PathBuf,
+    /// The model's bytes, already read and verified against the profile's pin: when given,
+    /// the session is built from these bytes and the file is not opened again, so what was
+    /// hashed is what runs.
+    #[serde(skip)]
+    pub model_bytes: Option<std::sync::Arc<[u8]>>,
     /// Class names in the model's output order.
     pub classes: Vec<String>,
     /// Patch or image level.
@@ -142,6 +147,7 @@ impl InferenceConfig {
     pub fn paper_default(model_path: impl Into<PathBuf>) -> Self {
         Self {
             model_path: model_path.into(),
+            model_bytes: None,
             classes: vec!["no_deploy".into(), "coral".into(), "deploy".into()],
             level: Level::Patch,
             input_width: 256,

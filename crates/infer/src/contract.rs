@@ -94,13 +94,31 @@ impl std::fmt::Display for Finding {
     }
 }
 
-pub(crate) fn sha256_file(path: &Path) -> Result<String, InferError> {
+/// sha256 of `bytes`, lowercase hex.
+pub(crate) fn sha256_hex(bytes: &[u8]) -> String {
     use sha2::Digest;
-    let bytes = std::fs::read(path).map_err(|e| InferError::Model {
+    hex::encode(sha2::Sha256::digest(bytes))
+}
+
+/// The model's bytes: the verified ones of the configuration, else the file read now.
+pub(crate) fn model_bytes(cfg: &InferenceConfig) -> Result<std::sync::Arc<[u8]>, InferError> {
+    if let Some(b) = &cfg.model_bytes {
+        return Ok(b.clone());
+    }
+    read_model(&cfg.model_path).map(Into::into)
+}
+
+fn read_model(path: &Path) -> Result<Vec<u8>, InferError> {
+    if !path.is_file() {
+        return Err(InferError::Model {
+            path: path.to_path_buf(),
+            reason: "no such file".into(),
+        });
+    }
+    std::fs::read(path).map_err(|e| InferError::Model {
         path: path.to_path_buf(),
         reason: format!("cannot read the file: {e}"),
-    })?;
-    Ok(hex::encode(sha2::Sha256::digest(&bytes)))
+    })
 }
 
 fn tensor_info(name: &str, dtype: &ValueType) -> TensorInfo {
@@ -168,14 +186,24 @@ pub(crate) fn model_info_from_session(
 /// Describes a model as the runtime sees it (opens it on the CPU provider).
 /// `dylib` is the explicit ONNX Runtime library (after `ORT_DYLIB_PATH`).
 pub fn describe(model: &Path, dylib: Option<&Path>) -> Result<ModelInfo, InferError> {
+    let bytes = read_model(model)?;
+    describe_bytes(model, &bytes, dylib)
+}
+
+/// Describes a model from its bytes (already read and verified); `model` names it.
+pub fn describe_bytes(
+    model: &Path,
+    bytes: &[u8],
+    dylib: Option<&Path>,
+) -> Result<ModelInfo, InferError> {
     let (env, ort_path) = crate::runtime::environment(dylib)?;
-    let sha = sha256_file(model)?;
+    let sha = sha256_hex(bytes);
     let session = Session::builder(env)
         .and_then(|b| {
             b.with_no_environment_execution_providers()
                 .map_err(Into::into)
         })
-        .and_then(|mut b| b.commit_from_file(model))
+        .and_then(|mut b| b.commit_from_memory(bytes))
         .map_err(|e| InferError::Model {
             path: model.to_path_buf(),
             reason: e.to_string(),

@@ -96,17 +96,30 @@ struct Prepared {
 
 /// Where a frame's pixels come from.
 #[derive(Debug, Clone, Copy)]
-enum FrameInput<'a> {
+pub enum FrameInput<'a> {
     /// Read the file at the frame's path.
     File,
     /// Encoded bytes already in memory (a ROS 2 `CompressedImage`).
     Bytes(&'a [u8]),
     /// Raw interleaved RGB8 pixels (a ROS 2 `Image`).
     Rgb {
+        /// Width in pixels.
         width: u32,
+        /// Height in pixels.
         height: u32,
+        /// `width * height * 3` bytes.
         rgb: &'a [u8],
     },
+}
+
+/// A frame's analysis together with the frame it was made from (at its reduced DCT scale,
+/// orientation applied): what an overlay of this frame is drawn on.
+#[derive(Debug)]
+pub struct Analyzed {
+    /// The analysis.
+    pub analysis: FrameAnalysis,
+    /// The decoded frame.
+    pub frame: DecodedFrame,
 }
 
 impl Prep {
@@ -241,14 +254,9 @@ impl Engine {
     pub fn new(cfg: InferenceConfig) -> Result<Self, InferError> {
         cfg.validate()?;
         let (env, ort_path) = runtime::environment(cfg.dylib_path.as_deref())?;
-        if !cfg.model_path.is_file() {
-            return Err(InferError::Model {
-                path: cfg.model_path.clone(),
-                reason: "no such file".into(),
-            });
-        }
-        let sha = contract::sha256_file(&cfg.model_path)?;
-        let built = runtime::build_session(env, &cfg, &sha)?;
+        let bytes = contract::model_bytes(&cfg)?;
+        let sha = contract::sha256_hex(&bytes);
+        let built = runtime::build_session(env, &cfg, &bytes, &sha)?;
         let info =
             contract::model_info_from_session(&built.session, &cfg.model_path, sha, ort_path)?;
         let findings = contract::check_contract(&info, &cfg);
@@ -349,10 +357,19 @@ impl Engine {
         result
     }
 
-    /// The last frame decoded by [`Engine::analyze`] and friends (at its reduced DCT scale,
-    /// orientation applied): what overlays are drawn on.
-    pub fn last_decoded(&self) -> &DecodedFrame {
-        &self.prep.frame
+    /// Analyses one frame and hands back the decoded frame with its analysis (for overlays).
+    /// `name` names the frame in errors and in the result (for [`FrameInput::File`], it is
+    /// the file read).
+    pub fn analyze_with_frame(
+        &mut self,
+        name: &Path,
+        src: FrameInput<'_>,
+    ) -> Result<Analyzed, InferError> {
+        let analysis = self.analyze_input(name, src)?;
+        Ok(Analyzed {
+            analysis,
+            frame: std::mem::take(&mut self.prep.frame),
+        })
     }
 
     /// Analyses frames in order, decoding frame N+1 on a second thread while frame N runs

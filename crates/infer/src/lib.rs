@@ -19,7 +19,9 @@ pub mod python;
 pub mod runtime;
 
 pub use config::{InferenceConfig, Level, OutputKind, ProviderKind, ProviderSpec};
-pub use contract::{Finding, ModelInfo, Severity, TensorInfo, check_contract, describe};
-pub use engine::{Engine, FrameAnalysis, PatchResult, StageTimings};
+pub use contract::{
+    Finding, ModelInfo, Severity, TensorInfo, check_contract, describe, describe_bytes,
+};
+pub use engine::{Analyzed, Engine, FrameAnalysis, FrameInput, PatchResult, StageTimings};
 pub use error::{FrameError, InferError};
 pub use runtime::{ProviderAttempt, resolve_dylib};

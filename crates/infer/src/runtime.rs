@@ -175,6 +175,7 @@ impl std::fmt::Debug for BuiltSession {
 pub(crate) fn build_session(
     env: &Environment,
     cfg: &InferenceConfig,
+    model: &[u8],
     model_sha256: &str,
 ) -> Result<BuiltSession, InferError> {
     let default_list = [ProviderSpec::new(ProviderKind::Cpu)];
@@ -185,7 +186,7 @@ pub(crate) fn build_session(
     };
     let mut attempts = Vec::new();
     for spec in list {
-        match try_provider(env, cfg, spec, model_sha256) {
+        match try_provider(env, cfg, spec, model, model_sha256) {
             Ok(session) => {
                 attempts.push(ProviderAttempt {
                     provider: spec.kind,
@@ -220,6 +221,7 @@ fn try_provider(
     env: &Environment,
     cfg: &InferenceConfig,
     spec: &ProviderSpec,
+    model: &[u8],
     model_sha256: &str,
 ) -> Result<Session, String> {
     let dispatch = match spec.kind {
@@ -264,7 +266,5 @@ fn try_provider(
     let mut builder = builder
         .with_execution_providers([dispatch])
         .map_err(|e| e.to_string())?;
-    builder
-        .commit_from_file(&cfg.model_path)
-        .map_err(|e| e.to_string())
+    builder.commit_from_memory(model).map_err(|e| e.to_string())
 }

@@ -17,8 +17,12 @@ pub enum FailSafe {
 /// One plugin as a profile pins and limits it.
 #[derive(Debug, Clone)]
 pub struct PluginConfig {
-    /// Path of the component (`.wasm`).
+    /// Path of the component (`.wasm`); read only when `wasm_bytes` is `None`.
     pub wasm_path: PathBuf,
+    /// The component's bytes, already read (and verified by the caller against its pin):
+    /// when given, the host checks the pin against these bytes and runs them, and the file
+    /// is not opened again, so what was hashed is what runs.
+    pub wasm_bytes: Option<std::sync::Arc<[u8]>>,
     /// Expected sha256 of the file, lowercase or uppercase hex (64 digits).
     pub sha256: String,
     /// Settings handed to `init` (serialized as JSON text); usually an object.
@@ -47,6 +51,7 @@ impl PluginConfig {
     pub fn new(wasm_path: impl Into<PathBuf>, sha256: impl Into<String>) -> Self {
         PluginConfig {
             wasm_path: wasm_path.into(),
+            wasm_bytes: None,
             sha256: sha256.into(),
             settings: serde_json::Value::Object(Default::default()),
             assets: Vec::new(),

@@ -231,10 +231,15 @@ impl PolicyHost {
     /// Loads, checks and pre-instantiates a plugin, and probes its `init`.
     pub fn load(&self, cfg: &PluginConfig) -> Result<Plugin, LoadError> {
         let path = cfg.wasm_path.clone();
-        let bytes = std::fs::read(&path).map_err(|source| LoadError::Read {
-            path: path.clone(),
-            source,
-        })?;
+        let bytes = match &cfg.wasm_bytes {
+            Some(b) => b.clone(),
+            None => std::fs::read(&path)
+                .map_err(|source| LoadError::Read {
+                    path: path.clone(),
+                    source,
+                })?
+                .into(),
+        };
         let expected = cfg.sha256.trim().to_ascii_lowercase();
         if expected.len() != 64 || !expected.bytes().all(|b| b.is_ascii_hexdigit()) {
             return Err(LoadError::BadSha256Pin {

@@ -6,6 +6,7 @@
 //! ([`semantic`]), describes them as a JSON Schema ([`schema`]) and reports problems as
 //! [`Diagnostic`]s that name the file, line, column and key path.
 
+pub mod checked;
 pub mod diagnostic;
 pub mod load;
 pub mod model;
@@ -14,6 +15,9 @@ pub mod schema;
 pub mod semantic;
 pub mod yaml;
 
+pub use checked::{
+    Checked, LoadError, Loaded, ProfileInput, Unloadable, check as check_profile, load, load_source,
+};
 pub use diagnostic::{Diagnostic, Pass, Position, Severity};
 pub use load::{ParsedProfile, ReadError, SourceText, parse, read_file, read_stream};
 pub use model::*;
@@ -21,4 +25,4 @@ pub use newtypes::{
     CORAL_CLASS, ClassList, DEPLOY_CLASS, Id, Label, NonNegative, PROFILE_VERSION, Positive,
     RelPath, Sha256, UnitInterval, Version,
 };
-pub use semantic::{SemanticOptions, SemanticReport, check, sha256_file};
+pub use semantic::{MAX_PINNED_BYTES, Pinned, SemanticOptions, SemanticReport, check, sha256_file};

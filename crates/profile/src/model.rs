@@ -74,6 +74,37 @@ pub struct Vessel {
     /// spot stays in view when a footprint is given too).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub latency_budget_ms: Option<Positive>,
+    /// What to do with a deploy decision that is ready after the latency budget: the spot
+    /// has left the camera's view, so a device dropped now lands somewhere else. `skip`
+    /// (the default) does not actuate; `actuate` drops anyway. Either way the record says
+    /// the frame set was late and by how many ms.
+    #[serde(default, skip_serializing_if = "OnLate::is_default")]
+    pub on_late: OnLate,
+}
+
+/// What the runtime does with a decision that is ready after the latency budget.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "kebab-case")]
+pub enum OnLate {
+    /// Do not actuate: the spot the decision is about has left the view.
+    #[default]
+    Skip,
+    /// Actuate anyway (the device lands behind the spot that was decided on).
+    Actuate,
+}
+
+impl OnLate {
+    /// The YAML spelling.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            OnLate::Skip => "skip",
+            OnLate::Actuate => "actuate",
+        }
+    }
+
+    fn is_default(&self) -> bool {
+        *self == OnLate::Skip
+    }
 }
 
 impl Vessel {
@@ -417,6 +448,28 @@ pub struct Camera {
     /// Optional calibration: seabed width covered across the track (m).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub footprint_across_track_m: Option<Positive>,
+    /// Symbolic links among the frames of a `folder`, `watch` or `list` source: `refuse`
+    /// (the default: each gets an error record and is not read) or `within-folder` (a link
+    /// whose target stays inside the source's folder is read; any other is refused).
+    #[serde(default, skip_serializing_if = "Symlinks::is_default")]
+    pub symlinks: Symlinks,
+}
+
+/// Whether frames that are symbolic links are read.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "kebab-case")]
+pub enum Symlinks {
+    /// Every symbolic link is refused with an error record.
+    #[default]
+    Refuse,
+    /// A link whose target resolves inside the source's folder is read.
+    WithinFolder,
+}
+
+impl Symlinks {
+    fn is_default(&self) -> bool {
+        *self == Symlinks::Refuse
+    }
 }
 
 /// A side of the vessel.

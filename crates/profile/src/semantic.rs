@@ -9,6 +9,7 @@ use sha2::{Digest, Sha256};
 use std::collections::{BTreeMap, BTreeSet};
 use std::io::Read;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 /// What pass 2 may look at.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -23,13 +24,18 @@ impl Default for SemanticOptions {
     }
 }
 
-/// A referenced file that exists and matched its hash.
+/// A referenced file whose bytes matched their pin. The bytes are kept: what was hashed is
+/// what runs (the model handed to ONNX Runtime, the plugin to wasmtime, the assets to `init`).
 #[derive(Debug, Clone, PartialEq, Eq)]
-pub struct ResolvedFile {
+pub struct Pinned {
     /// The key path of the reference (`classifier.model`).
     pub key: String,
     /// The resolved path on disk.
     pub path: PathBuf,
+    /// The sha256 of `bytes` (lowercase hex; equal to the pin).
+    pub sha256: String,
+    /// The file's bytes as they were read and hashed.
+    pub bytes: Arc<[u8]>,
 }
 
 /// The result of pass 2.
@@ -37,8 +43,9 @@ pub struct ResolvedFile {
 pub struct SemanticReport {
     /// Errors and warnings.
     pub diagnostics: Vec<Diagnostic>,
-    /// Files that exist and match (later passes load these).
-    pub verified_files: Vec<ResolvedFile>,
+    /// Files that exist and match their pin, with the bytes that were hashed (later passes
+    /// and the run use these bytes, never the file again).
+    pub verified_files: Vec<Pinned>,
 }
 
 /// Runs every semantic check.
@@ -334,29 +341,72 @@ impl Checker<'_> {
         }
         for (key, f) in refs {
             let path = f.path.resolve(self.base_dir);
-            match sha256_file(&path) {
+            match read_pinned_file(&path) {
                 Err(e) if e.kind() == std::io::ErrorKind::NotFound => self.error(
                     "missing-file",
                     &format!("{key}.path"),
-                    format!("`{}` does not exist (resolved to {})", f.path, path.display()),
+                    format!(
+                        "`{}` does not exist (resolved to {})",
+                        f.path,
+                        path.display()
+                    ),
                 ),
                 Err(e) => self.error(
                     "unreadable-file",
                     &format!("{key}.path"),
                     format!("cannot read `{}` ({}): {e}", f.path, path.display()),
                 ),
-                Ok(actual) if actual != f.sha256.as_str() => self.error(
-                    "sha256-mismatch",
-                    &format!("{key}.sha256"),
-                    format!(
-                        "`{}` has sha256 {actual}, but the profile pins {}: the file changed, or the pin is stale",
-                        f.path, f.sha256
-                    ),
-                ),
-                Ok(_) => self.report.verified_files.push(ResolvedFile { key, path }),
+                Ok(bytes) => {
+                    let actual = hex::encode(Sha256::digest(&bytes));
+                    if actual != f.sha256.as_str() {
+                        self.error(
+                            "sha256-mismatch",
+                            &format!("{key}.sha256"),
+                            format!(
+                                "`{}` has sha256 {actual}, but the profile pins {}: the file changed, or the pin is stale",
+                                f.path, f.sha256
+                            ),
+                        );
+                    } else {
+                        self.report.verified_files.push(Pinned {
+                            key,
+                            path,
+                            sha256: actual,
+                            bytes: bytes.into(),
+                        });
+                    }
+                }
             }
         }
     }
+}
+
+/// Largest file a profile may pin (model, plugin, asset): 4 GiB.
+pub const MAX_PINNED_BYTES: u64 = 4 << 30;
+
+/// Reads a pinned file whole (it is hashed and then used from memory).
+fn read_pinned_file(path: &Path) -> std::io::Result<Vec<u8>> {
+    let mut f = std::fs::File::open(path)?;
+    let meta = f.metadata()?;
+    if meta.is_dir() {
+        return Err(std::io::Error::other("is a directory, not a file"));
+    }
+    if !meta.is_file() {
+        return Err(std::io::Error::other(
+            "not a regular file (a FIFO, socket or device)",
+        ));
+    }
+    if meta.len() > MAX_PINNED_BYTES {
+        return Err(std::io::Error::other(format!(
+            "{} bytes, more than the {MAX_PINNED_BYTES} a pinned file may have",
+            meta.len()
+        )));
+    }
+    let mut bytes = Vec::with_capacity(meta.len() as usize);
+    (&mut f)
+        .take(MAX_PINNED_BYTES + 1)
+        .read_to_end(&mut bytes)?;
+    Ok(bytes)
 }
 
 /// The SHA-256 of a file, as lowercase hex, read in blocks.

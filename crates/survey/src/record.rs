@@ -7,6 +7,8 @@ use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
+pub use rgs_profile::{Level, Side};
+
 /// The decision log format this runtime writes and reads.
 pub const LOG_FORMAT: u32 = 1;
 
@@ -62,6 +64,10 @@ pub struct DecisionRecord {
     pub hashes: Hashes,
     /// Latency of each stage, in milliseconds.
     pub latency_ms: StageLatency,
+    /// When the decision was ready after the latency budget: by how many ms. A late frame
+    /// set does not actuate unless the profile says `vessel.on_late: actuate`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub late_by_ms: Option<f64>,
 }
 
 /// A GPS fix (WGS 84 degrees).
@@ -93,7 +99,7 @@ pub struct FrameRef {
 #[serde(deny_unknown_fields)]
 pub struct Analysis {
     /// `image` or `patch`.
-    pub level: String,
+    pub level: Level,
     /// Class names in output order.
     pub classes: Vec<String>,
     /// One entry per camera.
@@ -107,7 +113,7 @@ pub struct CameraAnalysis {
     /// Camera id.
     pub id: String,
     /// `port`, `starboard` or `centre`.
-    pub side: String,
+    pub side: Side,
     /// Grid rows (1 at image level).
     pub rows: u32,
     /// Grid columns (1 at image level).

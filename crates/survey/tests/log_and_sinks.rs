@@ -23,11 +23,11 @@ fn record(seq: u64) -> DecisionRecord {
         missing_cameras: vec![],
         dropped_before: 0,
         analysis: Some(Analysis {
-            level: "patch".into(),
+            level: rgs_survey::record::Level::Patch,
             classes: vec!["no_deploy".into(), "coral".into(), "deploy".into()],
             cameras: vec![CameraAnalysis {
                 id: "down".into(),
-                side: "centre".into(),
+                side: rgs_survey::record::Side::Centre,
                 rows: 1,
                 cols: 2,
                 probs: vec![0.1, 0.7, 0.2, 0.123_456_79, 0.3, 0.576_543_2],
@@ -52,6 +52,7 @@ fn record(seq: u64) -> DecisionRecord {
         provider: Some("cpu".into()),
         hashes: Hashes::default(),
         latency_ms: StageLatency::default(),
+        late_by_ms: None,
     }
 }
 

@@ -97,6 +97,7 @@ impl ModelFlags {
                     .collect::<Result<Vec<_>>>()?;
                 InferenceConfig {
                     model_path: model,
+                    model_bytes: None,
                     classes: self
                         .classes
                         .split(',')

@@ -3,7 +3,7 @@
 
 use anyhow::{Context, Result, bail};
 use rgs::eval::{self, LabelMap};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::ExitCode;
 
 /// Output format of `rgs eval`.
@@ -95,12 +95,6 @@ fn label_map(pairs: &[String]) -> Result<LabelMap> {
     Ok(m)
 }
 
-fn base(p: &Path) -> PathBuf {
-    p.parent()
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from("."))
-}
-
 /// Runs `rgs eval`.
 pub fn run(cmd: &EvalCmd) -> Result<ExitCode> {
     match cmd {
@@ -111,12 +105,12 @@ pub fn run(cmd: &EvalCmd) -> Result<ExitCode> {
             map,
             format,
         } => {
-            let prof = super::load_profile(profile)?;
+            let plan = super::plan_profile(profile)?;
             let map = label_map(map)?;
             let conf = if input.is_dir() {
-                eval::patches_from_folders(&prof, &base(profile), input, &map)?
+                eval::patches_from_folders(&plan, input, &map)?
             } else {
-                eval::patches_from_csv(&prof, &base(profile), input, images.as_deref(), &map)?
+                eval::patches_from_csv(&plan, input, images.as_deref(), &map)?
             };
             match format {
                 EvalFormat::Table => {
@@ -144,7 +138,8 @@ pub fn run(cmd: &EvalCmd) -> Result<ExitCode> {
             plots,
             format,
         } => {
-            let prof = super::load_profile(profile)?;
+            let plan = super::plan_profile(profile)?;
+            let prof = &plan.profile;
             let frames = match log {
                 Some(l) => eval::labelled_from_log(l, input)?,
                 None => {
@@ -152,13 +147,13 @@ pub fn run(cmd: &EvalCmd) -> Result<ExitCode> {
                         images: images.as_deref(),
                         split: split.as_deref(),
                     };
-                    eval::analyse_labelled_frames(&prof, &base(profile), input, &sel)?
+                    eval::analyse_labelled_frames(&plan, input, &sel)?
                 }
             };
             if frames.is_empty() {
                 bail!("no labelled frame found in {}", input.display());
             }
-            let (conf, sweep) = eval::decisions(&prof, &base(profile), &frames)?;
+            let (conf, sweep) = eval::decisions(&plan, &frames)?;
             if let Some(dir) = plots {
                 std::fs::create_dir_all(dir)
                     .with_context(|| format!("creating {}", dir.display()))?;
@@ -216,9 +211,9 @@ pub fn run(cmd: &EvalCmd) -> Result<ExitCode> {
             ignore,
             format,
         } => {
-            let prof = super::load_profile(profile)?;
+            let plan = super::plan_profile(profile)?;
             let truth = eval::point_coverage(points, labelset, ignore)?;
-            let rows = eval::coverage(&prof, &base(profile), images, &truth)?;
+            let rows = eval::coverage(&plan, images, &truth)?;
             let mae = eval::coverage_mae(&rows);
             match format {
                 EvalFormat::Table => {

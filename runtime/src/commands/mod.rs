@@ -10,37 +10,38 @@ pub mod run;
 pub mod schema;
 pub mod validate;
 
-use anyhow::{Context, Result, bail};
+use anyhow::Result;
+use rgs::plan::{PlanError, RunPlan};
+use rgs::report::{self, Format};
+use rgs_profile::ProfileInput;
+use std::io::IsTerminal;
 use std::path::Path;
 
-/// Reads and parses a profile for a command that needs one (errors name the file and
-/// point at `rgs validate`).
-pub fn load_profile(path: &Path) -> Result<rgs_profile::Profile> {
-    let src =
-        rgs_profile::read_file(path).with_context(|| format!("reading {}", path.display()))?;
-    let text = match src.text {
-        Ok(t) => t,
-        Err(d) => bail!("{}: {}", path.display(), d.message),
-    };
-    let parsed = rgs_profile::parse(&text).map_err(|d| {
-        let at = d
-            .position
-            .map(|p| format!(":{}:{}", p.line, p.column))
-            .unwrap_or_default();
-        anyhow::anyhow!(
-            "{}{at}: {} (run `rgs validate {}` for every problem)",
-            path.display(),
-            d.message,
-            path.display()
-        )
-    })?;
-    Ok(parsed.profile)
+/// Loads, checks and plans the profile of a command that runs one (`-` reads standard
+/// input). A profile the validator refuses stops here: its report (file:line:column, key
+/// path, the line) goes to stderr as `rgs validate` prints it, and the error says so once.
+pub fn plan_profile(path: &Path) -> Result<RunPlan> {
+    match rgs::plan::prepare(&ProfileInput::from_arg(path)) {
+        Ok(plan) => {
+            for w in &plan.warnings {
+                tracing::warn!(profile = %plan.source, key = %w.path, "{}", w.message);
+            }
+            Ok(plan)
+        }
+        Err(PlanError::Rejected(report)) => {
+            let color = std::io::stderr().is_terminal() && std::env::var_os("NO_COLOR").is_none();
+            eprint!(
+                "{}",
+                report::render(Format::Human, std::slice::from_ref(&*report), color)
+            );
+            Err(PlanError::Rejected(report).into())
+        }
+        Err(e) => Err(e.into()),
+    }
 }
 
 /// The inference configuration of a profile, for commands that take `--profile`.
 pub fn inference_from_profile(path: Option<&Path>) -> Result<Option<rgs_infer::InferenceConfig>> {
     let Some(path) = path else { return Ok(None) };
-    let profile = load_profile(path)?;
-    let base = path.parent().unwrap_or(Path::new("."));
-    Ok(Some(rgs::pipeline::inference_config(&profile, base)))
+    Ok(Some(plan_profile(path)?.inference))
 }

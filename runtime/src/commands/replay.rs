@@ -19,12 +19,16 @@ pub struct ReplayArgs {
     /// Print JSON instead of text.
     #[arg(long)]
     pub json: bool,
+    /// Exit 1 when any re-decided decision is not bit-identical to the recorded one.
+    #[arg(long)]
+    pub check: bool,
 }
 
-/// Runs `rgs replay`.
+/// Runs `rgs replay`: exit 0, or with `--check` 1 when a decision differs; 2 when it could
+/// not run.
 pub fn run(args: &ReplayArgs) -> Result<ExitCode> {
-    let profile = super::load_profile(&args.profile)?;
-    let rep = rgs::replay::replay(&args.log, &profile, &args.profile, args.out.as_deref())?;
+    let plan = super::plan_profile(&args.profile)?;
+    let rep = rgs::replay::replay(&args.log, &plan, args.out.as_deref())?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&rep)?);
     } else {
@@ -55,6 +59,13 @@ pub fn run(args: &ReplayArgs) -> Result<ExitCode> {
                 d.reason
             );
         }
+    }
+    if args.check && !rep.identical() {
+        eprintln!(
+            "rgs replay: exit 1 (--check): {} of {} re-decided frame sets differ from the log",
+            rep.not_identical, rep.redecided
+        );
+        return Ok(ExitCode::from(1));
     }
     Ok(ExitCode::SUCCESS)
 }

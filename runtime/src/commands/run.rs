@@ -1,7 +1,7 @@
 //! `rgs run --profile P`: a survey from frames to drop decisions.
 
 use anyhow::{Context, Result, bail};
-use rgs::survey::{OutputPaths, RunOptions, Survey};
+use rgs::run::{OutputPaths, RunOptions, Survey};
 use std::collections::BTreeMap;
 use std::io::IsTerminal;
 use std::path::PathBuf;
@@ -41,9 +41,13 @@ pub struct RunArgs {
     pub throttle_ms: Option<u64>,
 }
 
-/// Runs `rgs run`.
+/// Runs `rgs run`: exit 0 when the survey ran to its end with no alarm, 1 when a policy's
+/// consecutive-failure alarm fired or the run stopped early (the reason is the last line),
+/// 2 when it could not start (a profile the validator refuses, a model or plugin that does
+/// not load, an unreadable source) or an output could not be written.
 pub fn run(args: &RunArgs) -> Result<ExitCode> {
-    let profile = super::load_profile(&args.profile)?;
+    let plan = super::plan_profile(&args.profile)?;
+    let profile = &plan.profile;
     let mut frames_override = BTreeMap::new();
     for f in &args.frames {
         let (cam, dir) = match f.split_once('=') {
@@ -70,18 +74,12 @@ pub fn run(args: &RunArgs) -> Result<ExitCode> {
     {
         bail!("--live needs --frames DIR or `watch` sources for every camera");
     }
-    let base = args
-        .profile
-        .parent()
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from("."));
-    let out = OutputPaths::from_profile(&profile, &base, args.out.as_deref());
+    let out = OutputPaths::from_plan(&plan, args.out.as_deref());
     let opts = RunOptions {
         resume: args.resume,
         live: args.live,
         frames_override,
         max_sets: args.max_sets,
-        ort_dylib: args.onnxruntime.clone(),
         progress: match args.progress.as_str() {
             "always" => true,
             "never" => false,
@@ -89,19 +87,21 @@ pub fn run(args: &RunArgs) -> Result<ExitCode> {
         },
         throttle: args.throttle_ms.map(Duration::from_millis),
     };
-    let mut survey = Survey::load(profile, &args.profile, args.onnxruntime.clone())
-        .with_context(|| format!("loading {}", args.profile.display()))?;
+    let source = plan.source.clone();
+    let mut survey = Survey::load(plan, args.onnxruntime.clone())
+        .with_context(|| format!("cannot start the survey of {source}"))?;
     tracing::info!(provider = %survey.provider(), "model loaded");
     let summary = survey.run(&out, &opts)?;
     eprintln!(
-        "rgs run: {} frame sets decided ({} resumed), {} deploy decisions, {} devices dropped, {} fail-safe, {} dropped under backpressure, {} over budget; provider {}",
+        "rgs run: {} frame sets decided ({} resumed), {} deploy decisions, {} devices dropped, {} fail-safe, {} dropped under backpressure, {} late ({} drops not actuated); provider {}",
         summary.sets,
         summary.resumed,
         summary.deploy_decisions,
         summary.drops,
         summary.fail_safe,
         summary.dropped_sets,
-        summary.over_budget,
+        summary.late,
+        summary.late_not_actuated,
         summary.provider
     );
     eprintln!(
@@ -118,5 +118,20 @@ pub fn run(args: &RunArgs) -> Result<ExitCode> {
     if let Some(r) = &out.report {
         eprintln!("rgs run: report       {}", r.display());
     }
-    Ok(ExitCode::SUCCESS)
+    let mut failed = false;
+    if summary.alarm {
+        eprintln!(
+            "rgs run: exit 1: a policy plugin failed `decision.max_consecutive_failures` frame sets in a row (see the log's fail-safe causes)"
+        );
+        failed = true;
+    }
+    if let Some(why) = &summary.stopped_early {
+        eprintln!("rgs run: exit 1: the run stopped early: {why}");
+        failed = true;
+    }
+    Ok(if failed {
+        ExitCode::from(1)
+    } else {
+        ExitCode::SUCCESS
+    })
 }

@@ -1,0 +1,238 @@
+//! Deciding a frame set: the one path from an analysis to the logged decisions, used by
+//! `rgs run`, `rgs replay` and `rgs eval` alike. It builds the WIT analysis, calls the
+//! actuating policy and the shadows (each in a fresh sandbox), and applies the runtime's
+//! fail-safe rule (no analysis, or a missing camera when the profile says so) once.
+
+use crate::plan::{PolicySpec, RunPlan};
+use rgs_policy_host::{Camera as WitCamera, FrameAnalysis as WitAnalysis, Plugin, PolicyHost};
+use rgs_profile::OnMissingCamera;
+use rgs_survey::{Analysis, PolicyDecision, SideDecision};
+
+/// Why the policies could not be loaded (a command stops before its first frame set).
+#[derive(Debug, thiserror::Error)]
+pub enum PolicyLoadError {
+    /// The policy host (wasmtime engine, epoch ticker) could not start.
+    #[error("policy host: {0}")]
+    Host(rgs_policy_host::LoadError),
+    /// A plugin could not be loaded.
+    #[error("{key}: {source}")]
+    Plugin {
+        /// Key path of the policy in the profile.
+        key: String,
+        /// Why.
+        #[source]
+        source: rgs_policy_host::LoadError,
+    },
+}
+
+/// A loaded policy and its profile entry.
+#[derive(Debug)]
+pub struct Policy {
+    /// The profile entry.
+    pub spec: PolicySpec,
+    /// The plugin.
+    pub plugin: Plugin,
+}
+
+/// The actuating policy and its shadows, loaded on one host that lives as long as they do
+/// (the host's epoch ticker enforces `time_per_call_ms`).
+#[derive(Debug)]
+pub struct Policies {
+    /// The actuating policy first, then the shadows, in profile order.
+    pub list: Vec<Policy>,
+    on_missing_camera: OnMissingCamera,
+    alarmed: bool,
+    _host: PolicyHost,
+}
+
+/// The decisions of one frame set: the actuating policy's and the shadows'.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Decided {
+    /// The actuating policy's decision.
+    pub decision: PolicyDecision,
+    /// The shadows' decisions, in profile order.
+    pub shadow: Vec<PolicyDecision>,
+    /// The cause of a fail-safe decision the runtime took without asking the policies.
+    pub forced: Option<String>,
+}
+
+impl Policies {
+    /// Loads every policy of a plan from its verified bytes.
+    pub fn load(plan: &RunPlan) -> Result<Policies, PolicyLoadError> {
+        let host = PolicyHost::new(rgs_policy_host::HostOptions::default())
+            .map_err(PolicyLoadError::Host)?;
+        let mut list = Vec::with_capacity(plan.policies.len());
+        for spec in &plan.policies {
+            let plugin = host
+                .load(&spec.config)
+                .map_err(|source| PolicyLoadError::Plugin {
+                    key: format!("{}.policy", spec.key),
+                    source,
+                })?;
+            list.push(Policy {
+                spec: spec.clone(),
+                plugin,
+            });
+        }
+        Ok(Policies {
+            list,
+            on_missing_camera: plan.profile.frame_sync.on_missing_camera,
+            alarmed: false,
+            _host: host,
+        })
+    }
+
+    /// The actuating policy.
+    pub fn primary(&mut self) -> &mut Policy {
+        &mut self.list[0]
+    }
+
+    /// The runtime's fail-safe rule: a frame set without an analysis, or with a camera
+    /// missing (its frame absent or unreadable) when `frame_sync.on_missing_camera` is
+    /// `fail-safe`, is not handed to the policies. `cause` is the first fault seen.
+    pub fn forced_fail_safe(
+        &self,
+        analysis: Option<&Analysis>,
+        missing: &[String],
+        cause: Option<&str>,
+    ) -> Option<String> {
+        if analysis.is_none() {
+            return Some(
+                cause
+                    .unwrap_or("no analysis for this frame set")
+                    .to_string(),
+            );
+        }
+        if !missing.is_empty() && self.on_missing_camera == OnMissingCamera::FailSafe {
+            return Some(
+                cause
+                    .map(str::to_string)
+                    .unwrap_or_else(|| format!("no frame from camera(s) {}", missing.join(", "))),
+            );
+        }
+        None
+    }
+
+    /// Decides one frame set: the fail-safe rule, else every policy in its sandbox.
+    pub fn decide(
+        &mut self,
+        seq: u64,
+        timestamp_ms: Option<i64>,
+        analysis: Option<&Analysis>,
+        missing: &[String],
+        cause: Option<&str>,
+    ) -> Decided {
+        let forced = self.forced_fail_safe(analysis, missing, cause);
+        let mut all = Vec::with_capacity(self.list.len());
+        for p in &mut self.list {
+            all.push(match (&forced, analysis) {
+                (None, Some(a)) => {
+                    let fa = wit_analysis(seq, timestamp_ms, a, p.spec.alpha);
+                    let (d, alarm) = decide_noting_alarm(&mut p.plugin, &p.spec.name, &fa);
+                    self.alarmed |= alarm;
+                    d
+                }
+                (Some(c), _) => fail_safe_decision(&p.spec.name, c),
+                (None, None) => fail_safe_decision(&p.spec.name, "no analysis for this frame set"),
+            });
+        }
+        let decision = all.remove(0);
+        Decided {
+            decision,
+            shadow: all,
+            forced,
+        }
+    }
+
+    /// True when any policy has raised its consecutive-failure alarm during this run.
+    pub fn alarm_raised(&self) -> bool {
+        self.alarmed
+    }
+}
+
+/// The WIT analysis a policy decides on, from a recorded analysis.
+pub fn wit_analysis(
+    seq: u64,
+    timestamp_ms: Option<i64>,
+    a: &Analysis,
+    alpha: Option<f32>,
+) -> WitAnalysis {
+    WitAnalysis {
+        frame_index: seq,
+        timestamp_ns: timestamp_ms
+            .and_then(|t| u64::try_from(t).ok())
+            .map(|t| t * 1_000_000),
+        level: crate::plan::wit_level(a.level),
+        classes: a.classes.clone(),
+        alpha,
+        cameras: a
+            .cameras
+            .iter()
+            .map(|c| WitCamera {
+                id: c.id.clone(),
+                side: c.side.as_str().to_string(),
+                rows: c.rows,
+                cols: c.cols,
+                probs: c.probs.clone(),
+            })
+            .collect(),
+    }
+}
+
+/// Runs one policy on an analysis and turns its outcome into a log entry.
+pub fn decide(policy: &mut Plugin, name: &str, fa: &WitAnalysis) -> PolicyDecision {
+    decide_noting_alarm(policy, name, fa).0
+}
+
+/// [`decide`], and whether the policy's consecutive-failure alarm fired on this call.
+fn decide_noting_alarm(
+    policy: &mut Plugin,
+    name: &str,
+    fa: &WitAnalysis,
+) -> (PolicyDecision, bool) {
+    let o = policy.decide(fa);
+    if o.alarm {
+        tracing::error!(
+            policy = name,
+            failures = o.consecutive_failures,
+            "policy plugin failed {} frame sets in a row: decisions are fail-safe until it recovers",
+            o.consecutive_failures
+        );
+    }
+    let d = PolicyDecision {
+        policy: name.to_string(),
+        deploy: o.decision.deploy,
+        score: o.decision.score,
+        reason: o.decision.reason.clone(),
+        per_side: o
+            .decision
+            .sides
+            .iter()
+            .map(|s| SideDecision {
+                side: s.side.clone(),
+                deploy: s.deploy,
+                score: s.score,
+            })
+            .collect(),
+        coverage: o.decision.coverage,
+        fail_safe: o.fail_safe,
+        cause: o.cause.as_ref().map(|c| format!("{} ({})", c, c.kind())),
+        latency_us: o.latency.as_micros() as u64,
+    };
+    (d, o.alarm)
+}
+
+/// A fail-safe decision taken without asking the policy (no analysis to decide on).
+pub fn fail_safe_decision(name: &str, cause: &str) -> PolicyDecision {
+    PolicyDecision {
+        policy: name.to_string(),
+        deploy: false,
+        score: 0.0,
+        reason: format!("fail-safe: {cause}"),
+        per_side: vec![],
+        coverage: None,
+        fail_safe: true,
+        cause: Some(cause.to_string()),
+        latency_us: 0,
+    }
+}

@@ -1,0 +1,167 @@
+//! A frame set through the model: each camera's frame read, decoded and analysed; a frame
+//! that cannot be is a fault of that camera (logged, and the set goes on without it).
+
+use rgs_infer::frame::DecodedFrame;
+use rgs_infer::{Engine, FrameInput};
+use rgs_profile::Side;
+use rgs_survey::frames::{Frame, FrameSet, Payload};
+use rgs_survey::{Analysis, CameraAnalysis, StageLatency};
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// One camera's frame as analysed: what its overlay is drawn from.
+#[derive(Debug)]
+pub struct CameraFrame {
+    /// The camera.
+    pub camera: String,
+    /// The decoded frame (reduced DCT scale, orientation applied).
+    pub frame: DecodedFrame,
+    /// Argmax class of each patch, row-major.
+    pub argmax: Vec<usize>,
+    /// Grid rows and columns.
+    pub grid: (u32, u32),
+}
+
+/// What the model made of a frame set.
+#[derive(Debug, Default)]
+pub struct Analysed {
+    /// The analysis the policies decide on (absent when no camera's frame could be analysed).
+    pub analysis: Option<Analysis>,
+    /// Cameras without a usable frame in this set: missing from the set, or whose frame
+    /// could not be analysed.
+    pub missing: Vec<String>,
+    /// Why frames could not be analysed, one line per camera (`camera C frame F: why`).
+    pub faults: Vec<String>,
+    /// The decoded frames, for overlays (only when asked for).
+    pub frames: Vec<CameraFrame>,
+    /// Per-stage latency of the analysis.
+    pub latency: StageLatency,
+}
+
+/// Analyses every frame of a set; `keep_frames` keeps the decoded frames for overlays.
+pub fn analyse_set(
+    engine: &mut Engine,
+    set: &FrameSet,
+    sides: &BTreeMap<String, Side>,
+    level: rgs_profile::Level,
+    classes: &[String],
+    keep_frames: bool,
+    seq: u64,
+) -> Analysed {
+    let mut out = Analysed {
+        missing: set.missing.clone(),
+        ..Analysed::default()
+    };
+    let mut cams = Vec::new();
+    for f in &set.frames {
+        match analyse_frame(engine, f) {
+            Ok(a) => {
+                let t = &a.analysis.timings;
+                out.latency.read += t.read_ms;
+                out.latency.decode += t.decode_ms;
+                out.latency.preprocess += t.preprocess_ms;
+                out.latency.inference += t.inference_ms;
+                let patches = &a.analysis.patches;
+                let mut probs = Vec::with_capacity(patches.len() * classes.len());
+                for p in patches {
+                    probs.extend_from_slice(&p.probabilities);
+                }
+                let grid = (a.analysis.rows, a.analysis.cols);
+                if keep_frames {
+                    out.frames.push(CameraFrame {
+                        camera: f.camera.clone(),
+                        argmax: patches.iter().map(|p| p.argmax).collect(),
+                        frame: a.frame,
+                        grid,
+                    });
+                }
+                cams.push(CameraAnalysis {
+                    id: f.camera.clone(),
+                    side: sides.get(&f.camera).copied().unwrap_or(Side::Centre),
+                    rows: grid.0,
+                    cols: grid.1,
+                    probs,
+                });
+            }
+            Err(e) => {
+                tracing::error!(seq, camera = %f.camera, error = %e, "frame could not be analysed");
+                out.faults.push(format!("camera {}: {e}", f.camera));
+                out.missing.push(f.camera.clone());
+            }
+        }
+    }
+    out.analysis = (!cams.is_empty()).then(|| Analysis {
+        level,
+        classes: classes.to_vec(),
+        cameras: cams,
+    });
+    out
+}
+
+/// One frame through the engine. The error names the frame once.
+fn analyse_frame(engine: &mut Engine, f: &Frame) -> Result<rgs_infer::Analyzed, String> {
+    let name = Path::new(&f.source);
+    let r = match &f.payload {
+        Payload::File(p) => engine.analyze_with_frame(p, FrameInput::File),
+        Payload::Encoded { bytes, .. } => engine.analyze_with_frame(name, FrameInput::Bytes(bytes)),
+        Payload::Raw {
+            width,
+            height,
+            encoding,
+            step,
+            data,
+        } => {
+            let rgb = raw_to_rgb(*width, *height, encoding, *step, data)
+                .map_err(|e| format!("frame {}: {e}", f.source))?;
+            engine.analyze_with_frame(
+                name,
+                FrameInput::Rgb {
+                    width: *width,
+                    height: *height,
+                    rgb: &rgb,
+                },
+            )
+        }
+    };
+    r.map_err(|e| e.to_string())
+}
+
+/// Converts a ROS raw image to RGB8.
+pub fn raw_to_rgb(
+    width: u32,
+    height: u32,
+    encoding: &str,
+    step: u32,
+    data: &[u8],
+) -> Result<Vec<u8>, String> {
+    let (w, h, step) = (width as usize, height as usize, step as usize);
+    let bpp = match encoding {
+        "rgb8" | "bgr8" => 3,
+        "rgba8" | "bgra8" => 4,
+        "mono8" => 1,
+        other => {
+            return Err(format!(
+                "raw image encoding `{other}` is not supported (rgb8, bgr8, rgba8, bgra8, mono8)"
+            ));
+        }
+    };
+    if step < w * bpp || data.len() < step * h {
+        return Err(format!(
+            "{encoding} image {w}x{h} with step {step} has {} bytes",
+            data.len()
+        ));
+    }
+    let swap = encoding.starts_with("bgr");
+    let mut out = Vec::with_capacity(w * h * 3);
+    for y in 0..h {
+        let row = &data[y * step..y * step + w * bpp];
+        for px in row.chunks_exact(bpp) {
+            match bpp {
+                1 => out.extend_from_slice(&[px[0], px[0], px[0]]),
+                _ if swap => out.extend_from_slice(&[px[2], px[1], px[0]]),
+                _ => out.extend_from_slice(&px[..3]),
+            }
+        }
+    }
+    Ok(out)
+}

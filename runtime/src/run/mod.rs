@@ -1,0 +1,161 @@
+//! `rgs run`: the survey loop. For every frame set: decode, analyse, decide, actuate,
+//! record. A fault in one frame or one plugin never stops the run: the profile's fail-safe
+//! decision is taken, logged and counted, and the next frame set goes on.
+//!
+//! The modules follow the data flow: [`sources`] (frame sets from folders, lists, bags, or a
+//! live watch thread), [`analyse`] (a frame set through the model), [`crate::decide`] (the
+//! policies), [`actuate`] (dispensers and triggers, the latency deadline), [`products`]
+//! (overlays, GeoJSON, report) and [`survey_loop`] (the loop that ties them together and
+//! writes the decision log).
+
+pub mod actuate;
+pub mod analyse;
+pub mod products;
+pub mod sources;
+pub mod survey_loop;
+
+use crate::decide::{Policies, PolicyLoadError};
+use crate::plan::RunPlan;
+use rgs_survey::{LogError, frames, sink};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+pub use analyse::raw_to_rgb;
+pub use survey_loop::RunSummary;
+
+/// Errors that stop a run before it starts, or stop it early (a run that has started never
+/// stops on a frame's or a plugin's fault; it stops on an output it cannot write).
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// The model could not be loaded.
+    #[error("classifier.model: {0}")]
+    Model(#[from] rgs_infer::InferError),
+    /// A policy could not be loaded.
+    #[error(transparent)]
+    Policies(#[from] PolicyLoadError),
+    /// A frame source could not be read.
+    #[error("camera `{camera}`: {source}")]
+    Frames {
+        /// The camera.
+        camera: String,
+        /// Why.
+        #[source]
+        source: frames::FrameError,
+    },
+    /// The decision log could not be opened or written.
+    #[error(transparent)]
+    Log(#[from] LogError),
+    /// The trigger sink could not be opened.
+    #[error("dispenser.trigger: {0}")]
+    Sink(#[from] sink::SinkError),
+    /// An output could not be written.
+    #[error("{what} {path}: {message}")]
+    Output {
+        /// Which output.
+        what: &'static str,
+        /// Where.
+        path: String,
+        /// Why.
+        message: String,
+    },
+}
+
+/// Where the outputs of a run go.
+#[derive(Debug, Clone)]
+pub struct OutputPaths {
+    /// The decision log.
+    pub decision_log: PathBuf,
+    /// Overlay directory, when overlays are on.
+    pub overlays: Option<PathBuf>,
+    /// Overlay file extension.
+    pub overlay_ext: &'static str,
+    /// GeoJSON track.
+    pub geojson: Option<PathBuf>,
+    /// HTML report.
+    pub report: Option<PathBuf>,
+}
+
+impl OutputPaths {
+    /// The plan's outputs, or all under `out_dir` when given.
+    pub fn from_plan(plan: &RunPlan, out_dir: Option<&Path>) -> OutputPaths {
+        let o = &plan.profile.outputs;
+        let base = &plan.base;
+        let overlay_ext = match o.overlays.format {
+            rgs_profile::OverlayFormat::Jpeg => "jpg",
+            rgs_profile::OverlayFormat::Png => "png",
+        };
+        match out_dir {
+            Some(d) => OutputPaths {
+                decision_log: d.join("decisions.jsonl"),
+                overlays: o.overlays.enabled.then(|| d.join("overlays")),
+                overlay_ext,
+                geojson: Some(d.join("track.geojson")),
+                report: Some(d.join("report.html")),
+            },
+            None => OutputPaths {
+                decision_log: o.decision_log.resolve(base),
+                overlays: o
+                    .overlays
+                    .dir
+                    .as_ref()
+                    .filter(|_| o.overlays.enabled)
+                    .map(|d| d.resolve(base)),
+                overlay_ext,
+                geojson: o.geojson.as_ref().map(|g| g.resolve(base)),
+                report: o.report.as_ref().map(|r| r.resolve(base)),
+            },
+        }
+    }
+}
+
+/// How a run is asked to go.
+#[derive(Debug, Clone, Default)]
+pub struct RunOptions {
+    /// Continue an existing decision log after its last complete record.
+    pub resume: bool,
+    /// Watch the cameras' folders for new frames (live mode, newest frame set wins).
+    pub live: bool,
+    /// Per camera, a folder of frames replacing the profile's source.
+    pub frames_override: BTreeMap<String, PathBuf>,
+    /// Stop after this many frame sets (from the start of the survey).
+    pub max_sets: Option<u64>,
+    /// Print a progress line on stderr.
+    pub progress: bool,
+    /// Sleep this long after each frame set (lets tests kill a run mid-way).
+    pub throttle: Option<Duration>,
+}
+
+/// Everything a run holds: the plan, the model on its provider, the policies on their host.
+#[derive(Debug)]
+pub struct Survey {
+    plan: RunPlan,
+    engine: rgs_infer::Engine,
+    policies: Policies,
+}
+
+impl Survey {
+    /// Loads the model and the plugins of a plan (from the plan's verified bytes).
+    /// `ort_dylib` is the explicit ONNX Runtime library.
+    pub fn load(plan: RunPlan, ort_dylib: Option<PathBuf>) -> Result<Survey, RunError> {
+        let mut cfg = plan.inference.clone();
+        cfg.dylib_path = ort_dylib;
+        let engine = rgs_infer::Engine::new(cfg)?;
+        let policies = Policies::load(&plan)?;
+        Ok(Survey {
+            plan,
+            engine,
+            policies,
+        })
+    }
+
+    /// The execution provider running the model.
+    pub fn provider(&self) -> String {
+        self.engine.provider().as_str().to_string()
+    }
+
+    /// The plan this survey runs.
+    pub fn plan(&self) -> &RunPlan {
+        &self.plan
+    }
+}

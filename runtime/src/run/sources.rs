@@ -1,0 +1,266 @@
+//! Frame sets in: every camera's frames listed and matched by time (folders, lists, ROS 2
+//! bags), or a live watch thread that hands the newest frame set to the loop.
+
+use super::{RunError, RunOptions};
+use crate::plan::RunPlan;
+use rgs_profile::Source;
+use rgs_survey::frames::{self, FrameSet};
+use std::sync::{Arc, Condvar, Mutex};
+use std::time::{Duration, Instant};
+
+/// A frame set and the moment the runtime received it (its latency budget counts from
+/// then).
+#[derive(Debug)]
+pub struct Arrived {
+    /// The frames.
+    pub set: FrameSet,
+    /// When the runtime had the set.
+    pub at: Instant,
+    /// Frame sets replaced by newer ones before this one was taken (backpressure).
+    pub dropped_before: u64,
+}
+
+/// Where frame sets come from.
+#[derive(Debug)]
+pub enum Sets {
+    /// Every camera's frames listed up front and matched into sets.
+    Batch(std::vec::IntoIter<FrameSet>),
+    /// Folders watched as the cameras write them.
+    Live {
+        /// The single-slot mailbox the watch thread fills.
+        mailbox: Arc<Mailbox>,
+        /// The watch thread.
+        thread: Option<std::thread::JoinHandle<()>>,
+        /// Live frame sets to skip (already decided before a resume).
+        skip: u64,
+    },
+}
+
+impl Sets {
+    /// Opens the sources of a plan; `skip` sets already in the log are passed over.
+    pub fn open(plan: &RunPlan, opts: &RunOptions, skip: u64) -> Result<Sets, RunError> {
+        if !opts.live
+            && let Some(batch) = batch_sources(plan, opts)?
+        {
+            let mut it = batch.into_iter();
+            for _ in 0..skip {
+                if it.next().is_none() {
+                    break;
+                }
+            }
+            return Ok(Sets::Batch(it));
+        }
+        let mailbox = Arc::new(Mailbox::default());
+        let thread = start_live(plan, mailbox.clone(), opts)?;
+        Ok(Sets::Live {
+            mailbox,
+            thread: Some(thread),
+            skip,
+        })
+    }
+
+    /// Frame sets left to decide, when known up front.
+    pub fn remaining(&self) -> Option<u64> {
+        match self {
+            Sets::Batch(it) => Some(it.len() as u64),
+            Sets::Live { .. } => None,
+        }
+    }
+
+    /// The next frame set, waiting for it in live mode; `None` at the end of the survey.
+    pub fn next_set(&mut self) -> Option<Arrived> {
+        match self {
+            Sets::Batch(it) => it.next().map(|set| Arrived {
+                set,
+                at: Instant::now(),
+                dropped_before: 0,
+            }),
+            Sets::Live { mailbox, skip, .. } => loop {
+                let a = mailbox.take()?;
+                // On resume, live frame sets already decided are skipped by count.
+                if *skip > 0 {
+                    *skip -= 1;
+                    continue;
+                }
+                return Some(a);
+            },
+        }
+    }
+
+    /// Stops the live thread (if any) and waits for it.
+    pub fn close(&mut self) {
+        if let Sets::Live {
+            mailbox, thread, ..
+        } = self
+        {
+            mailbox.close();
+            if let Some(t) = thread.take() {
+                let _ = t.join();
+            }
+        }
+    }
+}
+
+impl Drop for Sets {
+    fn drop(&mut self) {
+        self.close();
+    }
+}
+
+/// Every camera's frames, matched into sets; `None` when a camera is a live `watch` source.
+fn batch_sources(plan: &RunPlan, opts: &RunOptions) -> Result<Option<Vec<FrameSet>>, RunError> {
+    let mut per_camera = Vec::new();
+    let mut ids = Vec::new();
+    for cam in &plan.profile.cameras {
+        let id = cam.id.to_string();
+        let err = |source| RunError::Frames {
+            camera: id.clone(),
+            source,
+        };
+        let frames = if let Some(dir) = opts.frames_override.get(&id) {
+            frames::folder(&id, dir).map_err(err)?
+        } else {
+            match &cam.source {
+                Source::Folder(d) => frames::folder(&id, &d.resolve(&plan.base)).map_err(err)?,
+                Source::List(f) => frames::list(&id, &f.resolve(&plan.base)).map_err(err)?,
+                Source::Mcap(m) => {
+                    frames::mcap(&id, &m.path.resolve(&plan.base), m.topic.as_str()).map_err(err)?
+                }
+                Source::Watch(_) => return Ok(None),
+            }
+        };
+        per_camera.push(frames);
+        ids.push(id);
+    }
+    Ok(Some(frames::match_frame_sets(
+        &ids,
+        per_camera,
+        plan.profile.frame_sync.tolerance_ms.get(),
+    )))
+}
+
+/// A single-slot mailbox: the newest frame set wins, replaced ones are counted.
+#[derive(Debug, Default)]
+pub struct Mailbox {
+    slot: Mutex<MailboxSlot>,
+    cv: Condvar,
+}
+
+#[derive(Debug, Default)]
+struct MailboxSlot {
+    set: Option<(FrameSet, Instant)>,
+    replaced: u64,
+    closed: bool,
+}
+
+impl Mailbox {
+    fn put(&self, set: FrameSet) {
+        let mut g = self.slot.lock().unwrap_or_else(|e| e.into_inner());
+        if g.set.replace((set, Instant::now())).is_some() {
+            g.replaced += 1;
+        }
+        self.cv.notify_one();
+    }
+
+    fn close(&self) {
+        let mut g = self.slot.lock().unwrap_or_else(|e| e.into_inner());
+        g.closed = true;
+        self.cv.notify_one();
+    }
+
+    /// The next set and how many were dropped before it; `None` when closed and empty.
+    fn take(&self) -> Option<Arrived> {
+        let mut g = self.slot.lock().unwrap_or_else(|e| e.into_inner());
+        loop {
+            if let Some((set, at)) = g.set.take() {
+                let dropped_before = std::mem::take(&mut g.replaced);
+                return Some(Arrived {
+                    set,
+                    at,
+                    dropped_before,
+                });
+            }
+            if g.closed {
+                return None;
+            }
+            g = self.cv.wait(g).unwrap_or_else(|e| e.into_inner());
+        }
+    }
+
+    fn is_closed(&self) -> bool {
+        self.slot.lock().map(|g| g.closed).unwrap_or(true)
+    }
+}
+
+/// Starts the thread that watches every camera's folder and fills the mailbox.
+fn start_live(
+    plan: &RunPlan,
+    mailbox: Arc<Mailbox>,
+    opts: &RunOptions,
+) -> Result<std::thread::JoinHandle<()>, RunError> {
+    let mut watches = Vec::new();
+    let mut ids = Vec::new();
+    for cam in &plan.profile.cameras {
+        let id = cam.id.to_string();
+        let idle_of = |s: Option<rgs_profile::Positive>, default: f64| {
+            Duration::from_secs_f64(s.map(|s| s.get()).unwrap_or(default))
+        };
+        let (dir, idle) = match (&cam.source, opts.frames_override.get(&id)) {
+            (Source::Watch(w), Some(d)) => (d.clone(), idle_of(w.stop_after_idle_s, 10.0)),
+            (_, Some(d)) => (d.clone(), Duration::from_secs(10)),
+            (Source::Watch(w), None) => (
+                w.dir.resolve(&plan.base),
+                idle_of(w.stop_after_idle_s, 30.0),
+            ),
+            (_, None) => {
+                return Err(RunError::Frames {
+                    camera: id,
+                    source: frames::FrameError::Io {
+                        path: plan.base.clone(),
+                        source: std::io::Error::other(
+                            "live mode needs every camera to be a `watch` source or a --frames folder",
+                        ),
+                    },
+                });
+            }
+        };
+        watches.push(frames::Watch::new(&id, &dir, idle));
+        ids.push(id);
+    }
+    let thread = std::thread::Builder::new()
+        .name("rgs-live-frames".into())
+        .spawn(move || {
+            while !mailbox.is_closed() {
+                let mut set = FrameSet {
+                    frames: Vec::new(),
+                    missing: Vec::new(),
+                };
+                let mut ended = 0;
+                for (i, w) in watches.iter_mut().enumerate() {
+                    match w.next_frame() {
+                        Ok(Some(f)) => set.frames.push(f),
+                        Ok(None) => {
+                            ended += 1;
+                            set.missing.push(ids[i].clone());
+                        }
+                        Err(e) => {
+                            tracing::error!(camera = %ids[i], error = %e, "camera watch failed");
+                            ended += 1;
+                            set.missing.push(ids[i].clone());
+                        }
+                    }
+                }
+                if ended == watches.len() {
+                    break;
+                }
+                mailbox.put(set);
+            }
+            mailbox.close();
+        })
+        .map_err(|e| RunError::Output {
+            what: "live frame thread",
+            path: String::new(),
+            message: e.to_string(),
+        })?;
+    Ok(thread)
+}
