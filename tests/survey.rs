@@ -29,20 +29,9 @@ fn run_py(args: &[&str]) {
     );
 }
 
-/// Frames from the demo generator (small, for speed).
+/// Frames from the demo generator (small, for speed), with its default scene.
 fn make_frames(dir: &Path, count: usize) {
-    let d = dir.to_str().expect("utf-8");
-    let n = count.to_string();
-    run_py(&[
-        "demo/make_frames.py",
-        d,
-        "--count",
-        &n,
-        "--width",
-        "896",
-        "--height",
-        "512",
-    ]);
+    make_frames_seeded(dir, count, 7);
 }
 
 /// A model from rgs-infer's generator: `tiny` (32x32) or `mobilenetv3_small` (256x256).
@@ -145,6 +134,15 @@ outputs:
     let p = dir.join("profile.yaml");
     std::fs::write(&p, text).expect("write profile");
     p
+}
+
+/// A port and a starboard camera, each on its own folder.
+fn two_cameras(port: &Path, starboard: &Path) -> String {
+    format!(
+        "  - {{ id: port, side: port, source: {{ folder: \"{}\" }} }}\n  - {{ id: starboard, side: starboard, source: {{ folder: \"{}\" }} }}",
+        port.display(),
+        starboard.display()
+    )
 }
 
 fn one_camera(frames: &Path) -> String {
@@ -519,15 +517,7 @@ fn two_cameras_per_side_with_a_missing_camera_and_udp_triggers() {
         &Setup {
             fusion: "{ per-side: [port, starboard] }",
             trigger: format!("{{ udp: \"{}\" }}", rx.local_addr().expect("addr")),
-            ..Setup::new(
-                model,
-                format!(
-                    "  - {{ id: port, side: port, source: {{ folder: \"{}\" }} }}\n  - {{ id: starboard, side: starboard, source: {{ folder: \"{}\" }} }}",
-                    port.display(),
-                    stbd.display()
-                ),
-                out.clone(),
-            )
+            ..Setup::new(model, two_cameras(&port, &stbd), out.clone())
         },
     );
     run_survey(&profile, &[]);
@@ -874,15 +864,7 @@ fn two_cameras_each_overlay_shows_its_own_frame() {
         &Setup {
             input: 256,
             fusion: "{ per-side: [port, starboard] }",
-            ..Setup::new(
-                trained_model(),
-                format!(
-                    "  - {{ id: port, side: port, source: {{ folder: \"{}\" }} }}\n  - {{ id: starboard, side: starboard, source: {{ folder: \"{}\" }} }}",
-                    port.display(),
-                    stbd.display()
-                ),
-                out.clone(),
-            )
+            ..Setup::new(trained_model(), two_cameras(&port, &stbd), out.clone())
         },
     );
     run_survey(&profile, &[]);
