@@ -2,10 +2,11 @@
 
 Moorea MCR LTER quadrats carry point labels. Two kinds of patch come from them:
 
-* grid cells: the paper's 4 x 7 grid, cell (r, c) = the top-left floor(H/4) x floor(W/7)
-  block of its grid slot (exactly what the runtime feeds the model), labelled by the majority
-  of the labelled points inside it; ties go to the first of coral, no_deploy, deploy (never
-  call a cell a drop site when as many points say coral); cells without points are dropped;
+* grid cells: the paper's 4 x 7 grid as the research code cuts it (`grid.py`: cell (r, c)
+  is the floor(H/4) x floor(W/7) block starting at the `np.array_split` offsets, exactly what
+  the runtime feeds the model), labelled by the majority of the labelled points inside that
+  block; ties go to the first of coral, no_deploy, deploy (never call a cell a drop site when
+  as many points say coral); cells without points are dropped;
 * point-centred crops: a window of the grid cell's size (floor(H/4) x floor(W/7)) centred on
   each labelled point, shifted to stay inside the photo, labelled by that point. Same scale and
   aspect as the grid cells, so training and inference see the same geometry.
@@ -25,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from . import CLASSES, GRID_COLS, GRID_ROWS, INPUT_SIZE, MEAN, STD
+from .grid import GridError, cell_box, cell_of, cell_size
 from .labels import LabelError, coralnet_class, hard_coral_codes, moorea_class
 
 MOOREA_DIR = "moorea-mcr-lter"
@@ -109,11 +111,6 @@ def load_moorea(data_root: Path) -> list[MooreaImage]:
     return [images[k] for k in sorted(images)]
 
 
-def cell_size(height: int, width: int, rows: int = GRID_ROWS, cols: int = GRID_COLS) -> tuple[int, int]:
-    """Height and width of one grid cell: floor(H/rows), floor(W/cols)."""
-    return height // rows, width // cols
-
-
 def majority(labels: list[str]) -> str:
     """Majority class; ties go to the first class of TIE_PRIORITY."""
     counts = Counter(labels)
@@ -129,27 +126,23 @@ def grid_cells(
 ) -> list[tuple[int, int, str, Counter]]:
     """(row, col, majority label, point counts) of every cell that holds labelled points.
 
-    A point belongs to cell (r, c) when it lies in its top-left floor(H/rows) x floor(W/cols)
-    block; points in the leftover strip at the bottom/right edge belong to no cell.
+    A point belongs to cell (r, c) when it lies in the pixels the cell crops (`grid.cell_of`);
+    points on the one-pixel seams between cells, or outside the photo, belong to no cell.
     """
-    ch, cw = cell_size(height, width, rows, cols)
-    if ch == 0 or cw == 0:
-        raise DataError(f"image of {width}x{height} is too small for a {rows}x{cols} grid")
+    try:
+        cell_size(height, width, rows, cols)
+    except GridError as e:
+        raise DataError(str(e)) from e
     inside: dict[tuple[int, int], list[str]] = {}
     for p in points:
-        r, c = p.row // ch, p.col // cw
-        if 0 <= p.row and 0 <= p.col and r < rows and c < cols:
-            inside.setdefault((r, c), []).append(p.label)
+        rc = cell_of(p.row, p.col, height, width, rows, cols)
+        if rc is not None:
+            inside.setdefault(rc, []).append(p.label)
     out = []
     for (r, c) in sorted(inside):
         labels = inside[(r, c)]
         out.append((r, c, majority(labels), Counter(labels)))
     return out
-
-
-def cell_box(r: int, c: int, height: int, width: int, rows: int = GRID_ROWS, cols: int = GRID_COLS):
-    ch, cw = cell_size(height, width, rows, cols)
-    return (c * cw, r * ch, c * cw + cw, r * ch + ch)
 
 
 def point_box(p: Point, height: int, width: int, rows: int = GRID_ROWS, cols: int = GRID_COLS):

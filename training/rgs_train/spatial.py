@@ -23,6 +23,7 @@ import numpy as np
 
 from . import CLASSES, GRID_COLS, GRID_ROWS, INPUT_SIZE
 from .dataset import build_splits, load_moorea, normalize
+from .grid import cell_boxes, cell_of
 
 KEYS = [f"{p}{i}.{n}" for i in (1, 2, 3) for p, ns in (("conv", ("weight", "bias")),
         ("bn", ("weight", "bias", "running_mean", "running_var"))) for n in ns] + \
@@ -111,11 +112,11 @@ def frame_ratio(counts: dict, rule: str) -> float:
 
 
 def window_label(points, top, left, height, width, frame_alpha: float, rule: str = "all"):
-    ch, cw = height // GRID_ROWS, width // GRID_COLS
+    """Point counts inside the window's grid cells (`grid.cell_of`: the pixels the cells crop)
+    and the frame label they give."""
     counts = {c: 0 for c in CLASSES}
     for p in points:
-        r, c = (p.row - top), (p.col - left)
-        if 0 <= r < ch * GRID_ROWS and 0 <= c < cw * GRID_COLS:
+        if cell_of(p.row - top, p.col - left, height, width) is not None:
             counts[p.label] += 1
     return counts, int(frame_ratio(counts, rule) > frame_alpha)
 
@@ -146,12 +147,10 @@ def window_grid(sess, photo, win: Window) -> np.ndarray:
     """Probability grid [3, 4, 7] of the patch model over a window (cells cut as the runtime)."""
     from PIL import Image
 
-    ch, cw = win.height // GRID_ROWS, win.width // GRID_COLS
     patches = np.empty((GRID_ROWS * GRID_COLS, INPUT_SIZE, INPUT_SIZE, 3), np.uint8)
-    for r in range(GRID_ROWS):
-        for c in range(GRID_COLS):
-            box = (win.left + c * cw, win.top + r * ch, win.left + c * cw + cw, win.top + r * ch + ch)
-            patches[r * GRID_COLS + c] = np.asarray(photo.crop(box).resize((INPUT_SIZE, INPUT_SIZE), Image.BICUBIC))
+    for r, c, (left, top, right, bottom) in cell_boxes(win.height, win.width):
+        box = (win.left + left, win.top + top, win.left + right, win.top + bottom)
+        patches[r * GRID_COLS + c] = np.asarray(photo.crop(box).resize((INPUT_SIZE, INPUT_SIZE), Image.BICUBIC))
     logits = sess.run(None, {sess.get_inputs()[0].name: normalize(patches)})[0]
     return softmax(logits).T.reshape(3, GRID_ROWS, GRID_COLS).astype(np.float32)
 
@@ -169,20 +168,11 @@ def decision_metrics(y, pred) -> dict:
             "confusion": {"tp": tp, "fp": fp, "fn": fn, "tn": tn}}
 
 
-def run_spatial(args, log=print) -> dict:
-    import torch
+def window_data(args, splits, images, sess, rng, log=print) -> dict:
+    """split -> (grids [N, 3, 4, 7], labels [N], windows): every photo's whole frame and random
+    sub-windows (drawn from `rng` in split and photo order), gridded through the patch model."""
     from PIL import Image
 
-    from .export import session
-    from .train import seed_everything
-
-    torch.set_num_threads(args.threads)
-    seed_everything(args.seed)
-    out = Path(args.out)
-    splits = build_splits(Path(args.data), args.seed, args.val_images, args.test_images, coralnet=False)
-    images = {im.name: im for im in load_moorea(Path(args.data))}
-    sess = session(Path(args.patch_model), args.threads)
-    rng = np.random.default_rng(args.seed)
     t0 = time.time()
     data = {}
     for split in ("train", "val", "test"):
@@ -198,6 +188,83 @@ def run_spatial(args, log=print) -> dict:
         data[split] = (np.stack(grids), np.array(labels, np.float32), wins)
         log(f"{split}: {len(labels)} windows from {len(splits.images[split])} photos, "
             f"{int(sum(labels))} deploy ({time.time() - t0:.0f} s)")
+    return data
+
+
+def decision_results(data: dict, probs: dict) -> dict:
+    """The card's figures per split from the grids, labels and the network's probabilities."""
+    results = {}
+    for split in ("train", "val", "test"):
+        x, y, wins = data[split]
+        prob = probs[split]
+        # the paper's thresholding on the same grids, as a baseline: argmax per cell,
+        # ratio deploy / (no_deploy + coral) > 0.4
+        am = x.argmax(1).reshape(len(x), -1)
+        nd = (am == 2).sum(1)
+        other = (am != 2).sum(1)
+        thr = (nd / np.maximum(other, 1) > 0.4).astype(int)
+        thr_all = (nd / am.shape[1] > 0.4).astype(int)
+        full = np.array([w.full for w in wins])
+        results[split] = {
+            "spatial_alpha_0.3": decision_metrics(y, (prob > 0.3).astype(int)),
+            "spatial_alpha_0.5": decision_metrics(y, (prob > 0.5).astype(int)),
+            "threshold_alpha_0.4": decision_metrics(y, thr),
+            "threshold_all_alpha_0.4": decision_metrics(y, thr_all),
+            "windows": len(y),
+            "deploy_windows": int(y.sum()),
+            "full_frames": {
+                "spatial_alpha_0.3": decision_metrics(y[full], (prob[full] > 0.3).astype(int)),
+                "threshold_alpha_0.4": decision_metrics(y[full], thr[full]),
+                "per_frame": [{"image": w.image, "label": int(w.label), "spatial_prob": float(pr), "threshold": int(t),
+                               "grid": g.round(6).tolist()}
+                              for w, pr, t, g in zip([w for w in wins if w.full], prob[full], thr[full], x[full])],
+            },
+        }
+    return results
+
+
+def write_frames_csv(path: Path, data: dict) -> None:
+    """The whole photos' frame labels and point counts, per split."""
+    with open(path, "w", newline="") as f:
+        wr = csv.writer(f, lineterminator="\n")
+        wr.writerow(["image", "split", "label", "no_deploy_points", "coral_points", "deploy_points"])
+        for split in ("train", "val", "test"):
+            for win in data[split][2]:
+                if win.full:
+                    c = win.counts
+                    wr.writerow([win.image, split, "deploy" if win.label else "no_deploy",
+                                 c["no_deploy"], c["coral"], c["deploy"]])
+
+
+def deploy_photos_by_rule(splits, images, frame_alpha: float) -> dict:
+    """Whole photos labelled deploy per split under each frame ratio."""
+    from PIL import Image
+
+    label_rules = {}
+    for rule in ("all", "paper"):
+        per = {}
+        for split in ("train", "val", "test"):
+            per[split] = sum(window_label(images[n].points, 0, 0, *Image.open(images[n].path).size[::-1],
+                                          frame_alpha, rule)[1] for n in splits.images[split])
+        label_rules[rule] = per
+    return label_rules
+
+
+def run_spatial(args, log=print) -> dict:
+    import torch
+
+    from .export import session
+    from .train import seed_everything
+
+    torch.set_num_threads(args.threads)
+    seed_everything(args.seed)
+    out = Path(args.out)
+    splits = build_splits(Path(args.data), args.seed, args.val_images, args.test_images, coralnet=False)
+    images = {im.name: im for im in load_moorea(Path(args.data))}
+    sess = session(Path(args.patch_model), args.threads)
+    rng = np.random.default_rng(args.seed)
+    t0 = time.time()
+    data = window_data(args, splits, images, sess, rng, log)
     grid_s = time.time() - t0
 
     net = make_net()
@@ -237,34 +304,11 @@ def run_spatial(args, log=print) -> dict:
     log(f"trained {args.epochs} epochs in {train_s:.1f} s; last-epoch val accuracy (alpha 0.3) {best[0]:.4f}")
 
     net.eval()
-    results = {}
+    probs = {}
     for split in ("train", "val", "test"):
-        x, y, wins = data[split]
         with torch.no_grad():
-            prob = net(torch.from_numpy(x)).numpy()
-        # the paper's thresholding on the same grids, as a baseline: argmax per cell,
-        # ratio deploy / (no_deploy + coral) > 0.4
-        am = x.argmax(1).reshape(len(x), -1)
-        nd = (am == 2).sum(1)
-        other = (am != 2).sum(1)
-        thr = (nd / np.maximum(other, 1) > 0.4).astype(int)
-        thr_all = (nd / am.shape[1] > 0.4).astype(int)
-        full = np.array([w.full for w in wins])
-        results[split] = {
-            "spatial_alpha_0.3": decision_metrics(y, (prob > 0.3).astype(int)),
-            "spatial_alpha_0.5": decision_metrics(y, (prob > 0.5).astype(int)),
-            "threshold_alpha_0.4": decision_metrics(y, thr),
-            "threshold_all_alpha_0.4": decision_metrics(y, thr_all),
-            "windows": len(y),
-            "deploy_windows": int(y.sum()),
-            "full_frames": {
-                "spatial_alpha_0.3": decision_metrics(y[full], (prob[full] > 0.3).astype(int)),
-                "threshold_alpha_0.4": decision_metrics(y[full], thr[full]),
-                "per_frame": [{"image": w.image, "label": int(w.label), "spatial_prob": float(pr), "threshold": int(t),
-                               "grid": g.round(6).tolist()}
-                              for w, pr, t, g in zip([w for w in wins if w.full], prob[full], thr[full], x[full])],
-            },
-        }
+            probs[split] = net(torch.from_numpy(data[split][0])).numpy()
+    results = decision_results(data, probs)
 
     state = plain_state(net)
     pt = out / f"{args.name}.pt"
@@ -294,31 +338,18 @@ def run_spatial(args, log=print) -> dict:
     else:
         log(f"no converter at {conv}: .rgsw not written")
 
-    with open(out / f"{args.name}.frames.csv", "w", newline="") as f:
-        wr = csv.writer(f, lineterminator="\n")
-        wr.writerow(["image", "split", "label", "no_deploy_points", "coral_points", "deploy_points"])
-        for split in ("train", "val", "test"):
-            for win in data[split][2]:
-                if win.full:
-                    c = win.counts
-                    wr.writerow([win.image, split, "deploy" if win.label else "no_deploy",
-                                 c["no_deploy"], c["coral"], c["deploy"]])
-    label_rules = {}
-    for rule in ("all", "paper"):
-        per = {}
-        for split in ("train", "val", "test"):
-            per[split] = sum(window_label(images[n].points, 0, 0, *Image.open(images[n].path).size[::-1],
-                                          args.frame_alpha, rule)[1] for n in splits.images[split])
-        label_rules[rule] = per
+    write_frames_csv(out / f"{args.name}.frames.csv", data)
+    label_rules = deploy_photos_by_rule(splits, images, args.frame_alpha)
     run = {"name": args.name, "deploy_photos_by_rule": label_rules, "patch_model": str(args.patch_model), "windows_per_photo": args.windows,
            "frame_alpha": args.frame_alpha, "frame_ratio": args.frame_ratio, "epochs": args.epochs, "best_epoch": best[2], "seed": args.seed,
            "grid_seconds": grid_s, "train_seconds": train_s, "results": results, "splits": splits.images,
-           "rgsw": str(rgsw) if rgsw else None, "command": "rgs-train " + " ".join(sys.argv[1:])}
-    (out / f"{args.name}.json").write_text(json.dumps(run, indent=1) + "\n")
+           "rgsw": str(rgsw) if rgsw else None, "command": "rgs-train " + " ".join(sys.argv[1:]), "tiling": TILING}
     from .card import write_spatial_card
     from .pipeline import machine
+    from .retile import TILING
 
     run["machine"] = machine()
+    (out / f"{args.name}.json").write_text(json.dumps(run, indent=1) + "\n")
     write_spatial_card(out / f"{args.name}.md", run)
     log(f"wrote {out / (args.name + '.md')}")
     return run

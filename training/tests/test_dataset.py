@@ -12,21 +12,28 @@ from rgs_train.dataset import (
 
 
 def test_grid_cells_by_hand():
-    # 403 x 702 photo: cells are 100 x 100 (floor(403/4), floor(702/7)); the last 3 rows and 2 columns
-    # of pixels belong to no cell.
+    # 403 x 702 photo at 4 x 7: cells are 100 x 100 (floor(403/4), floor(702/7)) starting at the
+    # np.array_split offsets: rows 0, 101, 202, 303 (403 = 3 * 101 + 100), columns 0, 101, 202,
+    # 302, 402, 502, 602 (702 = 2 * 101 + 5 * 100). The last pixel of each longer chunk (rows
+    # 100, 201, 302; columns 100, 201) belongs to no cell; the last cell ends on the last pixel.
     pts = [
         Point(10, 10, "coral"), Point(50, 99, "coral"), Point(99, 50, "deploy"),  # cell (0, 0)
         Point(150, 250, "deploy"), Point(160, 260, "no_deploy"),  # cell (1, 2): tie
         Point(350, 650, "no_deploy"),  # cell (3, 6)
-        Point(401, 10, "coral"), Point(10, 701, "coral"),  # leftover strip: no cell
-        Point(100, 0, "deploy"),  # first pixel row of cell (1, 0)
+        Point(402, 10, "coral"), Point(10, 701, "coral"),  # last pixel row / column: cells (3, 0), (0, 6)
+        Point(100, 0, "deploy"), Point(10, 201, "deploy"),  # seams: no cell
+        Point(101, 0, "deploy"),  # first pixel row of cell (1, 0)
+        Point(10, 302, "no_deploy"),  # first pixel column of cell (0, 3)
     ]
     cells = grid_cells(pts, 403, 702)
     got = {(r, c): lab for r, c, lab, _ in cells}
-    assert got == {(0, 0): "coral", (1, 2): "no_deploy", (3, 6): "no_deploy", (1, 0): "deploy"}
+    assert got == {(0, 0): "coral", (1, 2): "no_deploy", (3, 6): "no_deploy", (3, 0): "coral", (0, 6): "coral",
+                   (1, 0): "deploy", (0, 3): "no_deploy"}
     counts = {(r, c): n for r, c, _, n in cells}
     assert counts[(0, 0)] == Counter({"coral": 2, "deploy": 1})
-    assert cell_box(1, 2, 403, 702) == (200, 100, 300, 200)
+    assert sum(sum(n.values()) for n in counts.values()) == len(pts) - 2
+    assert cell_box(1, 2, 403, 702) == (202, 101, 302, 201)
+    assert cell_box(3, 6, 403, 702) == (602, 303, 702, 403)
 
 
 def test_majority_ties():
@@ -115,7 +122,9 @@ def test_real_patch_is_the_runtime_cell(data_root):
     got = load_patch(cell)
     assert got.shape == (256, 256, 3) and got.dtype == np.uint8
     assert np.array_equal(got, want)
-    assert cell.box == (cell.col * (w // 7), cell.row * (h // 4), cell.col * (w // 7) + w // 7, cell.row * (h // 4) + h // 4)
+    left = [int(c[0]) for c in np.array_split(np.arange(w), 7)][cell.col]
+    top = [int(c[0]) for c in np.array_split(np.arange(h), 4)][cell.row]
+    assert cell.box == (left, top, left + w // 7, top + h // 4)
     assert cell.label in CLASSES
 
 
