@@ -30,7 +30,7 @@ DATA = """\
 - Moorea MCR LTER quadrats (`shared/data/moorea-mcr-lter`, 17 photos, 3,400 point labels).
   Mapping: coral = Porit, Monti, Fung, Pocill and every label of functional group Hard coral;
   deploy = CCA; no_deploy = Sand, Macro, Turf; Off (and any other code) dropped.
-  Patches: the paper's 4 x 7 grid cells (top-left floor(H/4) x floor(W/7) block of each slot,
+  Patches: the paper's 4 x 7 grid cells (CELLS,
   majority of the points inside, ties to coral > no_deploy > deploy, cells without points
   dropped) and point-centred crops of the cell's size (same scale/aspect as a cell).
   Splits are grouped by photo (no photo in two splits), chosen by a seeded shuffle.
@@ -48,6 +48,77 @@ DATA = """\
 INT8_RANGE = ("; 7-bit reduced-range weights, ONNX Runtime's remedy for x86 CPUs without VNNI, whose u8 x s8 "
               "products saturate on full-range weights: a full-range model gave a different int8 accuracy there "
               "than on a CPU with VNNI")
+
+
+CELLS_OLD = "top-left floor(H/4) x floor(W/7) block of each slot"
+CELLS_NEW = ("floor(H/4) x floor(W/7) from the research code's `np.array_split` offsets, "
+             "`training/rgs_train/grid.py`")
+
+
+def _data_text(run: dict, text: str) -> str:
+    """The data paragraph with the cells of the run's tiling."""
+    from .retile import TILING
+
+    return text.replace("CELLS", CELLS_NEW if run.get("tiling") == TILING else CELLS_OLD)
+
+
+TILING_INTRO = (
+    "The grid cells now start where the research code's `img_to_grid` starts them, at the "
+    "`np.array_split` offsets (`training/rgs_train/grid.py`; the runtime's `rgs-infer` cuts the same "
+    "cells, and a test checks that the two agree), instead of at k * floor(W / cols). On these "
+    "1880-1972 px photos that moves a cell by up to 4 px (a cell is about 270 x 490 px), and by nothing "
+    "where 7 and 4 divide the photo's size.")
+
+
+def _moved(label: str, a: float, b: float) -> str:
+    return f"| {label} | {_pct(a)} | {_pct(b)} | {100 * (b - a):+.2f} |"
+
+
+def _patch_tiling(run: dict) -> list[str]:
+    t = run.get("retile")
+    if not t:
+        return []
+    before, ch = t["before"], t["changes"]
+    lines = ["## Tiling (issue 10): what moved", "", TILING_INTRO, "",
+             "**The weights were not retrained**: they learnt from these cells cut the old way and, mostly, from "
+             "point-centred crops of a cell's size placed wherever a labelled point is (any offset), so a shift of at "
+             "most 4 px (1.5 % of a cell's width) shows them nothing new. `" + t["command"] + "` re-derived the figures that depend on "
+             "the cells (above: the grid-cell metrics, the class counts, the test-split CSV); the point-centred "
+             "crops, the timings, the training history (validation macro F1 per epoch) and the int8 calibration "
+             "are the original run's.", "",
+             "| held-out grid cells | before % | now % | change (points) |", "|---|---:|---:|---:|"]
+    for tag in ("fp32", "int8"):
+        a, b = before["moorea-cell"][tag], run["results"][tag]["test"]["moorea-cell"]
+        lines.append(_moved(f"{tag} macro F1", a["macro_f1"], b["macro_f1"]))
+        lines.append(_moved(f"{tag} accuracy", a["accuracy"], b["accuracy"]))
+    lines += ["", f"Held-out grid cells: {before['test_csv_rows']} before, {run['test_csv_rows']} now; "
+              f"{ch['relabelled']} relabelled (a point crossed a cell edge), {ch['gained']} gained, {ch['lost']} lost "
+              "a labelled point.", ""]
+    return lines
+
+
+def _spatial_tiling(run: dict) -> list[str]:
+    t = run.get("retile")
+    if not t:
+        return []
+    before = t["before"]["results"]
+    lines = ["## Tiling (issue 10): what moved", "", TILING_INTRO, "",
+             "**The network was not retrained**: its saved weights ran (numpy forward pass) on the patch model's "
+             "grids re-derived with the new cells over the same random windows, whose labels count the points "
+             f"inside the new cells (`{t['command']}`). The training time above is the original run's.", "",
+             "| split / policy | before: deploy F1 % | now | before: accuracy % | now | windows (deploy) before -> now |",
+             "|---|---:|---:|---:|---:|---|"]
+    names = (("spatial_alpha_0.3", "spatial aggregation, alpha 0.3"), ("threshold_alpha_0.4", "thresholding (paper ratio), alpha 0.4"))
+    for split in ("test", "val", "train"):
+        for key, name in names:
+            a, b = before[split][key], run["results"][split][key]
+            lines.append(f"| {split}: {name} | {_pct(a['f1'])} | {_pct(b['f1'])} | {_pct(a['accuracy'])} | "
+                         f"{_pct(b['accuracy'])} | {before[split]['windows']} ({before[split]['deploy_windows']}) -> "
+                         f"{run['results'][split]['windows']} ({run['results'][split]['deploy_windows']}) |")
+    lines += ["", "Whole test photos, spatial probability before -> now: " + "; ".join(
+        f"`{a['image']}` {a['spatial_prob']:.3f} -> {b['spatial_prob']:.3f}"
+        for a, b in zip(before["test_full_frames"], run["results"]["test"]["full_frames"]["per_frame"])) + ".", ""]
+    return lines
 
 
 def _pct(x):
@@ -116,8 +187,9 @@ def write_patch_card(path: Path, run: dict) -> None:
         hist,
         "",
         "## Data",
-        DATA.split("\n- CoralNet D3")[0] + "\n" + NO_CORALNET + "\n" + DATA.split("swamp the top-down Moorea ones; the test folders are used whole.\n")[1]
-        if not run.get("coralnet", "--no-coralnet" not in run["command"]) else DATA,
+        _data_text(run, DATA.split("\n- CoralNet D3")[0] + "\n" + NO_CORALNET + "\n"
+                   + DATA.split("swamp the top-down Moorea ones; the test folders are used whole.\n")[1]
+                   if not run.get("coralnet", "--no-coralnet" not in run["command"]) else DATA),
         "",
         "Photo-grouped splits:",
         "",
@@ -138,7 +210,7 @@ def write_patch_card(path: Path, run: dict) -> None:
     for g in fp["test"]:
         a, b = fp["test"][g]["macro_f1"], q["test"][g]["macro_f1"]
         lines.append(f"| {g} | {_pct(a)} | {_pct(b)} | {100 * (b - a):+.2f} |")
-    lines += ["", "## Inference time", "",
+    lines += ["", *_patch_tiling(run), "## Inference time", "",
               f"One batch of 28 patches (a 4 x 7 frame), ONNX Runtime CPU EP, {fp['timing']['threads']} intra-op "
               f"threads, median of {fp['timing']['repeats']} runs after warm-up, on {run.get('timing_machine', run['machine'])}:", "",
               "| variant | median ms / 28 patches | p90 ms |", "|---|---:|---:|",
@@ -147,8 +219,12 @@ def write_patch_card(path: Path, run: dict) -> None:
               "## Known limits", "", LIMITS, "",
               "## Reproduce", "", "From the workspace root, with the training requirements installed "
               "(`.venv/bin/pip install -r training/requirements-train.txt -e training`):", "",
-              "```", f"nice -n 10 .venv/bin/{run['command']}", "```", ""]
+              "```", f"nice -n 10 .venv/bin/{run['command']}", *_retile_cmd(run), "```", ""]
     path.write_text("\n".join(lines))
+
+
+def _retile_cmd(run: dict) -> list[str]:
+    return [f".venv/bin/{run['retile']['command']}"] if run.get("retile") else []
 
 
 def _dec_row(name, d):
@@ -228,9 +304,9 @@ def write_spatial_card(path: Path, run: dict) -> None:
     for f in res["test"]["full_frames"]["per_frame"]:
         lines.append(f"| `{f['image']}` | {'deploy' if f['label'] else 'no_deploy'} | {f['spatial_prob']:.3f} | "
                      f"{'deploy' if f['threshold'] else 'no_deploy'} |")
-    lines += ["", "## Known limits", "", LIMITS,
+    lines += ["", *_spatial_tiling(run), "## Known limits", "", LIMITS,
               "- Frame labels are derived from point counts, not from an ecologist's deploy decision.", "",
-              "## Reproduce", "", "```", f"nice -n 10 .venv/bin/{run['command']}", "```", ""]
+              "## Reproduce", "", "```", f"nice -n 10 .venv/bin/{run['command']}", *_retile_cmd(run), "```", ""]
     path.write_text("\n".join(lines))
 
 

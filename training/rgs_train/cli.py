@@ -79,6 +79,12 @@ def parser() -> argparse.ArgumentParser:
     p = sub.add_parser("card", help="rewrite a patch or image model's card from its results JSON")
     p.add_argument("json", help="models/<name>.json written by `rgs-train patch`")
 
+    p = sub.add_parser("retile", help="re-derive a committed patch or spatial model's grid figures with the "
+                       "current tiling (no retraining)")
+    p.add_argument("json", help="models/<name>.json of the run")
+    p.add_argument("--data", help="shared/data folder (default: the run's)")
+    p.add_argument("--threads", type=int, default=2, help="ONNX Runtime threads")
+
     p = sub.add_parser("check", help="check ONNX models against the rgs model contract")
     p.add_argument("models", nargs="+")
 
@@ -132,6 +138,11 @@ def main(argv=None) -> int:
         from .requant import requantize
 
         requantize(Path(a.json), Path(a.data) if a.data else None, log=lambda m: print(m, flush=True))
+        return 0
+    if a.cmd == "retile":
+        from .retile import retile
+
+        retile(Path(a.json), Path(a.data) if a.data else None, a.threads, log=lambda m: print(m, flush=True))
         return 0
     if a.cmd == "check":
         from .onnx_meta import ModelCheckError, check_model

@@ -17,6 +17,7 @@ import numpy as np
 from . import CLASSES
 from .dataset import Splits, build_splits, format_counts, load_patches, normalize, write_test_split_csv
 from .metrics import report
+from .retile import TILING
 
 
 def cache_arrays(splits: Splits, split: str, cache_dir: Path, key: str, log=print):
@@ -155,6 +156,7 @@ def run_patch(args, log=print) -> dict:
         "command": "rgs-train " + " ".join(shlex.quote(a) for a in sys.argv[1:]),
         "torch": torch.__version__,
         "int8": "qdq-s8-reduced-range",
+        "tiling": TILING,
     }
     from .card import write_patch_card
 

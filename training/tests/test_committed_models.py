@@ -8,7 +8,7 @@ import struct
 import numpy as np
 import onnxruntime as ort
 import pytest
-from conftest import MODELS
+from conftest import MODELS, ROOT
 
 from rgs_train import CLASSES
 from rgs_train.dataset import build_splits, cell_box, load_patch, normalize
@@ -123,6 +123,26 @@ def test_spatial_aggregation_weights():
         assert sorted(r) == sorted(KEYS)
         for k in KEYS:
             assert np.array_equal(r[k], st[k]), k
+
+
+@pytest.mark.skipif(not (MODELS / "spatial-aggregation.json").exists(), reason="no spatial-aggregation model committed")
+def test_spatial_card_grids_are_the_patch_model_s_on_the_photos(data_root):
+    """The whole test photos' probability grids of the spatial card come back from the photos
+    through its patch model, cut with the toolkit's grid (so they are the runtime's cells)."""
+    from PIL import Image
+
+    from rgs_train.export import session
+    from rgs_train.spatial import Window, window_grid
+
+    run = json.loads((MODELS / "spatial-aggregation.json").read_text())
+    sess = session(ROOT / run["patch_model"], 2)
+    frames = run["results"]["test"]["full_frames"]["per_frame"]
+    assert frames
+    for f in frames:
+        photo = Image.open(data_root / "moorea-mcr-lter" / "images" / f["image"]).convert("RGB")
+        win = Window(f["image"], 0, 0, photo.height, photo.width, {}, f["label"], full=True)
+        got = window_grid(sess, photo, win)
+        assert np.abs(got - np.array(f["grid"], np.float32)).max() < 1e-4, f["image"]
 
 
 @pytest.mark.parametrize("name", ALL)
