@@ -1,11 +1,15 @@
 //! Tiling, bicubic (Catmull-Rom, as PIL BICUBIC) resize with `fast_image_resize` (SIMD), [0,1]
 //! scaling and normalization, written straight into the NCHW float32 input tensor.
 //!
-//! Grid (DESIGN.md): cell (r, c) is the top-left `floor(H/rows) x floor(W/cols)` block of its
-//! grid slot, i.e. the box `(c*pw, r*ph, pw, ph)` with `pw = W / cols`, `ph = H / rows`, in
-//! full-resolution pixels. At full resolution the cell is cropped exactly (the filter only sees
-//! the cell, as in PIL `crop().resize()`); on a frame decoded at a reduced DCT scale the same
-//! box is mapped to the reduced image with sub-pixel precision.
+//! Grid: the research code's tiling (`img_to_grid` of its `eval/pytorch_patch_deployment_eval.py`),
+//! defined once here as [`grid_cells`]: along each axis the cells start where the chunks of
+//! `np.array_split(range(W), cols)` start (the first `W % cols` chunks are one pixel longer),
+//! and every cell is `floor(W / cols) x floor(H / rows)` pixels from its start, in
+//! full-resolution pixels. The training toolkit's copy is `training/rgs_train/grid.py`
+//! (`tests/tiling.rs` checks that the two agree). At full resolution the cell is cropped exactly
+//! (the filter only sees the cell, as in PIL `crop().resize()`); on a frame decoded at a
+//! reduced DCT scale the same full-resolution box is mapped to the reduced image with sub-pixel
+//! precision.
 
 use crate::config::{InferenceConfig, Level};
 use crate::error::FrameError;
@@ -32,7 +36,18 @@ impl std::fmt::Debug for Preprocessor {
     }
 }
 
-/// The cells of a frame: (row, col, left, top, width, height) in full-resolution pixels.
+/// Where each of `n` cells starts along an axis of `length` pixels: the starts of the chunks
+/// of `np.array_split(range(length), n)`, whose first `length % n` chunks are one pixel longer
+/// (`k * (length / n) + min(k, length % n)`).
+pub fn axis_starts(length: u32, n: u32) -> Vec<u32> {
+    let n = n.max(1);
+    let (q, r) = (length / n, length % n);
+    (0..n).map(|k| k * q + k.min(r)).collect()
+}
+
+/// The cells of a frame, row-major (the model's batch order): (row, col, left, top, width,
+/// height) in full-resolution pixels. Cell (r, c) starts at the `np.array_split` offsets of
+/// [`axis_starts`] and is `floor(W / cols) x floor(H / rows)`, as the research code crops it.
 pub fn grid_cells(
     full_width: u32,
     full_height: u32,
@@ -41,10 +56,12 @@ pub fn grid_cells(
 ) -> Vec<(u32, u32, u32, u32, u32, u32)> {
     let pw = full_width / cols.max(1);
     let ph = full_height / rows.max(1);
-    let mut out = Vec::with_capacity((rows * cols) as usize);
-    for r in 0..rows {
-        for c in 0..cols {
-            out.push((r, c, c * pw, r * ph, pw, ph));
+    let lefts = axis_starts(full_width, cols);
+    let tops = axis_starts(full_height, rows);
+    let mut out = Vec::with_capacity(tops.len() * lefts.len());
+    for (r, &top) in (0u32..).zip(&tops) {
+        for (c, &left) in (0u32..).zip(&lefts) {
+            out.push((r, c, left, top, pw, ph));
         }
     }
     out
@@ -102,8 +119,19 @@ impl Preprocessor {
         let src = ImageRef::new(frame.width, frame.height, &frame.rgb, PixelType::U8x3)
             .map_err(|e| FrameError::Unsupported(format!("decoded buffer: {e}")))?;
         let cells = grid_cells(frame.full_width, frame.full_height, rows, cols);
-        let sx = f64::from(frame.width) / f64::from(frame.full_width);
-        let sy = f64::from(frame.height) / f64::from(frame.full_height);
+        // A JPEG decoded at 1/d scale: reduced pixel i is full pixels [d*i, d*i + d), so a
+        // full-resolution coordinate maps to x / d. Not width / full_width: the decoder rounds
+        // the reduced size up (5303 px at 1/2 is 2652 px, not 2651.5), and that ratio would
+        // shift the cells on the right and bottom by up to half a reduced pixel.
+        let (sx, sy) = if frame.scale_denom > 1 {
+            let s = 1.0 / f64::from(frame.scale_denom);
+            (s, s)
+        } else {
+            (
+                f64::from(frame.width) / f64::from(frame.full_width),
+                f64::from(frame.height) / f64::from(frame.full_height),
+            )
+        };
         let alg = ResizeAlg::Convolution(FilterType::CatmullRom);
         for (n, &(_, _, left, top, w, h)) in cells.iter().enumerate() {
             let result = if frame.scale_denom == 1
@@ -162,13 +190,37 @@ mod tests {
     use super::*;
 
     #[test]
-    fn grid_is_top_left_floor_blocks() {
+    fn grid_starts_at_array_split_offsets_and_crops_floor_blocks() {
+        // sizes that divide evenly: the cells tile the frame
         let cells = grid_cells(5306, 3040, 4, 7);
         assert_eq!(cells.len(), 28);
         assert_eq!(cells[0], (0, 0, 0, 0, 758, 760));
         assert_eq!(cells[27], (3, 6, 6 * 758, 3 * 760, 758, 760));
-        // 1960 / 7 = 280, 1960 / 4 = 490
         assert_eq!(grid_cells(1960, 1960, 4, 7)[8], (1, 1, 280, 490, 280, 490));
+        // 1880 = 4 * 269 + 3 * 268: np.array_split chunks start at 0, 269, 538, 807, 1076,
+        // 1344, 1612; each cell is 268 wide. 1956 = 4 * 489: rows tile exactly.
+        let starts: Vec<u32> = grid_cells(1880, 1956, 4, 7)[..7]
+            .iter()
+            .map(|c| c.2)
+            .collect();
+        assert_eq!(starts, [0, 269, 538, 807, 1076, 1344, 1612]);
+        assert_eq!(grid_cells(1880, 1956, 4, 7)[7], (1, 0, 0, 489, 268, 489));
+        // 1000 x 999 at 4 x 7: 999 = 3 * 250 + 249, 1000 = 6 * 143 + 142
+        assert_eq!(axis_starts(999, 4), [0, 250, 500, 750]);
+        assert_eq!(axis_starts(1000, 7), [0, 143, 286, 429, 572, 715, 858]);
+        assert_eq!(grid_cells(1000, 999, 4, 7)[27], (3, 6, 858, 750, 142, 249));
+        // the last cell ends on the last pixel
+        for (w, n) in [
+            (1880u32, 7u32),
+            (7, 7),
+            (8, 7),
+            (13, 7),
+            (999, 4),
+            (5305, 7),
+        ] {
+            let last = *axis_starts(w, n).last().unwrap();
+            assert_eq!(last + w / n, w, "{w} / {n}");
+        }
     }
 
     #[test]

@@ -74,7 +74,19 @@ pub fn tiny_cfg(name: &str) -> InferenceConfig {
     cfg
 }
 
-/// `<workspace>/../shared/data/moorea-mcr-lter/images`, or None (with a printed skip message).
+/// Skips a test that needs something absent: says so on the terminal (written to stderr
+/// directly, past the test harness's capture, so a skip is never silent), or panics when
+/// `RGS_REQUIRE_DATA=1` (CI, where `../shared` exists, must not pass by skipping).
+pub fn skip(test: &str, why: &str) {
+    use std::io::Write;
+    if std::env::var("RGS_REQUIRE_DATA").is_ok_and(|v| v == "1") {
+        panic!("{test}: {why}, and RGS_REQUIRE_DATA=1 forbids skipping");
+    }
+    let _ = writeln!(std::io::stderr(), "SKIPPED {test}: {why}");
+}
+
+/// `<workspace>/../shared/data/moorea-mcr-lter/images`'s JPEGs, sorted, or None after
+/// [`skip`] when the folder is absent or holds none.
 pub fn moorea_images(test: &str) -> Option<Vec<PathBuf>> {
     let dir = rgs_infer::python::workspace_root()
         .join("..")
@@ -83,9 +95,12 @@ pub fn moorea_images(test: &str) -> Option<Vec<PathBuf>> {
         .join("moorea-mcr-lter")
         .join("images");
     let Ok(rd) = std::fs::read_dir(&dir) else {
-        println!(
-            "SKIPPED {test}: real data not found at {} (../shared/data is absent)",
-            dir.display()
+        skip(
+            test,
+            &format!(
+                "real data not found at {} (../shared/data is absent)",
+                dir.display()
+            ),
         );
         return None;
     };
@@ -96,10 +111,19 @@ pub fn moorea_images(test: &str) -> Option<Vec<PathBuf>> {
         .collect();
     v.sort();
     if v.is_empty() {
-        println!("SKIPPED {test}: no JPEGs in {}", dir.display());
+        skip(test, &format!("no JPEGs in {}", dir.display()));
         return None;
     }
     Some(v)
+}
+
+/// A committed model of `<workspace>/models/` (trained by `training/`).
+pub fn committed_model(name: &str) -> PathBuf {
+    let p = rgs_infer::python::workspace_root()
+        .join("models")
+        .join(format!("{name}.onnx"));
+    assert!(p.exists(), "committed model {} is missing", p.display());
+    p
 }
 
 /// Writes an RGB test image (a smooth gradient with some structure) of the given size.
