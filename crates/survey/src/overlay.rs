@@ -41,10 +41,9 @@ pub fn class_colour(name: &str) -> [u8; 3] {
 /// What to draw.
 #[derive(Debug, Clone)]
 pub struct OverlaySpec<'a> {
-    /// Grid rows.
-    pub rows: u32,
-    /// Grid columns.
-    pub cols: u32,
+    /// The patches' cells, row-major, as `[left, top, width, height]` in pixels of the frame
+    /// given to [`render`] (the cells the model saw, e.g. from `rgs_infer::preprocess::grid_cells`).
+    pub cells: &'a [[u32; 4]],
     /// Argmax class index of each patch, row-major.
     pub patch_classes: &'a [usize],
     /// Class names.
@@ -85,27 +84,27 @@ pub fn render(
         src
     };
     let (w, h) = img.dimensions();
-    let (rows, cols) = (spec.rows.max(1), spec.cols.max(1));
-    // The research tiling: cell (r, c) is the top-left floor(H/rows) x floor(W/cols) block.
-    let (cw, ch) = (w / cols, h / rows);
-    for r in 0..rows {
-        for c in 0..cols {
-            let k = (r * cols + c) as usize;
-            let class = spec.patch_classes.get(k).copied().unwrap_or(usize::MAX);
-            let tint = spec
-                .classes
-                .get(class)
-                .map(|n| class_colour(n))
-                .unwrap_or([150, 150, 150]);
-            for y in r * ch..(r + 1) * ch {
-                for x in c * cw..(c + 1) * cw {
-                    let p = img.get_pixel_mut(x, y);
-                    for (v, t) in p.0.iter_mut().zip(tint) {
-                        *v = ((u16::from(*v) * 3 + u16::from(t) * 2) / 5) as u8;
-                    }
-                    if x == c * cw || y == r * ch {
-                        *p = Rgb([255, 255, 255]);
-                    }
+    // Frame pixels to overlay pixels.
+    let sx = |x: u32| (u64::from(x) * u64::from(w) / u64::from(width)).min(u64::from(w)) as u32;
+    let sy = |y: u32| (u64::from(y) * u64::from(h) / u64::from(height)).min(u64::from(h)) as u32;
+    for (k, cell) in spec.cells.iter().enumerate() {
+        let class = spec.patch_classes.get(k).copied().unwrap_or(usize::MAX);
+        let tint = spec
+            .classes
+            .get(class)
+            .map(|n| class_colour(n))
+            .unwrap_or([150, 150, 150]);
+        let [left, top, cw, ch] = *cell;
+        let (x0, y0) = (sx(left), sy(top));
+        let (x1, y1) = (sx(left.saturating_add(cw)), sy(top.saturating_add(ch)));
+        for y in y0..y1 {
+            for x in x0..x1 {
+                let p = img.get_pixel_mut(x, y);
+                for (v, t) in p.0.iter_mut().zip(tint) {
+                    *v = ((u16::from(*v) * 3 + u16::from(t) * 2) / 5) as u8;
+                }
+                if x == x0 || y == y0 {
+                    *p = Rgb([255, 255, 255]);
                 }
             }
         }
@@ -190,9 +189,9 @@ mod tests {
             "deploy".to_string(),
         ];
         let pc: Vec<usize> = (0..28).map(|i| i % 3).collect();
+        let cells: Vec<[u32; 4]> = (0..28).map(|k| [k % 7 * 10, k / 7 * 10, 10, 10]).collect();
         let spec = OverlaySpec {
-            rows: 4,
-            cols: 7,
+            cells: &cells,
             patch_classes: &pc,
             classes: &classes,
             deploy: true,

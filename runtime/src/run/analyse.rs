@@ -18,8 +18,8 @@ pub struct CameraFrame {
     pub frame: DecodedFrame,
     /// Argmax class of each patch, row-major.
     pub argmax: Vec<usize>,
-    /// Grid rows and columns.
-    pub grid: (u32, u32),
+    /// The cells the model saw, `[left, top, width, height]` in pixels of `frame`.
+    pub cells: Vec<[u32; 4]>,
 }
 
 /// What the model made of a frame set.
@@ -71,8 +71,8 @@ pub fn analyse_set(
                     out.frames.push(CameraFrame {
                         camera: f.camera.clone(),
                         argmax: patches.iter().map(|p| p.argmax).collect(),
+                        cells: frame_cells(&a.frame, grid, level),
                         frame: a.frame,
-                        grid,
                     });
                 }
                 cams.push(CameraAnalysis {
@@ -96,6 +96,19 @@ pub fn analyse_set(
         cameras: cams,
     });
     out
+}
+
+/// The model's cells on a decoded frame: the research tiling on the full-resolution frame,
+/// mapped at exactly the decode's 1/d scale (the whole frame at image level).
+fn frame_cells(f: &DecodedFrame, grid: (u32, u32), level: rgs_profile::Level) -> Vec<[u32; 4]> {
+    if level == rgs_profile::Level::Image {
+        return vec![[0, 0, f.width, f.height]];
+    }
+    let d = f.scale_denom.max(1);
+    rgs_infer::preprocess::grid_cells(f.full_width, f.full_height, grid.0, grid.1)
+        .into_iter()
+        .map(|(_, _, left, top, w, h)| [left / d, top / d, w / d, h / d])
+        .collect()
 }
 
 /// One frame through the engine. The error names the frame once.

@@ -31,8 +31,7 @@ pub fn write_overlay(
         d.reason
     );
     let spec = overlay::OverlaySpec {
-        rows: cam.grid.0,
-        cols: cam.grid.1,
+        cells: &cam.cells,
         patch_classes: &cam.argmax,
         classes,
         deploy: d.deploy,
