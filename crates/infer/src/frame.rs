@@ -1,6 +1,7 @@
 //! Frames in: read, bomb limits, header checks, decode to 8-bit RGB (JPEG with zune-jpeg, or
 //! at a reduced DCT scale with jpeg-decoder; PNG/TIFF with `image`), EXIF orientation applied,
-//! EXIF GPS and timestamp read.
+//! EXIF GPS and timestamp read (by `rgs-exif`, the reader the frame sources use too, from
+//! the first `rgs_exif::PREFIX_BYTES` of the frame).
 
 use crate::error::FrameError;
 use serde::Serialize;
@@ -28,27 +29,7 @@ pub enum Format {
     Tiff,
 }
 
-/// A GPS position from EXIF.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct GpsFix {
-    /// Degrees, north positive.
-    pub latitude: f64,
-    /// Degrees, east positive.
-    pub longitude: f64,
-    /// Metres above sea level (negative below), when present.
-    pub altitude: Option<f64>,
-}
-
-/// What EXIF says about a frame.
-#[derive(Debug, Clone, Default, PartialEq, Serialize)]
-pub struct FrameExif {
-    /// EXIF orientation 1..=8 (1 when absent); already applied to the pixels.
-    pub orientation: u16,
-    /// Position, when present.
-    pub gps: Option<GpsFix>,
-    /// `DateTimeOriginal` (or `DateTime`) as written, `YYYY:MM:DD HH:MM:SS`.
-    pub timestamp: Option<String>,
-}
+pub use rgs_exif::{Exif as FrameExif, Gps as GpsFix};
 
 /// A decoded frame: 8-bit RGB, orientation applied, possibly at a reduced scale.
 #[derive(Debug, Default)]
@@ -185,79 +166,6 @@ fn check_pixels(width: u64, height: u64, limits: &Limits) -> Result<(), FrameErr
     Ok(())
 }
 
-/// Reads orientation, GPS and timestamp from the EXIF block (absent or unreadable EXIF: defaults).
-pub fn read_exif(bytes: &[u8]) -> FrameExif {
-    use exif::{In, Tag, Value};
-    let mut out = FrameExif {
-        orientation: 1,
-        ..FrameExif::default()
-    };
-    let Ok(ex) = exif::Reader::new().read_from_container(&mut Cursor::new(bytes)) else {
-        return out;
-    };
-    if let Some(o) = ex
-        .get_field(Tag::Orientation, In::PRIMARY)
-        .and_then(|f| f.value.get_uint(0))
-        && (1..=8).contains(&o)
-    {
-        out.orientation = o as u16;
-    }
-    for tag in [Tag::DateTimeOriginal, Tag::DateTime] {
-        if let Some(f) = ex.get_field(tag, In::PRIMARY)
-            && let Value::Ascii(v) = &f.value
-            && let Some(s) = v.first()
-        {
-            out.timestamp = Some(String::from_utf8_lossy(s).trim().to_string());
-            break;
-        }
-    }
-    let dms = |tag: Tag| -> Option<f64> {
-        match &ex.get_field(tag, In::PRIMARY)?.value {
-            Value::Rational(v) if v.len() >= 3 => {
-                Some(v[0].to_f64() + v[1].to_f64() / 60.0 + v[2].to_f64() / 3600.0)
-            }
-            _ => None,
-        }
-    };
-    let reference = |tag: Tag| -> Option<u8> {
-        match &ex.get_field(tag, In::PRIMARY)?.value {
-            Value::Ascii(v) => v.first()?.first().copied(),
-            _ => None,
-        }
-    };
-    if let (Some(lat), Some(lon)) = (dms(Tag::GPSLatitude), dms(Tag::GPSLongitude)) {
-        let lat = if reference(Tag::GPSLatitudeRef) == Some(b'S') {
-            -lat
-        } else {
-            lat
-        };
-        let lon = if reference(Tag::GPSLongitudeRef) == Some(b'W') {
-            -lon
-        } else {
-            lon
-        };
-        let altitude = match ex
-            .get_field(Tag::GPSAltitude, In::PRIMARY)
-            .map(|f| &f.value)
-        {
-            Some(Value::Rational(v)) if !v.is_empty() => {
-                let below = matches!(
-                    ex.get_field(Tag::GPSAltitudeRef, In::PRIMARY).map(|f| &f.value),
-                    Some(Value::Byte(b)) if b.first() == Some(&1)
-                );
-                Some(if below { -v[0].to_f64() } else { v[0].to_f64() })
-            }
-            _ => None,
-        };
-        out.gps = Some(GpsFix {
-            latitude: lat,
-            longitude: lon,
-            altitude,
-        });
-    }
-    out
-}
-
 /// Decodes frames into reused buffers.
 #[derive(Debug, Default)]
 pub struct FrameDecoder {
@@ -294,7 +202,7 @@ impl FrameDecoder {
     ) -> Result<(), FrameError> {
         let format = sniff(bytes)?;
         out.format = Some(format);
-        out.exif = read_exif(bytes);
+        out.exif = rgs_exif::parse(bytes);
         let swap = out.exif.orientation >= 5;
         match format {
             Format::Jpeg => self.decode_jpeg(bytes, limits, scale, swap, out)?,
@@ -543,10 +451,7 @@ pub fn load_rgb(
     out.rgb.extend_from_slice(rgb);
     out.scale_denom = 1;
     out.format = None;
-    out.exif = FrameExif {
-        orientation: 1,
-        ..FrameExif::default()
-    };
+    out.exif = FrameExif::default();
     Ok(())
 }
 

@@ -250,6 +250,8 @@ stored.save(sys.argv[2], quality=100, subsampling=0, exif=ex)
     assert_eq!(a.exif.orientation, 6);
     assert_eq!((a.width, a.height), (280, 490), "orientation applied");
     assert_eq!(a.exif.timestamp.as_deref(), Some("2008:04:15 10:11:12"));
+    // Python: datetime(2008, 4, 15, 10, 11, 12, tzinfo=timezone.utc).timestamp() * 1000
+    assert_eq!(a.exif.timestamp_ms, Some(1_208_254_272_000));
     let gps = a.exif.gps.expect("gps");
     assert!(
         (gps.latitude + (17.0 + 28.0 / 60.0 + 30.0 / 3600.0)).abs() < 1e-9,
