@@ -673,18 +673,21 @@ fn real_moorea_photos_end_to_end() {
         return;
     };
     let tmp = tempfile::tempdir().expect("tempdir");
-    let frames = tmp.path().join("frames");
-    std::fs::create_dir(&frames).expect("mkdir");
     let mut photos: Vec<PathBuf> = std::fs::read_dir(&images)
         .expect("images")
         .map(|e| e.expect("entry").path())
         .filter(|p| p.extension().is_some_and(|e| e.eq_ignore_ascii_case("jpg")))
         .collect();
     photos.sort();
-    for p in photos.iter().take(3) {
-        // A link, not a copy: the data stays in ../shared/data.
-        std::os::unix::fs::symlink(p, frames.join(p.file_name().expect("name"))).expect("link");
-    }
+    // A list of their paths, not a copy: the data stays in ../shared/data (and not links:
+    // a frames folder refuses symbolic links).
+    let list = tmp.path().join("frames.txt");
+    let text: String = photos
+        .iter()
+        .take(3)
+        .map(|p| format!("{}\n", p.display()))
+        .collect();
+    std::fs::write(&list, text).expect("write the list");
     let trained = repo_root().join("models/mnv3s-human-patch.onnx");
     let model = if trained.exists() {
         trained
@@ -697,7 +700,14 @@ fn real_moorea_photos_end_to_end() {
         &Setup {
             input: 256,
             alpha: 0.4,
-            ..Setup::new(model, one_camera(&frames), out.clone())
+            ..Setup::new(
+                model,
+                format!(
+                    "  - {{ id: down, side: centre, source: {{ list: \"{}\" }} }}",
+                    list.display()
+                ),
+                out.clone(),
+            )
         },
     );
     run_survey(&profile, &[]);

@@ -377,7 +377,13 @@ impl Survey {
         self.engine.provider().as_str().to_string()
     }
 
+    /// What the frame file sources accept (the profile's `max_bytes`; links refused).
+    fn folder_options(&self) -> frames::FolderOptions {
+        frames::FolderOptions::new(self.profile.classifier.frame_limits.max_bytes.get())
+    }
+
     fn batch_sources(&self, opts: &RunOptions) -> Result<Option<Vec<FrameSet>>, RunError> {
+        let fopts = self.folder_options();
         let mut per_camera = Vec::new();
         for cam in &self.profile.cameras {
             let id = cam.id.to_string();
@@ -386,13 +392,15 @@ impl Survey {
                 source,
             };
             let frames = if let Some(dir) = opts.frames_override.get(&id) {
-                frames::folder(&id, dir).map_err(err)?
+                frames::folder(&id, dir, &fopts).map_err(err)?
             } else {
                 match &cam.source {
                     Source::Folder(d) => {
-                        frames::folder(&id, &d.resolve(&self.base)).map_err(err)?
+                        frames::folder(&id, &d.resolve(&self.base), &fopts).map_err(err)?
                     }
-                    Source::List(f) => frames::list(&id, &f.resolve(&self.base)).map_err(err)?,
+                    Source::List(f) => {
+                        frames::list(&id, &f.resolve(&self.base), &fopts).map_err(err)?
+                    }
                     Source::Mcap(m) => {
                         frames::mcap(&id, &m.path.resolve(&self.base), m.topic.as_str())
                             .map_err(err)?
@@ -588,7 +596,7 @@ impl Survey {
                     });
                 }
             };
-            watches.push(frames::Watch::new(&id, &dir, idle));
+            watches.push(frames::Watch::new(&id, &dir, idle, self.folder_options()));
         }
         let ids = self.camera_ids.clone();
         Ok(std::thread::spawn(move || {
@@ -803,7 +811,21 @@ impl Survey {
 
     fn analyze_frame(&mut self, f: &Frame) -> Result<rgs_infer::FrameAnalysis, String> {
         match &f.payload {
-            Payload::File(p) => self.engine.analyze(p).map_err(|e| e.to_string()),
+            Payload::File(p) => {
+                // Read here, without following a link swapped in since listing.
+                let t = Instant::now();
+                let mut bytes = Vec::new();
+                frames::read_frame(p, self.engine.config().max_bytes, &mut bytes)
+                    .map_err(|r| r.to_string())?;
+                let read_ms = t.elapsed().as_secs_f64() * 1e3;
+                let mut a = self
+                    .engine
+                    .analyze_bytes(p, &bytes)
+                    .map_err(|e| e.to_string())?;
+                a.timings.read_ms += read_ms;
+                Ok(a)
+            }
+            Payload::Refused { reason } => Err(reason.to_string()),
             Payload::Encoded { bytes, .. } => self
                 .engine
                 .analyze_bytes(Path::new(&f.source), bytes)

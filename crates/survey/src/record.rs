@@ -74,6 +74,16 @@ pub struct Gps {
     pub lon: f64,
 }
 
+impl From<rgs_exif::Gps> for Gps {
+    /// The log keeps latitude and longitude (the altitude EXIF may carry is not logged).
+    fn from(g: rgs_exif::Gps) -> Gps {
+        Gps {
+            lat: g.latitude,
+            lon: g.longitude,
+        }
+    }
+}
+
 /// A frame of a frame set.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]

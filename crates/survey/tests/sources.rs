@@ -1,9 +1,14 @@
-//! Frame sources: a ROS 2 bag written here with the mcap crate, list files, watched
-//! folders.
+//! Frame sources: a ROS 2 bag written here with the mcap crate, list files, folders and
+//! watched folders with what they refuse (symbolic links, FIFOs, directories, files over
+//! the size limit) and skip (other extensions).
 
-use rgs_survey::frames::{self, Payload, Watch};
+use rgs_survey::frames::{self, FolderOptions, Frame, Payload, Refusal, Symlinks, Watch};
 use std::collections::BTreeMap;
+use std::io::Write;
+use std::path::Path;
 use std::time::Duration;
+
+const MAX: u64 = 128 << 20;
 
 #[test]
 fn mcap_bag_with_compressed_and_raw_image_topics() {
@@ -102,12 +107,198 @@ fn list_file_paths_are_relative_to_the_list() {
     std::fs::create_dir(dir.path().join("f")).expect("mkdir");
     std::fs::write(
         dir.path().join("frames.txt"),
-        "# survey 3\nf/b.jpg\n\nf/a.jpg\n",
+        "# survey 3\nf/b.jpg\n\nf/a.jpg\nf/missing.jpg\n",
     )
     .expect("write");
-    let fr = frames::list("down", &dir.path().join("frames.txt")).expect("list");
-    assert_eq!(fr.len(), 2);
+    std::fs::write(dir.path().join("f/a.jpg"), [0xFF, 0xD8, 0xFF, 0xD9]).expect("write");
+    std::fs::write(dir.path().join("f/b.jpg"), [0xFF, 0xD8, 0xFF, 0xD9]).expect("write");
+    let fr = frames::list(
+        "down",
+        &dir.path().join("frames.txt"),
+        &FolderOptions::new(MAX),
+    )
+    .expect("list");
+    assert_eq!(fr.len(), 3);
     assert!(fr[0].source.ends_with("f/b.jpg"), "kept in listed order");
+    assert_eq!(fr[1].payload, Payload::File(dir.path().join("f/a.jpg")));
+    assert!(
+        matches!(&fr[2].payload, Payload::Refused { reason: Refusal::Unreadable { reason } } if reason.contains("No such file")),
+        "{:?}",
+        fr[2]
+    );
+}
+
+fn mkfifo(p: &Path) {
+    let st = std::process::Command::new("mkfifo")
+        .arg(p)
+        .status()
+        .expect("mkfifo runs");
+    assert!(st.success(), "mkfifo {}", p.display());
+}
+
+/// A sparse file of `len` bytes that starts with `magic`.
+fn sparse(p: &Path, magic: &[u8], len: u64) {
+    let mut f = std::fs::File::create(p).expect("create");
+    f.write_all(magic).expect("write");
+    f.set_len(len).expect("set_len");
+}
+
+fn refusal(frames: &[Frame], name: &str) -> Option<Refusal> {
+    let f = frames
+        .iter()
+        .find(|f| Path::new(&f.source).file_name().is_some_and(|n| n == name))
+        .unwrap_or_else(|| panic!("no frame for {name}: {frames:?}"));
+    match &f.payload {
+        Payload::Refused { reason } => Some(reason.clone()),
+        _ => None,
+    }
+}
+
+/// What every file source is tried on: a frame, a big sparse file, a link to outside, a
+/// link inside, a FIFO, a directory, a `.webp` and a `.txt`.
+fn hostile_folder(dir: &Path) {
+    // a JPEG with EXIF (DateTime 2020:01:02 03:04:05 in IFD0, big-endian)
+    let mut tiff = b"MM\0*\0\0\0\x08\0\x01\x01\x32\0\x02\0\0\0\x14\0\0\0\x1a\0\0\0\0".to_vec();
+    tiff.extend(b"2020:01:02 03:04:05\0");
+    let mut jpeg = vec![0xFF, 0xD8, 0xFF, 0xE1];
+    jpeg.extend((tiff.len() as u16 + 8).to_be_bytes());
+    jpeg.extend(b"Exif\0\0");
+    jpeg.extend(tiff);
+    jpeg.extend([0xFF, 0xD9]);
+    std::fs::write(dir.join("a.jpg"), &jpeg).expect("write");
+    sparse(
+        &dir.join("big.jpg"),
+        &[0xFF, 0xD8, 0xFF, 0xE1, 0xFF, 0xFF],
+        3 << 29,
+    );
+    sparse(&dir.join("big.tif"), b"II*\0\x08\0\0\0", 3 << 29);
+    std::os::unix::fs::symlink("/etc/passwd", dir.join("x.jpg")).expect("symlink");
+    std::os::unix::fs::symlink("a.jpg", dir.join("inside.jpg")).expect("symlink");
+    mkfifo(&dir.join("y.jpg"));
+    std::fs::create_dir(dir.join("z.jpg")).expect("mkdir");
+    std::fs::write(dir.join("w.webp"), b"RIFF\0\0\0\0WEBP").expect("write");
+    std::fs::write(dir.join("notes.txt"), b"root:x:0:0").expect("write");
+}
+
+#[test]
+fn folder_refuses_links_fifos_directories_and_big_files_before_reading() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    hostile_folder(dir.path());
+    let fr = frames::folder("down", dir.path(), &FolderOptions::new(MAX)).expect("folder");
+    // every entry with a frame extension has a frame; .webp and .txt are skipped
+    assert_eq!(fr.len(), 7, "{fr:?}");
+    assert_eq!(refusal(&fr, "a.jpg"), None);
+    assert_eq!(
+        fr[0].timestamp_ms,
+        Some(1_577_934_245_000),
+        "the timed frame first"
+    );
+    for big in ["big.jpg", "big.tif"] {
+        assert_eq!(
+            refusal(&fr, big),
+            Some(Refusal::TooLarge {
+                bytes: 3 << 29,
+                max: MAX
+            })
+        );
+    }
+    assert_eq!(refusal(&fr, "x.jpg"), Some(Refusal::Symlink));
+    assert_eq!(refusal(&fr, "inside.jpg"), Some(Refusal::Symlink));
+    assert_eq!(
+        refusal(&fr, "y.jpg"),
+        Some(Refusal::NotRegular { kind: "FIFO" })
+    );
+    assert_eq!(
+        refusal(&fr, "z.jpg"),
+        Some(Refusal::NotRegular { kind: "directory" })
+    );
+
+    // links that stay inside the folder, when allowed
+    let within = FolderOptions {
+        symlinks: Symlinks::WithinFolder,
+        ..FolderOptions::new(MAX)
+    };
+    let fr = frames::folder("down", dir.path(), &within).expect("folder");
+    assert_eq!(refusal(&fr, "inside.jpg"), None);
+    assert!(
+        matches!(refusal(&fr, "x.jpg"), Some(Refusal::SymlinkOutside { target, .. }) if target == Path::new("/etc/passwd")),
+        "{fr:?}"
+    );
+    let inside = fr
+        .iter()
+        .find(|f| f.source.ends_with("inside.jpg"))
+        .expect("inside");
+    assert_eq!(inside.timestamp_ms, Some(1_577_934_245_000));
+
+    // the same rules in a list file
+    std::fs::write(
+        dir.path().join("frames.txt"),
+        "a.jpg\nbig.jpg\nx.jpg\ny.jpg\nz.jpg\n",
+    )
+    .expect("write");
+    let fr = frames::list(
+        "down",
+        &dir.path().join("frames.txt"),
+        &FolderOptions::new(MAX),
+    )
+    .expect("list");
+    assert_eq!(fr.len(), 5);
+    assert!(!fr[0].is_refused());
+    assert!(fr[1..].iter().all(Frame::is_refused), "{fr:?}");
+}
+
+#[test]
+fn read_frame_refuses_a_link_swapped_in_after_listing() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    hostile_folder(dir.path());
+    let fr = frames::folder("down", dir.path(), &FolderOptions::new(MAX)).expect("folder");
+    let Payload::File(a) = &fr[0].payload else {
+        panic!("{:?}", fr[0])
+    };
+    let mut buf = Vec::new();
+    frames::read_frame(a, MAX, &mut buf).expect("read");
+    assert!(buf.starts_with(&[0xFF, 0xD8]));
+    std::fs::remove_file(a).expect("rm");
+    std::os::unix::fs::symlink("/etc/passwd", a).expect("symlink");
+    assert_eq!(frames::read_frame(a, MAX, &mut buf), Err(Refusal::Symlink));
+    assert!(buf.is_empty() || buf.starts_with(&[0xFF, 0xD8]));
+    // a file that grew past the limit after listing
+    std::fs::remove_file(a).expect("rm");
+    sparse(a, &[0xFF, 0xD8], 1000);
+    assert_eq!(
+        frames::read_frame(a, 999, &mut buf),
+        Err(Refusal::TooLarge {
+            bytes: 1000,
+            max: 999
+        })
+    );
+}
+
+#[test]
+fn watched_folder_refuses_the_same_entries() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    hostile_folder(dir.path());
+    let mut w = Watch::new(
+        "down",
+        dir.path(),
+        Duration::from_millis(500),
+        FolderOptions::new(MAX),
+    );
+    let mut got = Vec::new();
+    while let Some(f) = w.next_frame().expect("watch") {
+        got.push(f);
+    }
+    assert_eq!(got.len(), 7, "{got:?}");
+    assert_eq!(refusal(&got, "a.jpg"), None);
+    assert_eq!(refusal(&got, "x.jpg"), Some(Refusal::Symlink));
+    assert_eq!(
+        refusal(&got, "y.jpg"),
+        Some(Refusal::NotRegular { kind: "FIFO" })
+    );
+    assert!(matches!(
+        refusal(&got, "big.jpg"),
+        Some(Refusal::TooLarge { .. })
+    ));
 }
 
 #[test]
@@ -120,7 +311,12 @@ fn watched_folder_takes_complete_frames_and_stops_when_idle() {
             std::thread::sleep(Duration::from_millis(250));
         }
     });
-    let mut w = Watch::new("down", dir.path(), Duration::from_millis(1200));
+    let mut w = Watch::new(
+        "down",
+        dir.path(),
+        Duration::from_millis(1200),
+        FolderOptions::new(MAX),
+    );
     let mut got = Vec::new();
     while let Some(f) = w.next_frame().expect("watch") {
         got.push(f.source);

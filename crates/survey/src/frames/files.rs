@@ -1,0 +1,479 @@
+//! Frame files on disk: a folder, a list file, a watched folder.
+//!
+//! What a file source accepts, the same for all three:
+//!
+//! - An entry whose name does not end in `.jpg`, `.jpeg`, `.png`, `.tif` or `.tiff` (any
+//!   case) is skipped, and named once in a warning (folders and watched folders; a list
+//!   names its frames explicitly, so its entries are taken whatever their extension).
+//! - Every other entry is looked at with `lstat` before a byte of it is read. A symbolic
+//!   link (unless [`Symlinks::WithinFolder`] and its target stays inside the folder), a
+//!   directory, FIFO, socket or device, a file over [`FolderOptions::max_bytes`], an empty
+//!   or unreadable file is *refused*: it becomes a frame with [`Payload::Refused`], which
+//!   the run records as a fail-safe decision naming the file and why. Nothing stops the run.
+//! - An accepted file is opened without following a symbolic link (`O_NOFOLLOW`, and
+//!   `O_NONBLOCK` so that a FIFO swapped in cannot block), checked again on the opened file
+//!   (`fstat`), and only its first [`rgs_exif::PREFIX_BYTES`] are read, for its EXIF time and
+//!   position. When the frame is analysed, [`read_frame`] opens it the same way again, so a
+//!   link or a bigger file swapped in after listing is refused too, and reads at most
+//!   `max_bytes`.
+
+use super::{Frame, FrameError, Payload};
+use std::collections::BTreeSet;
+use std::fs::{File, Metadata};
+use std::io::Read;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+/// How the file sources ([`folder`], [`list`], [`Watch`]) treat what they find.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct FolderOptions {
+    /// Most bytes a frame file may have: the profile's `classifier.frame_limits.max_bytes`.
+    /// A larger file is refused on its `lstat` size, before a byte of it is read.
+    pub max_bytes: u64,
+    /// What to do with symbolic links.
+    pub symlinks: Symlinks,
+}
+
+impl FolderOptions {
+    /// Files up to `max_bytes`, symbolic links refused.
+    pub fn new(max_bytes: u64) -> FolderOptions {
+        FolderOptions {
+            max_bytes,
+            symlinks: Symlinks::Refuse,
+        }
+    }
+}
+
+/// What a file source does with a symbolic link.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Symlinks {
+    /// Refuse every symbolic link (the default): frames are regular files.
+    #[default]
+    Refuse,
+    /// Take a link whose target, fully resolved, is a regular file inside the folder (for
+    /// a list file: inside the list's folder); refuse the others. The frame is then read
+    /// from the resolved target.
+    WithinFolder,
+}
+
+/// Why a file entry was refused. The text names no path: records and logs put the entry's
+/// path before it.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum Refusal {
+    /// A symbolic link, and links are refused.
+    #[error("refused: a symbolic link (not followed; frames must be regular files)")]
+    Symlink,
+    /// A symbolic link whose target lies outside the folder.
+    #[error("refused: a symbolic link to {target}, outside the folder {folder}")]
+    SymlinkOutside {
+        /// The resolved target.
+        target: PathBuf,
+        /// The folder (resolved).
+        folder: PathBuf,
+    },
+    /// A symbolic link whose target does not exist or cannot be resolved.
+    #[error("refused: a symbolic link that cannot be resolved ({reason})")]
+    BrokenSymlink {
+        /// Why.
+        reason: String,
+    },
+    /// A directory, FIFO, socket or device.
+    #[error("refused: a {kind}, not a regular file")]
+    NotRegular {
+        /// `directory`, `FIFO`, `socket`, `block device`, `character device`.
+        kind: &'static str,
+    },
+    /// Larger than `max_bytes`.
+    #[error(
+        "refused: {bytes} bytes, more than the limit of {max} bytes (classifier.frame_limits.max_bytes); not read"
+    )]
+    TooLarge {
+        /// The file's size.
+        bytes: u64,
+        /// The limit.
+        max: u64,
+    },
+    /// An empty file.
+    #[error("refused: the file is empty (0 bytes)")]
+    Empty,
+    /// `lstat`, `open` or `read` failed.
+    #[error("cannot be read: {reason}")]
+    Unreadable {
+        /// The OS error.
+        reason: String,
+    },
+}
+
+fn unreadable(e: std::io::Error) -> Refusal {
+    Refusal::Unreadable {
+        reason: e.to_string(),
+    }
+}
+
+const IMAGE_EXTENSIONS: [&str; 5] = ["jpg", "jpeg", "png", "tif", "tiff"];
+
+fn is_image(p: &Path) -> bool {
+    p.extension()
+        .and_then(|e| e.to_str())
+        .map(|e| IMAGE_EXTENSIONS.contains(&e.to_ascii_lowercase().as_str()))
+        .unwrap_or(false)
+}
+
+fn warn_skipped(camera: &str, p: &Path) {
+    tracing::warn!(
+        camera,
+        entry = %p.display(),
+        "skipped: not a frame file (the extension is not jpg, jpeg, png, tif or tiff)"
+    );
+}
+
+/// Refuses what is not a regular, non-empty file of at most `max_bytes` (from `lstat` or
+/// `fstat` facts: nothing is read).
+fn check_regular(md: &Metadata, max_bytes: u64) -> Result<(), Refusal> {
+    let ft = md.file_type();
+    if ft.is_symlink() {
+        return Err(Refusal::Symlink);
+    }
+    if !ft.is_file() {
+        use std::os::unix::fs::FileTypeExt;
+        let kind = if ft.is_dir() {
+            "directory"
+        } else if ft.is_fifo() {
+            "FIFO"
+        } else if ft.is_socket() {
+            "socket"
+        } else if ft.is_block_device() {
+            "block device"
+        } else if ft.is_char_device() {
+            "character device"
+        } else {
+            "special file"
+        };
+        return Err(Refusal::NotRegular { kind });
+    }
+    if md.len() > max_bytes {
+        return Err(Refusal::TooLarge {
+            bytes: md.len(),
+            max: max_bytes,
+        });
+    }
+    if md.len() == 0 {
+        return Err(Refusal::Empty);
+    }
+    Ok(())
+}
+
+/// Opens a frame file without following a symbolic link and without blocking on a FIFO,
+/// and checks the opened file (`fstat`): a regular file of at most `max_bytes`.
+fn open_frame(path: &Path, max_bytes: u64) -> Result<File, Refusal> {
+    use std::os::unix::fs::OpenOptionsExt;
+    let f = std::fs::OpenOptions::new()
+        .read(true)
+        .custom_flags(libc::O_NOFOLLOW | libc::O_NONBLOCK | libc::O_NOCTTY)
+        .open(path)
+        .map_err(|e| {
+            if e.raw_os_error() == Some(libc::ELOOP) {
+                Refusal::Symlink
+            } else {
+                unreadable(e)
+            }
+        })?;
+    check_regular(&f.metadata().map_err(unreadable)?, max_bytes)?;
+    Ok(f)
+}
+
+/// Reads a listed frame file into `buf` for analysis: opened without following a symbolic
+/// link (a link swapped in after listing is refused), checked on the opened file, and read
+/// for at most `max_bytes` (a file that grew past it is refused).
+pub fn read_frame(path: &Path, max_bytes: u64, buf: &mut Vec<u8>) -> Result<(), Refusal> {
+    let f = open_frame(path, max_bytes)?;
+    let len = f.metadata().map_err(unreadable)?.len();
+    buf.clear();
+    buf.reserve(usize::try_from(len).unwrap_or(0));
+    f.take(max_bytes.saturating_add(1))
+        .read_to_end(buf)
+        .map_err(unreadable)?;
+    if buf.len() as u64 > max_bytes {
+        let bytes = buf.len() as u64;
+        buf.clear();
+        return Err(Refusal::TooLarge {
+            bytes,
+            max: max_bytes,
+        });
+    }
+    if buf.is_empty() {
+        return Err(Refusal::Empty);
+    }
+    Ok(())
+}
+
+/// The path to read an entry from: the entry itself when it is a regular file, the resolved
+/// target of a link that [`Symlinks::WithinFolder`] lets through; checked with `lstat`.
+fn resolve(path: &Path, folder: &Path, opts: &FolderOptions) -> Result<PathBuf, Refusal> {
+    let md = std::fs::symlink_metadata(path).map_err(unreadable)?;
+    if !md.file_type().is_symlink() {
+        check_regular(&md, opts.max_bytes)?;
+        return Ok(path.to_path_buf());
+    }
+    if opts.symlinks == Symlinks::Refuse {
+        return Err(Refusal::Symlink);
+    }
+    let target = std::fs::canonicalize(path).map_err(|e| Refusal::BrokenSymlink {
+        reason: e.to_string(),
+    })?;
+    let folder = std::fs::canonicalize(folder).map_err(unreadable)?;
+    if !target.starts_with(&folder) {
+        return Err(Refusal::SymlinkOutside { target, folder });
+    }
+    check_regular(
+        &std::fs::symlink_metadata(&target).map_err(unreadable)?,
+        opts.max_bytes,
+    )?;
+    Ok(target)
+}
+
+/// A frame for the entry `path` of `folder`: EXIF time and position from the first bytes
+/// of an accepted file, or the refusal.
+fn file_frame(camera: &str, path: PathBuf, folder: &Path, opts: &FolderOptions) -> Frame {
+    let accepted = resolve(&path, folder, opts).and_then(|target| {
+        let f = open_frame(&target, opts.max_bytes)?;
+        let exif = rgs_exif::read(f).map_err(unreadable)?;
+        Ok((target, exif))
+    });
+    match accepted {
+        Ok((target, exif)) => Frame {
+            camera: camera.to_string(),
+            source: path.display().to_string(),
+            timestamp_ms: exif.timestamp_ms,
+            gps: exif.gps,
+            payload: Payload::File(target),
+        },
+        Err(reason) => Frame::refused(camera, &path, reason),
+    }
+}
+
+/// Sorts frames by EXIF time (frames without one last), then by name.
+fn sort_frames(frames: &mut [Frame]) {
+    frames.sort_by(|a, b| {
+        (a.timestamp_ms.is_none(), a.timestamp_ms, &a.source).cmp(&(
+            b.timestamp_ms.is_none(),
+            b.timestamp_ms,
+            &b.source,
+        ))
+    });
+}
+
+/// Every frame file in a folder (not recursive), sorted by EXIF time, then name; refused
+/// entries (see the module docs) are frames too, without a time, so they come last.
+pub fn folder(camera: &str, dir: &Path, opts: &FolderOptions) -> Result<Vec<Frame>, FrameError> {
+    let io = |source| FrameError::Io {
+        path: dir.to_path_buf(),
+        source,
+    };
+    let mut paths = Vec::new();
+    for entry in std::fs::read_dir(dir).map_err(io)? {
+        paths.push(entry.map_err(io)?.path());
+    }
+    paths.sort();
+    let mut frames = Vec::new();
+    for p in paths {
+        if is_image(&p) {
+            frames.push(file_frame(camera, p, dir, opts));
+        } else {
+            warn_skipped(camera, &p);
+        }
+    }
+    sort_frames(&mut frames);
+    Ok(frames)
+}
+
+/// The frames listed in a text file, one path per line (relative to the list's folder;
+/// blank lines and `#` comments ignored), in the order listed. Every listed path is a
+/// frame, or a refused one (see the module docs); links may stay inside the list's folder.
+pub fn list(camera: &str, file: &Path, opts: &FolderOptions) -> Result<Vec<Frame>, FrameError> {
+    let text = std::fs::read_to_string(file).map_err(|source| FrameError::Io {
+        path: file.to_path_buf(),
+        source,
+    })?;
+    let base = file.parent().unwrap_or(Path::new("."));
+    let base = if base.as_os_str().is_empty() {
+        Path::new(".")
+    } else {
+        base
+    };
+    Ok(text
+        .lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty() && !l.starts_with('#'))
+        .map(|l| {
+            let p = Path::new(l);
+            let p = if p.is_absolute() {
+                p.to_path_buf()
+            } else {
+                base.join(p)
+            };
+            file_frame(camera, p, base, opts)
+        })
+        .collect())
+}
+
+/// A folder that a camera writes frames into while the run goes on.
+///
+/// A new regular file is taken once its size has stayed the same for one poll (the camera
+/// has finished writing it); any other new entry with a frame extension (a link, a
+/// directory, a FIFO, ...) is taken at once, and is refused unless it is a link that
+/// [`Symlinks::WithinFolder`] lets through. Entries without a frame extension are named
+/// once in a warning. The watch ends when no new frame arrived for `idle`, or when a file
+/// named `STOP` appears in the folder.
+#[derive(Debug)]
+pub struct Watch {
+    camera: String,
+    dir: PathBuf,
+    idle: Duration,
+    poll: Duration,
+    opts: FolderOptions,
+    seen: BTreeSet<PathBuf>,
+    pending: Vec<(PathBuf, u64)>,
+    last_new: Instant,
+}
+
+impl Watch {
+    /// Watches `dir`; ends after `idle` without a new frame.
+    pub fn new(camera: &str, dir: &Path, idle: Duration, opts: FolderOptions) -> Watch {
+        Watch {
+            camera: camera.to_string(),
+            dir: dir.to_path_buf(),
+            idle,
+            poll: Duration::from_millis(100),
+            opts,
+            seen: BTreeSet::new(),
+            pending: Vec::new(),
+            last_new: Instant::now(),
+        }
+    }
+
+    /// The next complete frame (or refused entry), waiting for it; `None` when the watch
+    /// has ended.
+    pub fn next_frame(&mut self) -> Result<Option<Frame>, FrameError> {
+        loop {
+            if self.dir.join("STOP").exists() && self.pending.is_empty() {
+                return Ok(None);
+            }
+            let mut sizes = Vec::new();
+            let mut at_once = Vec::new();
+            let rd = std::fs::read_dir(&self.dir).map_err(|source| FrameError::Io {
+                path: self.dir.clone(),
+                source,
+            })?;
+            for e in rd.flatten() {
+                let p = e.path();
+                if self.seen.contains(&p) || e.file_name() == "STOP" {
+                    continue;
+                }
+                if !is_image(&p) {
+                    warn_skipped(&self.camera, &p);
+                    self.seen.insert(p);
+                    continue;
+                }
+                // DirEntry::metadata does not follow a symbolic link.
+                match e.metadata() {
+                    Ok(m) if m.file_type().is_file() => sizes.push((p, m.len())),
+                    _ => at_once.push(p),
+                }
+            }
+            sizes.sort();
+            at_once.sort();
+            // A file whose size did not change since the last poll is complete.
+            let mut ready = at_once.into_iter().next();
+            if ready.is_none() {
+                for (p, len) in &sizes {
+                    if *len > 0 && self.pending.iter().any(|(q, l)| q == p && l == len) {
+                        ready = Some(p.clone());
+                        break;
+                    }
+                }
+            }
+            self.pending = sizes;
+            if let Some(p) = ready {
+                self.seen.insert(p.clone());
+                self.pending.retain(|(q, _)| q != &p);
+                self.last_new = Instant::now();
+                return Ok(Some(file_frame(&self.camera, p, &self.dir, &self.opts)));
+            }
+            if self.last_new.elapsed() >= self.idle {
+                return Ok(None);
+            }
+            std::thread::sleep(self.poll);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn refusals_name_no_path_and_no_content() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let secret = dir.path().join("secret.txt");
+        std::fs::write(&secret, "root:x:0:0\n").expect("write");
+        let link = dir.path().join("x.jpg");
+        std::os::unix::fs::symlink(&secret, &link).expect("symlink");
+        let opts = FolderOptions::new(1 << 20);
+        let mut buf = Vec::new();
+        assert_eq!(read_frame(&link, 1 << 20, &mut buf), Err(Refusal::Symlink));
+        assert!(buf.is_empty());
+        let f = file_frame("down", link.clone(), dir.path(), &opts);
+        assert_eq!(
+            f.payload,
+            Payload::Refused {
+                reason: Refusal::Symlink
+            }
+        );
+        // inside the folder, and allowed: read from the target
+        let within = FolderOptions {
+            symlinks: Symlinks::WithinFolder,
+            ..opts
+        };
+        let f = file_frame("down", link.clone(), dir.path(), &within);
+        let target = std::fs::canonicalize(&secret).expect("canonical");
+        assert_eq!(f.payload, Payload::File(target));
+        assert_eq!(f.source, link.display().to_string());
+        // outside the folder: refused even when allowed
+        let other = tempfile::tempdir().expect("tempdir");
+        let f = file_frame("down", link, other.path(), &within);
+        assert!(
+            matches!(
+                &f.payload,
+                Payload::Refused {
+                    reason: Refusal::SymlinkOutside { .. }
+                }
+            ),
+            "{f:?}"
+        );
+    }
+
+    #[test]
+    fn read_frame_bounds() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let p = dir.path().join("a.jpg");
+        std::fs::write(&p, [0xFF, 0xD8, 0xFF, 0xD9]).expect("write");
+        let mut buf = Vec::new();
+        read_frame(&p, 4, &mut buf).expect("read");
+        assert_eq!(buf, [0xFF, 0xD8, 0xFF, 0xD9]);
+        assert_eq!(
+            read_frame(&p, 3, &mut buf),
+            Err(Refusal::TooLarge { bytes: 4, max: 3 })
+        );
+        std::fs::write(&p, []).expect("write");
+        assert_eq!(read_frame(&p, 3, &mut buf), Err(Refusal::Empty));
+        assert_eq!(
+            read_frame(dir.path(), 3, &mut buf),
+            Err(Refusal::NotRegular { kind: "directory" })
+        );
+        assert!(matches!(
+            read_frame(&dir.path().join("none.jpg"), 3, &mut buf),
+            Err(Refusal::Unreadable { .. })
+        ));
+    }
+}

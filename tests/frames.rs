@@ -1,0 +1,328 @@
+//! `rgs run` on a frames folder with hostile entries next to real frames: a 1.5 GiB sparse
+//! `.jpg` (JPEG magic, then a hole) and `.tif` (TIFF magic), a symbolic link to
+//! `/etc/passwd`, a FIFO, a directory named like a frame, and a `.webp`. Each refused
+//! entry gets a fail-safe record whose cause names it and why, the `.webp` is named in a
+//! warning, the real frames are decided, nothing of `/etc/passwd` reaches the records or
+//! stderr, and the peak RSS of the `rgs` process (measured by the kernel: `getrusage`
+//! of the waited-for child, through the project's Python) stays under 300 MiB. The same
+//! again in live mode (`--live`), the entries appearing one by one in the watched folder.
+
+mod common;
+
+use common::{python, repo_root, rgs};
+use serde_json::Value;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+const MIB: u64 = 1 << 20;
+const SPARSE_LEN: u64 = 3 << 29; // 1.5 GiB
+
+/// Demo frames (small) from the project's generator.
+fn make_frames(dir: &Path, count: usize) -> Vec<PathBuf> {
+    let out = Command::new(python())
+        .arg(repo_root().join("demo/make_frames.py"))
+        .arg(dir)
+        .args([
+            "--count",
+            &count.to_string(),
+            "--width",
+            "896",
+            "--height",
+            "512",
+        ])
+        .output()
+        .expect("python runs");
+    assert!(
+        out.status.success(),
+        "make_frames.py: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    (0..count)
+        .map(|i| dir.join(format!("frame-{i:04}.jpg")))
+        .collect()
+}
+
+fn sparse(p: &Path, magic: &[u8]) {
+    let mut f = std::fs::File::create(p).expect("create");
+    f.write_all(magic).expect("write");
+    f.set_len(SPARSE_LEN).expect("set_len (sparse)");
+}
+
+fn mkfifo(p: &Path) {
+    let st = Command::new("mkfifo").arg(p).status().expect("mkfifo runs");
+    assert!(st.success(), "mkfifo {}", p.display());
+}
+
+/// The refused entries and what their record's cause must say.
+const REFUSED: [(&str, &str); 5] = [
+    ("big.jpg", "more than the limit of"),
+    ("big.tif", "more than the limit of"),
+    ("x.jpg", "symbolic link"),
+    ("y.jpg", "FIFO"),
+    ("z.jpg", "directory"),
+];
+
+/// Makes the hostile entry `name` in `dir`.
+fn hostile(dir: &Path, name: &str) {
+    let p = dir.join(name);
+    match name {
+        "big.jpg" => sparse(&p, &[0xFF, 0xD8, 0xFF, 0xE1, 0xFF, 0xFF, b'E', b'x']),
+        "big.tif" => sparse(&p, b"II*\0\x08\0\0\0"),
+        "x.jpg" => std::os::unix::fs::symlink("/etc/passwd", &p).expect("symlink"),
+        "y.jpg" => mkfifo(&p),
+        "z.jpg" => std::fs::create_dir(&p).expect("mkdir"),
+        "w.webp" => std::fs::write(
+            &p,
+            b"RIFF\x1a\0\0\0WEBPVP8L\x0d\0\0\0\x2f\0\0\0\x10\x07\x10\x11\x11\x88\x88\xfe\x07\0",
+        )
+        .expect("write"),
+        other => panic!("{other}"),
+    }
+}
+
+/// Runs `rgs ARGS` under the project's Python, which reports the child's peak RSS
+/// (`ru_maxrss` of RUSAGE_CHILDREN, KiB on Linux) in `rss_file`.
+fn rgs_with_peak_rss(args: &[&str], rss_file: &Path) -> (Output, u64) {
+    let script = r#"
+import resource, subprocess, sys
+rc = subprocess.call(sys.argv[2:])
+with open(sys.argv[1], "w") as f:
+    f.write(str(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss))
+sys.exit(rc)
+"#;
+    let out = Command::new(python())
+        .arg("-c")
+        .arg(script)
+        .arg(rss_file)
+        .arg(env!("CARGO_BIN_EXE_rgs"))
+        .args(args)
+        .current_dir(repo_root())
+        .output()
+        .expect("python runs rgs");
+    let kib: u64 = std::fs::read_to_string(rss_file)
+        .expect("peak RSS written")
+        .trim()
+        .parse()
+        .expect("a number");
+    (out, kib * 1024)
+}
+
+fn records(log: &Path) -> Vec<Value> {
+    std::fs::read_to_string(log)
+        .unwrap_or_default()
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("a JSON record"))
+        .collect()
+}
+
+fn source(r: &Value) -> &str {
+    r["frames"][0]["source"].as_str().unwrap_or("")
+}
+
+fn named<'a>(recs: &'a [Value], name: &str) -> Vec<&'a Value> {
+    recs.iter()
+        .filter(|r| Path::new(source(r)).file_name().is_some_and(|n| n == name))
+        .collect()
+}
+
+/// What nothing may show of `/etc/passwd`: its first line, and its first 8 bytes in hex
+/// (the decoder's "first bytes" of an unknown format).
+fn passwd_marks() -> Vec<String> {
+    let text = std::fs::read("/etc/passwd").expect("/etc/passwd");
+    let first_line = String::from_utf8_lossy(&text)
+        .lines()
+        .next()
+        .unwrap_or_default()
+        .to_string();
+    let hex = text
+        .iter()
+        .take(8)
+        .map(|b| format!("{b:02x}"))
+        .collect::<Vec<_>>()
+        .join(" ");
+    assert!(first_line.len() > 8, "{first_line:?}");
+    vec![first_line, hex]
+}
+
+/// The checks common to the batch and the live run: every failed one, described.
+fn check_run(recs: &[Value], log_text: &str, stderr: &str, good: &[PathBuf]) -> Vec<String> {
+    let mut problems = Vec::new();
+    let mut check = |ok: bool, what: String| {
+        if !ok {
+            problems.push(what);
+        }
+    };
+    for (name, why) in REFUSED {
+        let rs = named(recs, name);
+        check(
+            rs.len() == 1,
+            format!("{} records for {name}, not 1", rs.len()),
+        );
+        let Some(r) = rs.first() else { continue };
+        let cause = r["fail_safe_cause"].as_str().unwrap_or_default();
+        check(
+            cause.contains(name) && cause.contains("refused") && cause.contains(why),
+            format!("{name}: the cause does not say it was refused and why ({why}): {cause:?}"),
+        );
+        check(
+            r["decision"]["fail_safe"] == true && r["decision"]["deploy"] == false,
+            format!("{name}: not a fail-safe decision: {}", r["decision"]),
+        );
+        check(r.get("analysis").is_none(), format!("{name}: analysed"));
+    }
+    for g in good {
+        let name = g.file_name().and_then(|n| n.to_str()).expect("name");
+        let rs = named(recs, name);
+        check(
+            rs.len() == 1,
+            format!("{} records for {name}, not 1", rs.len()),
+        );
+        let Some(r) = rs.first() else { continue };
+        check(
+            r["analysis"].is_object()
+                && r["decision"]["fail_safe"] == false
+                && r.get("fail_safe_cause").is_none(),
+            format!("{name} not analysed and decided: {}", r["fail_safe_cause"]),
+        );
+        check(
+            r["timestamp_ms"].is_i64() && r["gps"].is_object(),
+            format!("{name}: no EXIF time and position in its record"),
+        );
+    }
+    check(
+        recs.len() == REFUSED.len() + good.len(),
+        format!("{} records, not {}", recs.len(), REFUSED.len() + good.len()),
+    );
+    check(
+        named(recs, "w.webp").is_empty(),
+        "a record for w.webp".into(),
+    );
+    check(
+        stderr
+            .lines()
+            .any(|l| l.contains("w.webp") && l.contains("skipped")),
+        "no warning names w.webp".into(),
+    );
+    for mark in passwd_marks() {
+        check(
+            !log_text.contains(&mark),
+            format!("the records show {mark:?}"),
+        );
+        check(!stderr.contains(&mark), format!("stderr shows {mark:?}"));
+    }
+    problems
+}
+
+#[test]
+fn a_hostile_frames_folder_gets_error_records_in_bounded_memory() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let frames = tmp.path().join("frames");
+    let good = make_frames(&frames, 3);
+    for (name, _) in REFUSED {
+        hostile(&frames, name);
+    }
+    hostile(&frames, "w.webp");
+    let out = tmp.path().join("out");
+    let (run, peak) = rgs_with_peak_rss(
+        &[
+            "run",
+            "--profile",
+            "profiles/patch-threshold.yaml",
+            "--frames",
+            frames.to_str().expect("utf-8"),
+            "--out",
+            out.to_str().expect("utf-8"),
+        ],
+        &tmp.path().join("rss"),
+    );
+    let stderr = String::from_utf8_lossy(&run.stderr).to_string();
+    println!(
+        "rgs run over the hostile folder: peak RSS {:.1} MiB",
+        peak as f64 / MIB as f64
+    );
+    let log = out.join("decisions.jsonl");
+    let log_text = std::fs::read_to_string(&log).unwrap_or_default();
+    let mut problems = check_run(&records(&log), &log_text, &stderr, &good);
+    if !run.status.success() {
+        problems.push(format!(
+            "rgs exited with {}: a refused frame must not stop the run",
+            run.status
+        ));
+    }
+    if peak >= 300 * MIB {
+        problems.push(format!("peak RSS {} MiB, over 300 MiB", peak / MIB));
+    }
+    assert!(problems.is_empty(), "{problems:#?}\nstderr:\n{stderr}");
+}
+
+#[test]
+fn a_watched_folder_refuses_the_same_entries() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let made = make_frames(&tmp.path().join("made"), 2);
+    let frames = tmp.path().join("frames");
+    std::fs::create_dir(&frames).expect("mkdir");
+    let out = tmp.path().join("out");
+    let log = out.join("decisions.jsonl");
+    let child = rgs()
+        .args([
+            "run",
+            "--live",
+            "--profile",
+            "profiles/patch-threshold.yaml",
+            "--frames",
+        ])
+        .arg(&frames)
+        .arg("--out")
+        .arg(&out)
+        .current_dir(repo_root())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("rgs runs");
+    // One entry at a time, each once the previous one has its record (a live run keeps
+    // only the newest frame set when it falls behind).
+    let wait_for = |n: usize| -> Result<(), String> {
+        let t = Instant::now();
+        while records(&log).len() < n {
+            if t.elapsed() > Duration::from_secs(30) {
+                return Err(format!("no record {n} within 30 s"));
+            }
+            std::thread::sleep(Duration::from_millis(100));
+        }
+        Ok(())
+    };
+    let mut good = Vec::new();
+    let mut n = 0;
+    let mut problems = Vec::new();
+    let mut fed = Ok(());
+    for (i, (name, _)) in REFUSED.iter().enumerate() {
+        if let Some(src) = made.get(i) {
+            let dst = frames.join(src.file_name().expect("name"));
+            std::fs::copy(src, &dst).expect("copy");
+            good.push(dst);
+            n += 1;
+            fed = fed.and_then(|_| wait_for(n));
+        }
+        if i == 1 {
+            hostile(&frames, "w.webp");
+        }
+        hostile(&frames, name);
+        n += 1;
+        fed = fed.and_then(|_| wait_for(n));
+        if let Err(e) = &fed {
+            problems.push(format!("after {name}: {e}"));
+            break;
+        }
+    }
+    std::fs::write(frames.join("STOP"), b"").expect("STOP");
+    let run = child.wait_with_output().expect("rgs ends");
+    let stderr = String::from_utf8_lossy(&run.stderr).to_string();
+    if !run.status.success() {
+        problems.push(format!("rgs exited with {}", run.status));
+    }
+    let log_text = std::fs::read_to_string(&log).unwrap_or_default();
+    problems.extend(check_run(&records(&log), &log_text, &stderr, &good));
+    assert!(problems.is_empty(), "{problems:#?}\nstderr:\n{stderr}");
+}
