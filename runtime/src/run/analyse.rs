@@ -53,8 +53,9 @@ pub fn analyse_set(
         ..Analysed::default()
     };
     let mut cams = Vec::new();
+    let mut bytes = Vec::new();
     for f in &set.frames {
-        match analyse_frame(engine, f) {
+        match analyse_frame(engine, f, &mut bytes) {
             Ok(a) => {
                 let t = &a.analysis.timings;
                 out.latency.read += t.read_ms;
@@ -112,10 +113,27 @@ fn frame_cells(f: &DecodedFrame, grid: (u32, u32), level: rgs_profile::Level) ->
 }
 
 /// One frame through the engine. The error names the frame once.
-fn analyse_frame(engine: &mut Engine, f: &Frame) -> Result<rgs_infer::Analyzed, String> {
+fn analyse_frame(
+    engine: &mut Engine,
+    f: &Frame,
+    bytes: &mut Vec<u8>,
+) -> Result<rgs_infer::Analyzed, String> {
     let name = Path::new(&f.source);
     let r = match &f.payload {
-        Payload::File(p) => engine.analyze_with_frame(p, FrameInput::File),
+        Payload::File(p) => {
+            // Read here, bounded, without following a link swapped in since listing.
+            let t = std::time::Instant::now();
+            rgs_survey::frames::read_frame(p, engine.config().max_bytes, bytes)
+                .map_err(|r| format!("frame {}: {r}", f.source))?;
+            let read_ms = t.elapsed().as_secs_f64() * 1e3;
+            engine
+                .analyze_with_frame(p, FrameInput::Bytes(bytes))
+                .map(|mut a| {
+                    a.analysis.timings.read_ms += read_ms;
+                    a
+                })
+        }
+        Payload::Refused { reason } => return Err(format!("frame {}: {reason}", f.source)),
         Payload::Encoded { bytes, .. } => engine.analyze_with_frame(name, FrameInput::Bytes(bytes)),
         Payload::Raw {
             width,

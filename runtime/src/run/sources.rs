@@ -107,6 +107,17 @@ impl Drop for Sets {
     }
 }
 
+/// What a camera's file sources accept: frames up to the profile's `max_bytes` (refused on
+/// their size before a byte is read), symbolic links as the camera's `symlinks` says.
+fn folder_options(plan: &RunPlan, cam: &rgs_profile::Camera) -> frames::FolderOptions {
+    let mut o = frames::FolderOptions::new(plan.profile.classifier.frame_limits.max_bytes.get());
+    o.symlinks = match cam.symlinks {
+        rgs_profile::Symlinks::Refuse => frames::Symlinks::Refuse,
+        rgs_profile::Symlinks::WithinFolder => frames::Symlinks::WithinFolder,
+    };
+    o
+}
+
 /// Every camera's frames, matched into sets; `None` when a camera is a live `watch` source.
 fn batch_sources(plan: &RunPlan, opts: &RunOptions) -> Result<Option<Vec<FrameSet>>, RunError> {
     let mut per_camera = Vec::new();
@@ -117,12 +128,17 @@ fn batch_sources(plan: &RunPlan, opts: &RunOptions) -> Result<Option<Vec<FrameSe
             camera: id.clone(),
             source,
         };
+        let fopts = folder_options(plan, cam);
         let frames = if let Some(dir) = opts.frames_override.get(&id) {
-            frames::folder(&id, dir).map_err(err)?
+            frames::folder(&id, dir, &fopts).map_err(err)?
         } else {
             match &cam.source {
-                Source::Folder(d) => frames::folder(&id, &d.resolve(&plan.base)).map_err(err)?,
-                Source::List(f) => frames::list(&id, &f.resolve(&plan.base)).map_err(err)?,
+                Source::Folder(d) => {
+                    frames::folder(&id, &d.resolve(&plan.base), &fopts).map_err(err)?
+                }
+                Source::List(f) => {
+                    frames::list(&id, &f.resolve(&plan.base), &fopts).map_err(err)?
+                }
                 Source::Mcap(m) => {
                     frames::mcap(&id, &m.path.resolve(&plan.base), m.topic.as_str()).map_err(err)?
                 }
@@ -224,7 +240,12 @@ fn start_live(
                 });
             }
         };
-        watches.push(frames::Watch::new(&id, &dir, idle));
+        watches.push(frames::Watch::new(
+            &id,
+            &dir,
+            idle,
+            folder_options(plan, cam),
+        ));
         ids.push(id);
     }
     let thread = std::thread::Builder::new()

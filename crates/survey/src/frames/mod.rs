@@ -1,0 +1,267 @@
+//! Where frames come from, and how frames of several cameras become frame sets.
+//!
+//! Sources: a folder (sorted by EXIF time, then name), a list file, a watched folder (live
+//! mode) ([`files`]: what they accept and refuse), and recorded ROS 2 bags in MCAP
+//! (`sensor_msgs/msg/CompressedImage` and `sensor_msgs/msg/Image`, CDR-encoded). Frames of
+//! several cameras are matched by timestamp within a tolerance; a camera without a frame in
+//! a set is reported as missing.
+
+mod bag;
+pub mod files;
+
+pub use bag::{encode_compressed_image, encode_image, mcap};
+pub use files::{FolderOptions, Refusal, Symlinks, Watch, folder, list, read_frame};
+
+use std::path::PathBuf;
+
+/// Frame source errors.
+#[derive(Debug, thiserror::Error)]
+pub enum FrameError {
+    /// A folder, list or bag could not be read.
+    #[error("{path}: {source}")]
+    Io {
+        /// The path.
+        path: PathBuf,
+        /// The cause.
+        #[source]
+        source: std::io::Error,
+    },
+    /// An MCAP file could not be parsed.
+    #[error("{path}: not a readable MCAP file: {message}")]
+    Mcap {
+        /// The bag.
+        path: PathBuf,
+        /// Why.
+        message: String,
+    },
+    /// A bag has no such topic.
+    #[error("{path}: no topic `{topic}` (topics: {available})")]
+    NoTopic {
+        /// The bag.
+        path: PathBuf,
+        /// The topic asked for.
+        topic: String,
+        /// The topics in the bag.
+        available: String,
+    },
+    /// A message could not be decoded.
+    #[error("{path}: topic {topic} message {index}: {message}")]
+    Message {
+        /// The bag.
+        path: PathBuf,
+        /// The topic.
+        topic: String,
+        /// Message index on the topic.
+        index: usize,
+        /// Why.
+        message: String,
+    },
+}
+
+/// A frame's pixels, before decoding.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Payload {
+    /// An image file on disk (JPEG/PNG/TIFF) that a file source accepted: read it with
+    /// [`read_frame`] (the path is a link's resolved target where links are allowed).
+    File(PathBuf),
+    /// An encoded image in memory (`CompressedImage`): `format` is its ROS format string.
+    Encoded {
+        /// `jpeg`, `png`, ...
+        format: String,
+        /// The bytes.
+        bytes: Vec<u8>,
+    },
+    /// A file entry refused before any byte of it was read (a symbolic link, not a
+    /// regular file, over `max_bytes`, unreadable): the run records a fail-safe decision
+    /// whose cause is `reason`, and goes on.
+    Refused {
+        /// Why.
+        reason: Refusal,
+    },
+    /// Raw pixels (`Image`).
+    Raw {
+        /// Width in pixels.
+        width: u32,
+        /// Height in pixels.
+        height: u32,
+        /// ROS encoding (`rgb8`, `bgr8`, `mono8`, ...).
+        encoding: String,
+        /// Bytes per row.
+        step: u32,
+        /// The pixels.
+        data: Vec<u8>,
+    },
+}
+
+/// One camera frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Frame {
+    /// Camera id.
+    pub camera: String,
+    /// Where it came from, for logs (`path`, or `bag.mcap#topic@index`).
+    pub source: String,
+    /// Capture time, ms since the Unix epoch.
+    pub timestamp_ms: Option<i64>,
+    /// GPS fix from EXIF.
+    pub gps: Option<rgs_exif::Gps>,
+    /// The pixels.
+    pub payload: Payload,
+}
+
+impl Frame {
+    /// A refused file entry of `camera`.
+    pub fn refused(camera: &str, path: &std::path::Path, reason: Refusal) -> Frame {
+        Frame {
+            camera: camera.to_string(),
+            source: path.display().to_string(),
+            timestamp_ms: None,
+            gps: None,
+            payload: Payload::Refused { reason },
+        }
+    }
+
+    /// Whether the entry was refused ([`Payload::Refused`]).
+    pub fn is_refused(&self) -> bool {
+        matches!(self.payload, Payload::Refused { .. })
+    }
+}
+
+/// Frames of several cameras that belong together.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrameSet {
+    /// The frames, in camera order, one per camera that had one.
+    pub frames: Vec<Frame>,
+    /// Cameras without a frame in this set.
+    pub missing: Vec<String>,
+}
+
+impl FrameSet {
+    /// The set's time: the earliest frame time.
+    pub fn timestamp_ms(&self) -> Option<i64> {
+        self.frames.iter().filter_map(|f| f.timestamp_ms).min()
+    }
+    /// The first GPS fix among the frames, as the decision log records it.
+    pub fn gps(&self) -> Option<crate::record::Gps> {
+        self.frames.iter().find_map(|f| f.gps).map(Into::into)
+    }
+}
+
+/// Matches the frames of several cameras into frame sets: the earliest pending frame opens
+/// a set and each other camera contributes its next frame when it is within `tolerance_ms`,
+/// else it is missing from that set. Frames without timestamps are matched by position.
+///
+/// A refused frame ([`Payload::Refused`]) has no time: when the other frames are timed it
+/// makes a set of its own when it reaches the head of its camera's queue (so that its
+/// record names it), and it does not turn the matching into matching by position.
+pub fn match_frame_sets(
+    cameras: &[String],
+    per_camera: Vec<Vec<Frame>>,
+    tolerance_ms: f64,
+) -> Vec<FrameSet> {
+    let timed = per_camera.iter().all(|fs| {
+        fs.iter()
+            .all(|f| f.timestamp_ms.is_some() || f.is_refused())
+    });
+    let mut queues: Vec<std::collections::VecDeque<Frame>> =
+        per_camera.into_iter().map(Into::into).collect();
+    let mut sets = Vec::new();
+    loop {
+        if timed
+            && let Some(q) = queues
+                .iter_mut()
+                .find(|q| q.front().is_some_and(|f| f.timestamp_ms.is_none()))
+            && let Some(f) = q.pop_front()
+        {
+            sets.push(FrameSet {
+                frames: vec![f],
+                missing: Vec::new(),
+            });
+            continue;
+        }
+        let heads: Vec<Option<i64>> = queues
+            .iter()
+            .map(|q| q.front().map(|f| f.timestamp_ms.unwrap_or(0)))
+            .collect();
+        if heads.iter().all(Option::is_none) {
+            break;
+        }
+        let earliest = heads.iter().flatten().copied().min().unwrap_or(0);
+        let mut frames = Vec::new();
+        let mut missing = Vec::new();
+        for (i, q) in queues.iter_mut().enumerate() {
+            let take = match (timed, heads[i]) {
+                (_, None) => false,
+                (true, Some(t)) => (t - earliest) as f64 <= tolerance_ms,
+                (false, Some(_)) => true,
+            };
+            match (take, q.pop_front()) {
+                (true, Some(f)) => frames.push(f),
+                (false, Some(f)) => {
+                    q.push_front(f);
+                    missing.push(cameras.get(i).cloned().unwrap_or_default());
+                }
+                (_, None) => missing.push(cameras.get(i).cloned().unwrap_or_default()),
+            }
+        }
+        sets.push(FrameSet { frames, missing });
+    }
+    sets
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn f(cam: &str, t: i64) -> Frame {
+        Frame {
+            camera: cam.into(),
+            source: format!("{cam}-{t}"),
+            timestamp_ms: Some(t),
+            gps: None,
+            payload: Payload::File(PathBuf::from("x.jpg")),
+        }
+    }
+
+    #[test]
+    fn matching_with_a_missing_camera() {
+        let cams = vec!["port".to_string(), "starboard".to_string()];
+        let sets = match_frame_sets(
+            &cams,
+            vec![
+                vec![f("port", 0), f("port", 200), f("port", 400)],
+                vec![f("starboard", 10), f("starboard", 420)],
+            ],
+            50.0,
+        );
+        assert_eq!(sets.len(), 3);
+        assert_eq!(sets[0].frames.len(), 2);
+        assert_eq!(sets[1].missing, vec!["starboard".to_string()]);
+        assert_eq!(sets[1].frames[0].source, "port-200");
+        assert_eq!(sets[2].frames.len(), 2);
+    }
+
+    #[test]
+    fn a_refused_frame_is_a_set_of_its_own() {
+        let cams = vec!["port".to_string(), "starboard".to_string()];
+        let refused = Frame::refused(
+            "starboard",
+            std::path::Path::new("z.jpg"),
+            Refusal::NotRegular { kind: "directory" },
+        );
+        let sets = match_frame_sets(
+            &cams,
+            vec![
+                vec![f("port", 0), f("port", 200)],
+                vec![f("starboard", 10), refused.clone(), f("starboard", 210)],
+            ],
+            50.0,
+        );
+        // still matched by time: (0, 10), (z.jpg), (200, 210)
+        assert_eq!(sets.len(), 3, "{sets:?}");
+        assert_eq!(sets[0].frames.len(), 2);
+        assert_eq!(sets[1].frames, vec![refused]);
+        assert!(sets[1].missing.is_empty());
+        assert_eq!(sets[2].frames.len(), 2);
+        assert_eq!(sets[2].frames[1].source, "starboard-210");
+    }
+}
