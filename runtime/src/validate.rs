@@ -182,7 +182,7 @@ pub fn read_input(input: &Input) -> Result<SourceText, InputError> {
 pub fn validate_source(src: SourceText, opts: &ValidateOptions) -> FileReport {
     let loaded = match rgs_profile::load_source(src) {
         Ok(l) => l,
-        Err(u) => return FileReport::unloadable(u),
+        Err(u) => return FileReport::unloadable(*u),
     };
     if opts.schema_only {
         return FileReport {

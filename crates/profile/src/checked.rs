@@ -89,11 +89,11 @@ pub enum LoadError {
 /// Reads and parses a profile (pass 1: budgets, YAML, the profile's shape).
 pub fn load(input: &ProfileInput) -> Result<Loaded, LoadError> {
     let src = input.read()?;
-    load_source(src).map_err(|u| LoadError::Invalid(Box::new(u)))
+    load_source(src).map_err(LoadError::Invalid)
 }
 
 /// Parses text already read (see [`load`]).
-pub fn load_source(src: SourceText) -> Result<Loaded, Unloadable> {
+pub fn load_source(src: SourceText) -> Result<Loaded, Box<Unloadable>> {
     let SourceText {
         name,
         base_dir,
@@ -102,11 +102,11 @@ pub fn load_source(src: SourceText) -> Result<Loaded, Unloadable> {
     let text = match text {
         Ok(t) => t,
         Err(diagnostic) => {
-            return Err(Unloadable {
+            return Err(Box::new(Unloadable {
                 name,
                 text: None,
                 diagnostic,
-            });
+            }));
         }
     };
     match parse(&text) {
@@ -118,11 +118,11 @@ pub fn load_source(src: SourceText) -> Result<Loaded, Unloadable> {
             profile: parsed.profile,
             document: parsed.document,
         }),
-        Err(diagnostic) => Err(Unloadable {
+        Err(diagnostic) => Err(Box::new(Unloadable {
             name,
             text: Some(text),
             diagnostic,
-        }),
+        })),
     }
 }
 

@@ -23,11 +23,11 @@ fn record(seq: u64) -> DecisionRecord {
         missing_cameras: vec![],
         dropped_before: 0,
         analysis: Some(Analysis {
-            level: rgs_survey::record::Level::Patch,
+            level: Level::Patch,
             classes: vec!["no_deploy".into(), "coral".into(), "deploy".into()],
             cameras: vec![CameraAnalysis {
                 id: "down".into(),
-                side: rgs_survey::record::Side::Centre,
+                side: Side::Centre,
                 rows: 1,
                 cols: 2,
                 probs: vec![0.1, 0.7, 0.2, 0.123_456_79, 0.3, 0.576_543_2],
