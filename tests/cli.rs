@@ -3,6 +3,7 @@
 
 mod common;
 
+use common::skip::skip;
 use common::{repo_root, rgs, run_in};
 use std::io::Write;
 use std::process::Stdio;
@@ -305,15 +306,10 @@ fn plugin_test_runs_the_python_example() {
     let root = repo_root();
     let wasm = root.join("target-plugins/examples/coral-guard-py.wasm");
     if !wasm.exists() {
-        assert!(
-            std::env::var_os("RGS_REQUIRE_PYTHON_PLUGINS").is_none(),
-            "{} is missing although RGS_REQUIRE_PYTHON_PLUGINS is set (cargo xtask setup builds it)",
+        skip(format!(
+            "{} not built (needs componentize-py: cargo xtask setup)",
             wasm.display()
-        );
-        println!(
-            "SKIPPED: {} not built (needs componentize-py: cargo xtask setup)",
-            wasm.display()
-        );
+        ));
         return;
     }
     let out = plugin_test(

@@ -6,6 +6,7 @@
 
 mod common;
 
+use common::skip::skip;
 use common::{moorea_images, python, repo_root, rgs};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -296,13 +297,7 @@ fn render_report_in_chromium(report: &Path, rows: usize) {
             .output()
             .is_ok_and(|o| o.status.success())
     }) else {
-        assert!(
-            std::env::var_os("CI").is_none(),
-            "chromium is missing in CI: `cargo xtask setup` installs it"
-        );
-        println!(
-            "SKIPPED report rendering: chromium is not installed (cargo xtask setup installs it)"
-        );
+        skip("report rendering: chromium is not installed (cargo xtask setup installs it)");
         return;
     };
     let profile_dir = tempfile::tempdir().expect("tempdir");

@@ -4,6 +4,8 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
+pub mod skip;
+
 /// The repository root.
 pub fn repo_root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -12,19 +14,10 @@ pub fn repo_root() -> PathBuf {
         .unwrap_or_else(|| PathBuf::from(".."))
 }
 
-/// The real Moorea photos of `../shared/data`, or `None` (with the skip message printed)
-/// when they are absent.
+/// The real Moorea photos under the data root (`$RGS_DATA`, else `../shared/data`), or
+/// `None` after the visible skip line ([`skip::skip`]; a failure under `RGS_REQUIRE_DATA=1`).
 pub fn moorea_images() -> Option<PathBuf> {
-    let images = repo_root().join("../shared/data/moorea-mcr-lter/images");
-    if images.is_dir() {
-        Some(images)
-    } else {
-        println!(
-            "SKIPPED: {} is absent (the real Moorea photos)",
-            images.display()
-        );
-        None
-    }
+    skip::data_dir("moorea-mcr-lter/images", "the real Moorea photos")
 }
 
 /// The `rgs` binary built for these tests.

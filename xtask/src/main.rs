@@ -91,6 +91,11 @@ fn test(root: &std::path::Path, extra: &[String]) -> Result<()> {
             "warnings",
         ],
     )?;
+    if std::env::var_os("RGS_REQUIRE_DATA").is_none_or(|v| v != "1") {
+        eprintln!(
+            "xtask: RGS_REQUIRE_DATA is not 1: a test whose data (../shared/data), Chromium or Python plugin is absent skips with a SKIPPED line (.ci/run makes that a failure)"
+        );
+    }
     let mut args = vec!["test", "--workspace"];
     args.extend(extra.iter().map(String::as_str));
     util::run_with_env(

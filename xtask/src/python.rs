@@ -58,15 +58,12 @@ fn find_system_python() -> Result<String> {
     )
 }
 
-/// Environment for the test run: tests find the project's Python through `RGS_PYTHON`;
-/// `RGS_REQUIRE_PYTHON_PLUGINS` turns the Python plugin tests' skip (no componentize-py,
-/// no built example) into a failure, since setup has just built them.
+/// Environment for the test run: tests find the project's Python through `RGS_PYTHON`.
+/// Whether a test may skip for something absent (`../shared/data`, Chromium, a Python
+/// plugin) is the caller's `RGS_REQUIRE_DATA`, passed through: `.ci/run` sets it to 1.
 pub fn test_env(root: &Path) -> Vec<(String, String)> {
-    vec![
-        (
-            "RGS_PYTHON".to_string(),
-            venv_python(root).to_string_lossy().to_string(),
-        ),
-        ("RGS_REQUIRE_PYTHON_PLUGINS".to_string(), "1".to_string()),
-    ]
+    vec![(
+        "RGS_PYTHON".to_string(),
+        venv_python(root).to_string_lossy().to_string(),
+    )]
 }

@@ -3,27 +3,19 @@
 //! and a nosy Python plugin gets nothing from the deny-all WASI context: no files,
 //! no network, no environment, a fixed clock and seeded randomness.
 //!
-//! Without componentize-py or the built example these tests skip with a message;
-//! `cargo xtask test` sets `RGS_REQUIRE_PYTHON_PLUGINS=1`, which makes that a failure.
+//! Without componentize-py or the built example these tests skip with a visible message
+//! (the workspace's one skip rule, `tests/common/skip.rs`); under `RGS_REQUIRE_DATA=1`
+//! (`.ci/run`) that is a failure.
 
 mod common;
 
+use common::skip::skip;
 use common::{frame, workspace_root};
 use rgs_policy_host::cases::{CasesFile, run};
 use rgs_policy_host::{HostOptions, Outcome, PluginConfig, PolicyHost, Sandbox, sha256_hex};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Duration;
-
-fn required() -> bool {
-    std::env::var_os("RGS_REQUIRE_PYTHON_PLUGINS").is_some_and(|v| v == "1")
-}
-
-/// Skips (prints why) or, under `RGS_REQUIRE_PYTHON_PLUGINS=1`, fails.
-fn unavailable(why: &str) {
-    assert!(!required(), "RGS_REQUIRE_PYTHON_PLUGINS=1 but {why}");
-    eprintln!("SKIPPED: {why}");
-}
 
 /// A host whose precompiled cache lives in the target folder: a Python component
 /// (a whole CPython, ~18 MB) compiles once, later loads read the cache.
@@ -59,7 +51,7 @@ fn componentize_py() -> Option<PathBuf> {
 /// Builds `tests/python/<name>/app.py` into a component (once per source change).
 fn build_fixture(name: &str) -> Option<(PathBuf, Vec<u8>)> {
     let Some(cpy) = componentize_py() else {
-        unavailable("componentize-py not found (cargo xtask setup installs it into .venv)");
+        skip("componentize-py not found (cargo xtask setup installs it into .venv)");
         return None;
     };
     let src = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -94,7 +86,7 @@ fn python_example_loads_and_passes_its_cases() {
     let root = workspace_root();
     let path = root.join("target-plugins/examples/coral-guard-py.wasm");
     if !path.exists() {
-        unavailable(&format!(
+        skip(format!(
             "{} is not built (cargo xtask setup builds it)",
             path.display()
         ));

@@ -8,6 +8,10 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::Mutex;
 
+#[path = "../../../../tests/common/skip.rs"]
+pub mod skip;
+pub use skip::skip;
+
 static GEN_LOCK: Mutex<()> = Mutex::new(());
 
 /// The project's Python: `RGS_PYTHON`, else `<workspace>/.venv/bin/python`.
@@ -74,29 +78,20 @@ pub fn tiny_cfg(name: &str) -> InferenceConfig {
     cfg
 }
 
-/// `<workspace>/../shared/data/moorea-mcr-lter/images`, or None (with a printed skip message).
+/// The JPEGs of `moorea-mcr-lter/images` under the data root (`$RGS_DATA`, else
+/// `<workspace>/../shared/data`), or `None` after the workspace's one skip rule
+/// ([`skip::skip`]: a visible line, a failure under `RGS_REQUIRE_DATA=1`).
 pub fn moorea_images(test: &str) -> Option<Vec<PathBuf>> {
-    let dir = rgs_infer::python::workspace_root()
-        .join("..")
-        .join("shared")
-        .join("data")
-        .join("moorea-mcr-lter")
-        .join("images");
-    let Ok(rd) = std::fs::read_dir(&dir) else {
-        println!(
-            "SKIPPED {test}: real data not found at {} (../shared/data is absent)",
-            dir.display()
-        );
-        return None;
-    };
-    let mut v: Vec<PathBuf> = rd
+    let dir = skip::data_dir("moorea-mcr-lter/images", "the real Moorea photos")?;
+    let mut v: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .unwrap_or_else(|e| panic!("{test}: reading {}: {e}", dir.display()))
         .flatten()
         .map(|e| e.path())
         .filter(|p| p.extension().is_some_and(|x| x.eq_ignore_ascii_case("jpg")))
         .collect();
     v.sort();
     if v.is_empty() {
-        println!("SKIPPED {test}: no JPEGs in {}", dir.display());
+        skip(format!("no JPEGs in {}", dir.display()));
         return None;
     }
     Some(v)

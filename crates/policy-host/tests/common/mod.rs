@@ -5,6 +5,9 @@
 use rgs_policy_host::{Camera, FrameAnalysis, Level};
 use std::path::PathBuf;
 
+#[path = "../../../../tests/common/skip.rs"]
+pub mod skip;
+
 /// The frozen WIT of version 1.0.0.
 pub const WIT_V1: &str = include_str!("../../../../plugins/wit/v1.0.0/policy.wit");
 
