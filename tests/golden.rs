@@ -1,14 +1,24 @@
-//! Golden error tests: every invalid profile under `tests/golden/invalid/` is validated and
-//! its human output compared with the `.expected` file beside it. Inputs too big or too odd
-//! to commit (a 50 MB file, binary garbage, non-UTF-8) are generated here and compared with
-//! `tests/golden/generated/*.expected`. Re-bless with `RGS_BLESS=1 cargo test --test golden`.
+//! Golden error tests, one test per case: every invalid profile under
+//! `tests/golden/invalid/` is validated and its human output compared with the `.expected`
+//! file beside it (`invalid::NAME`). Inputs too big or too odd to commit (a 50 MB file,
+//! binary garbage, non-UTF-8) are generated here and compared with
+//! `tests/golden/generated/NAME.expected` (`generated::NAME`).
+//!
+//! Golden text holds nothing that depends on the machine: the notes naming the execution
+//! provider that runs the model and the ONNX Runtime build are masked ([`normalise`]) before
+//! comparing and blessing, and `corpus::golden_files_are_normalised` fails when a golden file
+//! holds them unmasked.
+//!
+//! Runs under `libtest-mimic` (`harness = false`): `cargo test -p rgs --test golden -- NAME`
+//! filters as usual. Re-bless with `RGS_BLESS=1 cargo test -p rgs --test golden`.
 
 mod common;
 
 use common::{check_golden, repo_root, run_in};
-use std::path::Path;
+use libtest_mimic::{Arguments, Failed, Trial};
+use std::path::{Path, PathBuf};
 
-fn golden_dir() -> std::path::PathBuf {
+fn golden_dir() -> PathBuf {
     repo_root().join("tests").join("golden")
 }
 
@@ -23,98 +33,255 @@ fn validate_text(dir: &Path, rel: &str) -> (i32, String) {
     (code, text)
 }
 
-#[test]
-fn every_invalid_profile_matches_its_golden_message() {
-    let dir = golden_dir();
-    let mut cases: Vec<_> = std::fs::read_dir(dir.join("invalid"))
+/// What replaces the execution provider and the ONNX Runtime version in a model note.
+const MODEL_NOTE_MASK: &str = "runs on <execution provider> (<onnxruntime version>)";
+
+/// Masks what depends on the machine in `rgs validate`'s human output: the notes saying
+/// which execution providers were not used (and why) are dropped, and the note naming the
+/// provider that runs the model and the ONNX Runtime build keeps only the model's path.
+/// The rest (errors, positions, snippets, policy notes, verdicts) is compared exactly.
+fn normalise(text: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    for line in text.split_inclusive('\n') {
+        let body = line.trim_end_matches('\n');
+        if body.starts_with("  note: execution provider ") && body.contains(" not used") {
+            continue;
+        }
+        if body.starts_with("  note: model ")
+            && let Some(at) = body.find(" runs on ")
+        {
+            out.push_str(&body[..=at]);
+            out.push_str(MODEL_NOTE_MASK);
+            out.push_str(&line[body.len()..]);
+            continue;
+        }
+        out.push_str(line);
+    }
+    out
+}
+
+/// Compares the normalised `text` with `golden` (or blesses it).
+fn golden(golden: &Path, text: &str) -> Result<(), Failed> {
+    match check_golden(golden, &normalise(text)) {
+        None => Ok(()),
+        Some(diff) => Err(diff.into()),
+    }
+}
+
+/// The invalid profiles of the corpus, by name (without `.yaml`), sorted.
+fn invalid_cases() -> Vec<String> {
+    let mut names: Vec<String> = std::fs::read_dir(golden_dir().join("invalid"))
         .expect("tests/golden/invalid exists")
         .map(|e| e.expect("dir entry").path())
         .filter(|p| p.extension().is_some_and(|e| e == "yaml"))
-        .collect();
-    cases.sort();
-    assert!(
-        cases.len() >= 40,
-        "the golden corpus must hold at least 40 invalid profiles, found {}",
-        cases.len()
-    );
-    let mut failures = Vec::new();
-    for case in &cases {
-        let name = case.file_name().and_then(|n| n.to_str()).expect("name");
-        let rel = format!("invalid/{name}");
-        let (code, text) = validate_text(&dir, &rel);
-        if code != 1 {
-            failures.push(format!(
-                "{rel}: exit code {code}, expected 1 (invalid)\n{text}"
-            ));
-            continue;
-        }
-        if !text.contains("error[") {
-            failures.push(format!("{rel}: no error reported\n{text}"));
-        }
-        if let Some(diff) = check_golden(&case.with_extension("expected"), &text) {
-            failures.push(diff);
-        }
-    }
-    println!("{} golden invalid profiles checked", cases.len());
-    assert!(failures.is_empty(), "{}", failures.join("\n\n"));
-}
-
-#[test]
-fn the_valid_base_of_the_corpus_is_valid() {
-    let dir = golden_dir();
-    let (code, text) = validate_text(&dir, "valid/base.yaml");
-    assert_eq!(code, 0, "{text}");
-}
-
-#[test]
-fn generated_hostile_inputs_are_refused_quickly_with_a_clear_message() {
-    let tmp = tempfile::tempdir().expect("tempdir");
-    // 50 MB of plausible YAML: refused from its size, before it is read.
-    let line = "# padding padding padding padding padding padding padding padding\n";
-    let mut big = String::from("version: 1\n");
-    while big.len() < 50 * 1024 * 1024 {
-        big.push_str(line);
-    }
-    std::fs::write(tmp.path().join("fifty-megabytes.yaml"), &big).expect("write");
-    // Binary garbage (a deterministic pseudo-random byte stream).
-    let mut x: u32 = 0x2545_f491;
-    let garbage: Vec<u8> = (0..4096)
-        .map(|_| {
-            x ^= x << 13;
-            x ^= x >> 17;
-            x ^= x << 5;
-            (x >> 24) as u8
+        .map(|p| {
+            p.file_stem()
+                .and_then(|n| n.to_str())
+                .expect("a UTF-8 case name")
+                .to_string()
         })
         .collect();
-    std::fs::write(tmp.path().join("binary-garbage.yaml"), garbage).expect("write");
-    // Latin-1 text: valid YAML to a person, not UTF-8.
-    std::fs::write(
-        tmp.path().join("latin1.yaml"),
-        b"version: 1\nname: R\xe9cif\n".as_slice(),
-    )
-    .expect("write");
-    // NUL bytes inside otherwise valid text.
-    std::fs::write(
-        tmp.path().join("nul-bytes.yaml"),
-        b"version: 1\nname: a\0b\n",
-    )
-    .expect("write");
+    names.sort();
+    names
+}
 
-    let mut failures = Vec::new();
-    for name in ["fifty-megabytes", "binary-garbage", "latin1", "nul-bytes"] {
-        let started = std::time::Instant::now();
-        let (code, text) = validate_text(tmp.path(), &format!("{name}.yaml"));
-        println!("{name}: exit {code} in {:?}", started.elapsed());
-        if code != 1 {
-            failures.push(format!("{name}: exit code {code}, expected 1\n{text}"));
-            continue;
+fn invalid_case(name: &str) -> Result<(), Failed> {
+    let dir = golden_dir();
+    let rel = format!("invalid/{name}.yaml");
+    let (code, text) = validate_text(&dir, &rel);
+    if code != 1 {
+        return Err(format!("{rel}: exit code {code}, expected 1 (invalid)\n{text}").into());
+    }
+    if !text.contains("error[") {
+        return Err(format!("{rel}: no error reported\n{text}").into());
+    }
+    golden(&dir.join("invalid").join(format!("{name}.expected")), &text)
+}
+
+fn valid_base() -> Result<(), Failed> {
+    let (code, text) = validate_text(&golden_dir(), "valid/base.yaml");
+    if code == 0 {
+        Ok(())
+    } else {
+        Err(format!("valid/base.yaml: exit code {code}, expected 0\n{text}").into())
+    }
+}
+
+/// The generated hostile inputs, by name (their bytes: [`generated_bytes`]).
+const GENERATED: [&str; 4] = ["fifty-megabytes", "binary-garbage", "latin1", "nul-bytes"];
+
+fn generated_bytes(name: &str) -> Vec<u8> {
+    match name {
+        // 50 MB of plausible YAML: refused from its size, before it is read.
+        "fifty-megabytes" => {
+            let line = "# padding padding padding padding padding padding padding padding\n";
+            let mut big = String::from("version: 1\n");
+            while big.len() < 50 * 1024 * 1024 {
+                big.push_str(line);
+            }
+            big.into_bytes()
         }
-        let golden = golden_dir()
+        // Binary garbage (a deterministic pseudo-random byte stream).
+        "binary-garbage" => {
+            let mut x: u32 = 0x2545_f491;
+            (0..4096)
+                .map(|_| {
+                    x ^= x << 13;
+                    x ^= x >> 17;
+                    x ^= x << 5;
+                    (x >> 24) as u8
+                })
+                .collect()
+        }
+        // Latin-1 text: valid YAML to a person, not UTF-8.
+        "latin1" => b"version: 1\nname: R\xe9cif\n".to_vec(),
+        // NUL bytes inside otherwise valid text.
+        "nul-bytes" => b"version: 1\nname: a\0b\n".to_vec(),
+        other => panic!("no generated input named {other}"),
+    }
+}
+
+fn generated_case(name: &str) -> Result<(), Failed> {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    std::fs::write(
+        tmp.path().join(format!("{name}.yaml")),
+        generated_bytes(name),
+    )
+    .expect("write");
+    let started = std::time::Instant::now();
+    let (code, text) = validate_text(tmp.path(), &format!("{name}.yaml"));
+    println!("{name}: exit {code} in {:?}", started.elapsed());
+    if code != 1 {
+        return Err(format!("{name}: exit code {code}, expected 1\n{text}").into());
+    }
+    golden(
+        &golden_dir()
             .join("generated")
-            .join(format!("{name}.expected"));
-        if let Some(diff) = check_golden(&golden, &text) {
-            failures.push(diff);
+            .join(format!("{name}.expected")),
+        &text,
+    )
+}
+
+/// Every `.expected` file of the corpus.
+fn expected_files() -> Vec<PathBuf> {
+    let mut files = Vec::new();
+    for sub in ["invalid", "generated"] {
+        for e in std::fs::read_dir(golden_dir().join(sub)).expect("golden folder") {
+            let p = e.expect("dir entry").path();
+            if p.extension().is_some_and(|x| x == "expected") {
+                files.push(p);
+            }
         }
     }
-    assert!(failures.is_empty(), "{}", failures.join("\n\n"));
+    files.sort();
+    files
+}
+
+/// Golden files are fixed points of [`normalise`]: nothing in them names the machine's
+/// execution providers or ONNX Runtime build.
+fn golden_files_are_normalised() -> Result<(), Failed> {
+    let mut bad = Vec::new();
+    for f in expected_files() {
+        let text = std::fs::read_to_string(&f).expect("golden file reads");
+        if normalise(&text) != text {
+            bad.push(f.display().to_string());
+        }
+    }
+    if bad.is_empty() {
+        Ok(())
+    } else {
+        Err(format!(
+            "{} golden files hold machine-dependent notes (re-bless with RGS_BLESS=1):\n{}",
+            bad.len(),
+            bad.join("\n")
+        )
+        .into())
+    }
+}
+
+/// Every golden file belongs to a case: no stale `.expected` without its profile.
+fn every_golden_file_has_its_case() -> Result<(), Failed> {
+    let invalid = invalid_cases();
+    let stale: Vec<String> = expected_files()
+        .into_iter()
+        .filter(|f| {
+            let stem = f.file_stem().and_then(|s| s.to_str()).unwrap_or_default();
+            let sub = f
+                .parent()
+                .and_then(Path::file_name)
+                .and_then(|s| s.to_str());
+            match sub {
+                Some("invalid") => !invalid.iter().any(|n| n == stem),
+                _ => !GENERATED.contains(&stem),
+            }
+        })
+        .map(|f| f.display().to_string())
+        .collect();
+    if stale.is_empty() {
+        Ok(())
+    } else {
+        Err(format!("golden files without a case:\n{}", stale.join("\n")).into())
+    }
+}
+
+fn holds_at_least_40_invalid_profiles() -> Result<(), Failed> {
+    let n = invalid_cases().len();
+    if n >= 40 {
+        Ok(())
+    } else {
+        Err(format!("the golden corpus must hold at least 40 invalid profiles, found {n}").into())
+    }
+}
+
+/// The masking itself, on the notes a GPU machine with another ONNX Runtime would print.
+fn normalise_masks_provider_and_build() -> Result<(), Failed> {
+    let here = "error[x]: y\n  note: execution provider coreml not used: this build has none\n  note: model invalid/../fixtures/model.onnx runs on cpu (1.31.1 (a build, commit 6af1a93))\n  note: policy primary (patch-threshold 0.1.0, WIT rgs:policy@1.0.0)\n";
+    let there = "error[x]: y\n  note: model invalid/../fixtures/model.onnx runs on gpu0 (1.99.0 (another build))\n  note: policy primary (patch-threshold 0.1.0, WIT rgs:policy@1.0.0)\n";
+    let want = format!(
+        "error[x]: y\n  note: model invalid/../fixtures/model.onnx {MODEL_NOTE_MASK}\n  note: policy primary (patch-threshold 0.1.0, WIT rgs:policy@1.0.0)\n"
+    );
+    for (machine, text) in [("here", here), ("there", there)] {
+        let got = normalise(text);
+        if got != want {
+            return Err(format!("{machine}: normalised to\n{got}\nexpected\n{want}").into());
+        }
+    }
+    Ok(())
+}
+
+fn main() {
+    let args = Arguments::from_args();
+    let mut trials = vec![
+        Trial::test(
+            "corpus::holds_at_least_40_invalid_profiles",
+            holds_at_least_40_invalid_profiles,
+        ),
+        // While blessing, the other trials rewrite the files this one reads (with
+        // normalised text); it is ignored then.
+        Trial::test(
+            "corpus::golden_files_are_normalised",
+            golden_files_are_normalised,
+        )
+        .with_ignored_flag(common::blessing()),
+        Trial::test(
+            "corpus::every_golden_file_has_its_case",
+            every_golden_file_has_its_case,
+        ),
+        Trial::test(
+            "normalise::masks_provider_and_build",
+            normalise_masks_provider_and_build,
+        ),
+        Trial::test("valid::base", valid_base),
+    ];
+    for name in invalid_cases() {
+        trials.push(Trial::test(format!("invalid::{name}"), move || {
+            invalid_case(&name)
+        }));
+    }
+    for name in GENERATED {
+        trials.push(Trial::test(format!("generated::{name}"), move || {
+            generated_case(name)
+        }));
+    }
+    libtest_mimic::run(&args, trials).exit();
 }
