@@ -30,7 +30,10 @@ fn run_py(args: &[&str]) {
     );
 }
 
-/// Frames from the demo generator (small, for speed).
+/// Frames from the demo generator (small, for speed). The tiny model never calls the demo's
+/// sand, rock or coral `deploy`, so frame i gets i % 3 white cells (of the 4 x 7 grid, 128 px
+/// square) in its top row, which it does: ratios 0, 1/27 and 2/26, EXIF kept. Without them
+/// no frame set deploys and every drop count is zero.
 fn make_frames(dir: &Path, count: usize) {
     let d = dir.to_str().expect("utf-8");
     let n = count.to_string();
@@ -44,6 +47,18 @@ fn make_frames(dir: &Path, count: usize) {
         "--height",
         "512",
     ]);
+    let paint = r#"
+import glob, sys
+from PIL import Image
+for i, f in enumerate(sorted(glob.glob(sys.argv[1] + "/*.jpg"))):
+    im = Image.open(f)
+    exif = im.info.get("exif", b"")
+    im = im.convert("RGB")
+    for k in range(i % 3):
+        im.paste((255, 255, 255), (k * 128, 0, (k + 1) * 128, 128))
+    im.save(f, quality=95, exif=exif)
+"#;
+    run_py(&["-c", paint, d]);
 }
 
 /// A model from rgs-infer's generator: `tiny` (32x32) or `mobilenetv3_small` (256x256).
@@ -256,6 +271,10 @@ fn end_to_end_on_project_made_frames() {
         .map(|r| r.actuation.iter().filter(|a| a.triggered).count())
         .sum();
     let sent = std::fs::read_to_string(&triggers).unwrap_or_default();
+    assert!(
+        drops > 0,
+        "alpha 0 on these frames drops: a run without drops proves nothing"
+    );
     assert_eq!(sent.lines().count(), drops);
     assert!(drops <= 5);
     for w in recs.windows(2) {
@@ -432,7 +451,7 @@ fn replay_reproduces_every_decision_bit_for_bit_and_redecides_with_another_alpha
     let model = make_model(tmp.path(), "tiny");
     let out = tmp.path().join("out");
     let setup = Setup {
-        alpha: 0.3,
+        alpha: 0.05,
         ..Setup::new(model, one_camera(&frames), out.clone())
     };
     let profile = write_profile(tmp.path(), &setup);
@@ -457,6 +476,10 @@ fn replay_reproduces_every_decision_bit_for_bit_and_redecides_with_another_alpha
     assert_eq!(
         v["not_identical"], 0,
         "same profile, same decisions, bit for bit: {v}"
+    );
+    assert!(
+        v["deploys_recorded"].as_u64() > Some(0),
+        "the recorded decisions include deploys (frames of ratio 2/26 > 0.05): {v}"
     );
 
     let other_dir = tempfile::tempdir().expect("tempdir");
@@ -485,8 +508,12 @@ fn replay_reproduces_every_decision_bit_for_bit_and_redecides_with_another_alpha
     );
     let v: serde_json::Value = serde_json::from_slice(&re.stdout).expect("json");
     assert!(
-        v["deploys_replayed"].as_u64() >= v["deploys_recorded"].as_u64(),
-        "lower alpha never deploys less: {v}"
+        v["deploys_replayed"].as_u64() > v["deploys_recorded"].as_u64(),
+        "alpha 0 deploys on the frames of ratio 1/27 too, alpha 0.05 does not: {v}"
+    );
+    assert!(
+        v["deploy_changed"].as_u64() > Some(0),
+        "another alpha changes at least one decision: {v}"
     );
     assert_eq!(records(&other_dir.path().join("redecided.jsonl")).len(), 6);
 }
@@ -553,6 +580,10 @@ fn two_cameras_per_side_with_a_missing_camera_and_udp_triggers() {
         .iter()
         .map(|r| r.actuation.iter().filter(|a| a.triggered).count())
         .sum();
+    assert!(
+        drops > 0,
+        "alpha 0 on these frames drops: a run without drops proves nothing"
+    );
     let mut got = 0;
     let mut buf = [0u8; 1024];
     while let Ok(n) = rx.recv(&mut buf) {
