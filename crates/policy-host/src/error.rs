@@ -1,5 +1,6 @@
 //! Errors at load time and causes of per-frame failures.
 
+use crate::text::{MAX_CAUSE_BYTES, bounded, bounded_tail, has_control};
 use std::path::PathBuf;
 use std::time::Duration;
 
@@ -71,6 +72,10 @@ pub enum LoadError {
 }
 
 /// Why one frame got the fail-safe decision.
+///
+/// The text a cause carries from the plugin (an `Err`, a trap message, the end of its
+/// stderr) is at most [`MAX_CAUSE_BYTES`] bytes with control characters escaped, as the
+/// host returns it: its `Display` is one line, whatever the plugin wrote.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum FailureCause {
     #[error("exceeded its time budget of {budget:?} (epoch deadline)")]
@@ -91,29 +96,55 @@ pub enum FailureCause {
     Malformed(String),
     #[error("could not be instantiated: {0}")]
     Instantiate(String),
+    /// A WASI host call asked for more than the deny-all context gives in one call
+    /// (see [`crate::wasi`]): it is refused with a trap, since a host call cannot be
+    /// interrupted by the epoch deadline.
+    #[error("host call refused: {0}")]
+    HostLimit(String),
 }
 
-/// Longest stderr tail quoted in a failure cause.
+/// Longest stderr tail quoted in a failure cause (escaped).
 const STDERR_TAIL: usize = 600;
 
 impl FailureCause {
     /// Appends the tail of what a WASI plugin wrote to stderr (a Python traceback,
-    /// say) to a trap's or an error's text.
+    /// say) to a trap's or an error's text; both parts are escaped and bounded, the
+    /// whole within [`MAX_CAUSE_BYTES`].
     pub(crate) fn with_stderr(self, stderr: &str) -> FailureCause {
         let stderr = stderr.trim();
         if stderr.is_empty() {
             return self;
         }
-        let mut start = stderr.len().saturating_sub(STDERR_TAIL);
-        while !stderr.is_char_boundary(start) {
-            start += 1;
-        }
-        let tail = format!("{}{}", if start > 0 { "..." } else { "" }, &stderr[start..]);
+        let tail = bounded_tail(stderr, STDERR_TAIL);
+        let head = |m: &str| bounded(m, MAX_CAUSE_BYTES - STDERR_TAIL - 32);
         match self {
-            FailureCause::Trap(m) => FailureCause::Trap(format!("{m}; plugin stderr: {tail}")),
-            FailureCause::Instantiate(m) => {
-                FailureCause::Instantiate(format!("{m}; plugin stderr: {tail}"))
+            FailureCause::Trap(m) => {
+                FailureCause::Trap(format!("{}; plugin stderr: {tail}", head(&m)))
             }
+            FailureCause::Instantiate(m) => {
+                FailureCause::Instantiate(format!("{}; plugin stderr: {tail}", head(&m)))
+            }
+            other => other,
+        }
+    }
+
+    /// The same cause with its text (plugin-supplied, or quoting the plugin) escaped and
+    /// cut to [`MAX_CAUSE_BYTES`].
+    pub(crate) fn bounded(self) -> FailureCause {
+        let b = |m: String| {
+            if m.len() <= MAX_CAUSE_BYTES && !has_control(&m) {
+                m
+            } else {
+                bounded(&m, MAX_CAUSE_BYTES)
+            }
+        };
+        match self {
+            FailureCause::Trap(m) => FailureCause::Trap(b(m)),
+            FailureCause::InitFailed(m) => FailureCause::InitFailed(b(m)),
+            FailureCause::PluginError(m) => FailureCause::PluginError(b(m)),
+            FailureCause::Malformed(m) => FailureCause::Malformed(b(m)),
+            FailureCause::Instantiate(m) => FailureCause::Instantiate(b(m)),
+            FailureCause::HostLimit(m) => FailureCause::HostLimit(b(m)),
             other => other,
         }
     }
@@ -130,6 +161,7 @@ impl FailureCause {
             FailureCause::PluginError(_) => "decide_error",
             FailureCause::Malformed(_) => "malformed",
             FailureCause::Instantiate(_) => "instantiate",
+            FailureCause::HostLimit(_) => "host_limit",
         }
     }
 }

@@ -3,8 +3,9 @@
 use crate::bindings::{Plugin as PluginBindings, PluginPre};
 use crate::config::{FailSafe, PluginConfig};
 use crate::error::{FailureCause, LoadError};
+use crate::text::{MAX_OUTPUT_LOG_BYTES, bounded};
 use crate::validate::{check_decision, check_metadata};
-use crate::wasi::{DenyAllWasi, is_allowed_wasi_import};
+use crate::wasi::{DenyAllWasi, HostCallRefused, add_bounded_calls, is_allowed_wasi_import};
 use crate::{
     ACCEPTED_WIT_VERSIONS, Asset, Decision, FrameAnalysis, POLICY_INTERFACE, PluginMetadata,
     SideDecision, sha256_hex,
@@ -67,6 +68,9 @@ impl Drop for Ticker {
 }
 
 /// Owns the wasmtime engine and the epoch ticker thread; loads plugins.
+///
+/// Every [`Plugin`] loaded holds the ticker too: the thread runs (and wall-clock budgets
+/// are enforced) as long as the host or any of its plugins lives, whatever is dropped first.
 pub struct PolicyHost {
     engine: Engine,
     options: HostOptions,
@@ -320,10 +324,12 @@ impl PolicyHost {
 
         let mut linker: Linker<StoreState> = Linker::new(&self.engine);
         if sandbox == Sandbox::DenyAllWasi {
-            wasmtime_wasi::p2::add_to_linker_sync(&mut linker).map_err(|e| LoadError::Link {
-                path: path.clone(),
-                message: format!("cannot set up the deny-all WASI context: {e:#}"),
-            })?;
+            wasmtime_wasi::p2::add_to_linker_sync(&mut linker)
+                .and_then(|()| add_bounded_calls(&mut linker))
+                .map_err(|e| LoadError::Link {
+                    path: path.clone(),
+                    message: format!("cannot set up the deny-all WASI context: {e:#}"),
+                })?;
         }
         let pre = linker
             .instantiate_pre(&component)
@@ -363,6 +369,7 @@ impl PolicyHost {
             stats: PluginStats::default(),
             consecutive_failures: 0,
             epoch_tick: self.options.epoch_tick,
+            _ticker: Arc::clone(&self._ticker),
         };
         let metadata = plugin
             .run(load_budget(cfg), 0, |p, store| {
@@ -526,6 +533,9 @@ pub struct Plugin {
     stats: PluginStats,
     consecutive_failures: u32,
     epoch_tick: Duration,
+    /// Keeps the engine's epoch ticker running while this plugin can be called, even
+    /// after the [`PolicyHost`] that loaded it is dropped.
+    _ticker: Arc<Ticker>,
 }
 
 impl std::fmt::Debug for Plugin {
@@ -605,7 +615,7 @@ impl Plugin {
             .instantiate(&mut store)
             .map_err(|e| (true, e))
             .and_then(|inst| f(&inst, &mut store).map_err(|e| (false, e)));
-        let result = match result {
+        let mut result = match result {
             Ok(r) => r,
             Err((instantiating, e)) => Err(self.classify(&store, instantiating, budget, e)),
         };
@@ -613,14 +623,15 @@ impl Plugin {
             let (out, err) = w.output();
             let name = &self.metadata.name;
             if !out.is_empty() {
-                tracing::debug!(plugin = %name, frame = frame_index, "plugin stdout: {}", out.trim_end());
+                tracing::debug!(plugin = %name, frame = frame_index, "plugin stdout: {}", bounded(out.trim_end(), MAX_OUTPUT_LOG_BYTES));
             }
             if !err.is_empty() {
-                tracing::debug!(plugin = %name, frame = frame_index, "plugin stderr: {}", err.trim_end());
-                return result.map_err(|cause| cause.with_stderr(&err));
+                tracing::debug!(plugin = %name, frame = frame_index, "plugin stderr: {}", bounded(err.trim_end(), MAX_OUTPUT_LOG_BYTES));
+                result = result.map_err(|cause| cause.with_stderr(&err));
             }
         }
-        result
+        // Whatever the plugin said is cut and escaped here, before it is kept or printed.
+        result.map_err(FailureCause::bounded)
     }
 
     fn deadline_ticks(&self, budget: Duration) -> u64 {
@@ -649,6 +660,9 @@ impl Plugin {
                 limit: m.limit,
             };
         }
+        if let Some(h) = e.downcast_ref::<HostCallRefused>() {
+            return FailureCause::HostLimit(h.0.clone());
+        }
         match e.downcast_ref::<Trap>() {
             Some(Trap::Interrupt) => FailureCause::Timeout { budget },
             Some(Trap::OutOfFuel) => FailureCause::FuelExhausted {
@@ -674,7 +688,15 @@ impl Plugin {
             Ok(g.call_decide(&mut *store, analysis)?
                 .map_err(FailureCause::PluginError))
         });
-        let result = result.and_then(|d| check_decision(&d, analysis).map(|()| d));
+        let result = result.and_then(|mut d| {
+            check_decision(&d, analysis).map_err(FailureCause::bounded)?;
+            // Checked to be at most MAX_REASON_BYTES; escaped, it stays one line (and
+            // is cut again should escaping have made it longer).
+            if crate::text::has_control(&d.reason) {
+                d.reason = bounded(&d.reason, crate::MAX_REASON_BYTES);
+            }
+            Ok(d)
+        });
         let latency = start.elapsed();
         self.stats.frames += 1;
         match result {

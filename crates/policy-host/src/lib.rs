@@ -7,7 +7,13 @@
 //!   epoch deadline and a fuel budget. A plugin built with the SDK imports
 //!   nothing; one with a language runtime (Python via componentize-py, JS via
 //!   jco) may import WASI 0.2 only, answered by a deny-all context ([`wasi`]):
-//!   no files, no network, no environment, a fixed clock, seeded randomness.
+//!   no files, no network, no environment, a fixed clock, seeded randomness, and
+//!   every host call bounded in size so that none outlasts the deadline.
+//! - The epoch ticker that enforces the wall-clock budget runs as long as the host
+//!   or any plugin it loaded lives (each [`Plugin`] holds it).
+//! - Plugin-supplied text is bounded at the host boundary ([`text`]): a reason is at
+//!   most [`MAX_REASON_BYTES`], the text of a failure cause at most [`MAX_CAUSE_BYTES`],
+//!   with control characters escaped, so nothing a plugin says can forge a log line.
 //! - Every fault (trap, timeout, fuel, memory refusal, `Err`, malformed
 //!   decision) becomes the profile's fail-safe decision, with a typed
 //!   [`FailureCause`], logged with `tracing` and counted; after N consecutive
@@ -30,6 +36,7 @@ mod host;
 mod inspect;
 pub mod scaffold;
 mod settings;
+pub mod text;
 mod validate;
 pub mod wasi;
 
@@ -38,7 +45,8 @@ pub use error::{FailureCause, LoadError};
 pub use host::{HostOptions, Outcome, Plugin, PluginStats, PolicyHost, Sandbox};
 pub use inspect::{Inspection, inspect_file};
 pub use settings::SettingsProblem;
-pub use validate::{MAX_REASON_BYTES, ProfileCheckError};
+pub use text::MAX_CAUSE_BYTES;
+pub use validate::{MAX_NAME_BYTES, MAX_REASON_BYTES, ProfileCheckError};
 
 /// WIT package versions of `rgs:policy` this host accepts.
 pub const ACCEPTED_WIT_VERSIONS: &[&str] = &["1.0.0"];

@@ -58,16 +58,19 @@ fn truncate(s: &str, n: usize) -> &str {
     &s[..cut]
 }
 
-/// Checks the metadata a plugin gives about itself.
+/// Longest plugin name or version accepted (both are logged with every failure).
+pub const MAX_NAME_BYTES: usize = 64;
+
+/// Checks the metadata a plugin gives about itself. Its name and version are printed in
+/// log lines, so they must be short and free of control characters.
 pub(crate) fn check_metadata(m: &PluginMetadata) -> Result<(), String> {
-    if m.name.trim().is_empty() || m.name.len() > 64 {
-        return Err(format!(
-            "name `{}` must be 1 to 64 bytes",
-            truncate(&m.name, 64)
-        ));
-    }
-    if m.version.trim().is_empty() || m.version.len() > 64 {
-        return Err("version must be 1 to 64 bytes".to_string());
+    for (what, v) in [("name", &m.name), ("version", &m.version)] {
+        if v.trim().is_empty() || v.len() > MAX_NAME_BYTES || crate::text::has_control(v) {
+            return Err(format!(
+                "{what} `{}` must be 1 to {MAX_NAME_BYTES} bytes of text without control characters",
+                crate::text::bounded(v, MAX_NAME_BYTES + 2 * MAX_NAME_BYTES)
+            ));
+        }
     }
     if m.levels.is_empty() {
         return Err("supports no classifier level".to_string());

@@ -15,13 +15,42 @@
 //!   (a replay of a log gives the same decisions);
 //! - stdout and stderr go to small in-memory buffers that the host logs (stderr is
 //!   quoted in a trap's cause: a Python traceback lands there).
+//!
+//! # Every host call is bounded
+//!
+//! The epoch deadline interrupts guest code only: a host call runs to its end. So no
+//! call a plugin can make through this context may take time (or host memory) in
+//! proportion to a length the plugin chooses, or wait in real time. The host redefines
+//! the calls of wasmtime-wasi's implementation that could ([`add_bounded_calls`]):
+//!
+//! - `wasi:random` `get-random-bytes` and `get-insecure-random-bytes` give at most
+//!   [`MAX_RANDOM_BYTES`] per call; a bigger request traps ([`crate::FailureCause::HostLimit`]);
+//! - `wasi:clocks/monotonic-clock` `subscribe-duration` / `subscribe-instant` return a
+//!   pollable that is ready at once: the clock is fixed, a sleep never waits;
+//! - `wasi:io/poll` `poll` takes at most [`MAX_POLL_LIST`] pollables (the list is not read
+//!   before its length is checked);
+//! - `wasi:io/streams` `output-stream.write` and `blocking-write-and-flush` check the
+//!   length against what the stream accepts (`check-write`, 4096) before the bytes are
+//!   copied out of the plugin's memory;
+//! - `wasi:sockets/ip-name-lookup` `resolve-addresses` is denied before the name is read;
+//! - the resource table of a call holds at most [`MAX_WASI_RESOURCES`] entries.
+//!
+//! The rest is bounded by construction: stdin is closed (reads end at once), stdout and
+//! stderr are [`OUTPUT_CAPACITY`]-byte buffers that refuse more (`write-zeroes` is checked
+//! against that capacity), no socket can be made (TCP and UDP are off), and no file
+//! descriptor exists to call `wasi:filesystem` on. Every pollable the context can give
+//! is ready at once, so `poll` and `block` never wait.
 
 use rand::SeedableRng;
 use rand::rngs::StdRng;
 use std::time::Duration;
-use wasmtime::component::ResourceTable;
+use wasmtime::component::{Linker, Resource, ResourceAny, ResourceTable, WasmList, WasmStr};
+use wasmtime::{AsContextMut as _, StoreContextMut};
+use wasmtime_wasi::p2::bindings::sockets::network::ErrorCode;
+use wasmtime_wasi::p2::bindings::sync::io::{poll as sync_poll, streams as sync_streams};
 use wasmtime_wasi::p2::pipe::MemoryOutputPipe;
-use wasmtime_wasi::{HostMonotonicClock, HostWallClock, WasiCtx, WasiCtxBuilder};
+use wasmtime_wasi::p2::{DynOutputStream, DynPollable, Network, Pollable, StreamError};
+use wasmtime_wasi::{HostMonotonicClock, HostWallClock, WasiCtx, WasiCtxBuilder, WasiView};
 
 /// WASI packages a plugin may import (any 0.2.x version); everything else is refused.
 pub const ALLOWED_WASI_PACKAGES: &[&str] = &[
@@ -35,6 +64,26 @@ pub const ALLOWED_WASI_PACKAGES: &[&str] = &[
 
 /// Bytes of stdout and of stderr a plugin may write per call.
 pub const OUTPUT_CAPACITY: usize = 64 << 10;
+
+/// Most bytes one `get-random-bytes` or `get-insecure-random-bytes` call gives: 16 KiB,
+/// microseconds in a release build and about 2.5 ms in a debug one (whose generic
+/// lowering copies byte by byte: 64 KiB took 10 ms there). An interpreter asks for a few
+/// dozen bytes (wasi-libc's `getentropy` at most 256, CPython's seeding of `random` 2,496);
+/// more can be had in several calls, between which the deadline is checked.
+pub const MAX_RANDOM_BYTES: u64 = 16 << 10;
+
+/// Most pollables one `wasi:io/poll` `poll` call takes.
+pub const MAX_POLL_LIST: usize = 1024;
+
+/// Most entries (streams, pollables, errors) the WASI resource table of one call holds.
+pub const MAX_WASI_RESOURCES: usize = 4096;
+
+/// WASI's own cap on `blocking-write-and-flush` (and the zeroes variant).
+const MAX_BLOCKING_WRITE: usize = 4096;
+
+/// The WASI 0.2 release wasmtime-wasi 48 defines its interfaces under; a plugin's imports
+/// of any 0.2.x resolve to these definitions, and so to the bounded ones below.
+const WASI_0_2: &str = "0.2.12";
 
 /// Whether `import` (e.g. `wasi:io/poll@0.2.9`) is a WASI 0.2 interface of the allowed packages.
 pub fn is_allowed_wasi_import(import: &str) -> bool {
@@ -104,14 +153,17 @@ impl DenyAllWasi {
             .secure_random(StdRng::seed_from_u64(s))
             .insecure_random(StdRng::seed_from_u64(s.rotate_left(17) ^ 0x5eed))
             .insecure_random_seed(u128::from(s) << 64 | u128::from(!s))
+            .max_random_size(MAX_RANDOM_BYTES)
             .allow_tcp(false)
             .allow_udp(false)
             .allow_ip_name_lookup(false)
             .socket_addr_check(|_, _| Box::pin(async { false }))
             .build();
+        let mut table = ResourceTable::new();
+        table.set_max_capacity(MAX_WASI_RESOURCES);
         DenyAllWasi {
             ctx,
-            table: ResourceTable::new(),
+            table,
             stdout,
             stderr,
         }
@@ -124,6 +176,172 @@ impl DenyAllWasi {
             String::from_utf8_lossy(&self.stderr.contents()).into_owned(),
         )
     }
+}
+
+/// A host call asked for more than the deny-all context gives in one call.
+#[derive(Debug)]
+pub(crate) struct HostCallRefused(pub(crate) String);
+
+impl std::fmt::Display for HostCallRefused {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for HostCallRefused {}
+
+fn refuse(message: String) -> wasmtime::Error {
+    wasmtime::Error::new(HostCallRefused(message))
+}
+
+fn check_random(call: &str, len: u64) -> wasmtime::Result<()> {
+    if len > MAX_RANDOM_BYTES {
+        return Err(refuse(format!(
+            "{call} asked for {len} bytes; the host gives at most {MAX_RANDOM_BYTES} per call"
+        )));
+    }
+    Ok(())
+}
+
+/// The pollable of a sleep on the fixed clock: ready at once.
+struct ReadyNow;
+
+#[wasmtime_wasi::async_trait]
+impl Pollable for ReadyNow {
+    async fn ready(&mut self) {}
+}
+
+fn ready_now(table: &mut ResourceTable) -> wasmtime::Result<Resource<DynPollable>> {
+    let r = table.push(ReadyNow)?;
+    wasmtime_wasi::p2::subscribe(table, r)
+}
+
+/// A stream error as the guest sees it (`closed`, `last-operation-failed`), or a trap.
+fn stream_result(
+    table: &mut ResourceTable,
+    r: Result<(), StreamError>,
+) -> wasmtime::Result<(Result<(), sync_streams::StreamError>,)> {
+    match r {
+        Ok(()) => Ok((Ok(()),)),
+        Err(e) => Ok((Err(sync_streams::Host::convert_stream_error(table, e)?),)),
+    }
+}
+
+/// Redefines, on a linker that already has wasmtime-wasi's synchronous WASI 0.2, the
+/// calls whose cost a plugin could make unbounded (see the module's documentation).
+pub(crate) fn add_bounded_calls<T: WasiView + 'static>(
+    linker: &mut Linker<T>,
+) -> wasmtime::Result<()> {
+    linker.allow_shadowing(true);
+    {
+        let mut i = linker.instance(&format!("wasi:random/random@{WASI_0_2}"))?;
+        i.func_wrap(
+            "get-random-bytes",
+            |mut store: StoreContextMut<'_, T>, (len,): (u64,)| {
+                check_random("wasi:random/random.get-random-bytes", len)?;
+                let ctx = store.data_mut().ctx().ctx.random();
+                let bytes =
+                    wasmtime_wasi::p2::bindings::random::random::Host::get_random_bytes(ctx, len)?;
+                Ok((bytes,))
+            },
+        )?;
+    }
+    {
+        let mut i = linker.instance(&format!("wasi:random/insecure@{WASI_0_2}"))?;
+        i.func_wrap(
+            "get-insecure-random-bytes",
+            |mut store: StoreContextMut<'_, T>, (len,): (u64,)| {
+                check_random("wasi:random/insecure.get-insecure-random-bytes", len)?;
+                let ctx = store.data_mut().ctx().ctx.random();
+                let bytes =
+                    wasmtime_wasi::p2::bindings::random::insecure::Host::get_insecure_random_bytes(
+                        ctx, len,
+                    )?;
+                Ok((bytes,))
+            },
+        )?;
+    }
+    {
+        let mut i = linker.instance(&format!("wasi:clocks/monotonic-clock@{WASI_0_2}"))?;
+        for name in ["subscribe-duration", "subscribe-instant"] {
+            i.func_wrap(name, |mut store: StoreContextMut<'_, T>, (_,): (u64,)| {
+                Ok((ready_now(store.data_mut().ctx().table)?,))
+            })?;
+        }
+    }
+    {
+        let mut i = linker.instance(&format!("wasi:io/poll@{WASI_0_2}"))?;
+        i.func_wrap(
+            "poll",
+            |mut store: StoreContextMut<'_, T>,
+             (list,): (WasmList<Resource<DynPollable>>,)| {
+                if list.len() > MAX_POLL_LIST {
+                    return Err(refuse(format!(
+                        "wasi:io/poll.poll of {} pollables; the host takes at most {MAX_POLL_LIST} per call",
+                        list.len()
+                    )));
+                }
+                let pollables = list
+                    .iter(store.as_context_mut())?
+                    .collect::<wasmtime::Result<Vec<_>>>()?;
+                let table = store.data_mut().ctx().table;
+                Ok((sync_poll::Host::poll(table, pollables)?,))
+            },
+        )?;
+    }
+    {
+        let mut i = linker.instance(&format!("wasi:io/streams@{WASI_0_2}"))?;
+        i.func_wrap(
+            "[method]output-stream.write",
+            |mut store: StoreContextMut<'_, T>,
+             (stream, bytes): (Resource<DynOutputStream>, WasmList<u8>)| {
+                let permit = {
+                    let table = store.data_mut().ctx().table;
+                    match table.get_mut(&stream)?.check_write() {
+                        Ok(n) => n,
+                        Err(e) => return stream_result(table, Err(e)),
+                    }
+                };
+                if bytes.len() > permit {
+                    return Err(refuse(format!(
+                        "wasi:io/streams.output-stream.write of {} bytes; the stream accepts {permit} (check-write)",
+                        bytes.len()
+                    )));
+                }
+                let data = bytes.as_le_slice(&store).to_vec();
+                let table = store.data_mut().ctx().table;
+                let r = sync_streams::HostOutputStream::write(table, stream, data);
+                stream_result(table, r)
+            },
+        )?;
+        i.func_wrap(
+            "[method]output-stream.blocking-write-and-flush",
+            |mut store: StoreContextMut<'_, T>,
+             (stream, bytes): (Resource<DynOutputStream>, WasmList<u8>)| {
+                if bytes.len() > MAX_BLOCKING_WRITE {
+                    return Err(refuse(format!(
+                        "wasi:io/streams.output-stream.blocking-write-and-flush of {} bytes; at most {MAX_BLOCKING_WRITE}",
+                        bytes.len()
+                    )));
+                }
+                let data = bytes.as_le_slice(&store).to_vec();
+                let table = store.data_mut().ctx().table;
+                let r = sync_streams::HostOutputStream::blocking_write_and_flush(table, stream, data);
+                stream_result(table, r)
+            },
+        )?;
+    }
+    {
+        let mut i = linker.instance(&format!("wasi:sockets/ip-name-lookup@{WASI_0_2}"))?;
+        i.func_wrap(
+            "resolve-addresses",
+            |_store: StoreContextMut<'_, T>, (_network, _name): (Resource<Network>, WasmStr)| {
+                Ok((Err::<ResourceAny, _>(ErrorCode::AccessDenied),))
+            },
+        )?;
+    }
+    linker.allow_shadowing(false);
+    Ok(())
 }
 
 #[cfg(test)]

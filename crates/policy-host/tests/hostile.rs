@@ -5,8 +5,11 @@
 
 mod common;
 
+use common::wat_plugins::{WASI_RANDOM, world_importing};
 use common::{WIT_V1, component, frame};
-use rgs_policy_host::{FailureCause, HostOptions, LoadError, PluginConfig, PolicyHost, sha256_hex};
+use rgs_policy_host::{
+    FailureCause, HostOptions, LoadError, MAX_CAUSE_BYTES, PluginConfig, PolicyHost, sha256_hex,
+};
 use std::time::Duration;
 
 /// A hand-written core module implementing `rgs:policy/policy@1.0.0` with the
@@ -147,6 +150,32 @@ fn corpus() -> Vec<Case> {
                 1,
             ),
             Want::FailSafe(&["decide_error"], "no grid in this frame"),
+        ),
+        case(
+            "2 MiB Err, newlines in it",
+            policy_component(
+                "",
+                "(memory.fill (i32.const 0x20000) (i32.const 0x0a) (i32.const 2000000)) \
+                 (i32.store8 (i32.const 0x400) (i32.const 1)) (i32.store (i32.const 0x404) (i32.const 0x20000)) (i32.store (i32.const 0x408) (i32.const 2000000))",
+                "",
+                33,
+            ),
+            Want::FailSafe(&["decide_error"], "bytes cut]"),
+        ),
+        case(
+            "asks wasi:random for 64 MiB",
+            component(
+                &[WASI_RANDOM, &world_importing(&["wasi:random/random@0.2.0"])],
+                "plugin",
+                &module(
+                    "1.0.0",
+                    "",
+                    "(call $rand (i64.const 67108864) (i32.const 0x900))",
+                    r#"(import "wasi:random/random@0.2.0" "get-random-bytes" (func $rand (param i64 i32)))"#,
+                    1,
+                ),
+            ),
+            Want::FailSafe(&["host_limit"], "the host gives at most 16384 per call"),
         ),
         case(
             "huge reason string",
@@ -407,6 +436,9 @@ fn hostile_corpus_is_contained() {
                 let ok = kind_ok
                     && safe_ok
                     && cause.contains(text)
+                    // Whatever the plugin did, its cause is one short line.
+                    && cause.len() <= MAX_CAUSE_BYTES + 100
+                    && !cause.contains('\n')
                     && !f0.fail_safe
                     && !f2.fail_safe
                     && f2.decision.deploy

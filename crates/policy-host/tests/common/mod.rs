@@ -5,8 +5,10 @@
 use rgs_policy_host::{Camera, FrameAnalysis, Level};
 use std::path::PathBuf;
 
-/// The frozen WIT of version 1.0.0.
-pub const WIT_V1: &str = include_str!("../../../../plugins/wit/v1.0.0/policy.wit");
+pub mod wat_plugins;
+
+#[allow(unused_imports)]
+pub use wat_plugins::{WIT_V1, component};
 
 /// The workspace root.
 pub fn workspace_root() -> PathBuf {
@@ -15,38 +17,6 @@ pub fn workspace_root() -> PathBuf {
         .and_then(|p| p.parent())
         .map(PathBuf::from)
         .expect("crate is two levels below the workspace root")
-}
-
-/// Encodes a core module (WAT) with the given WIT packages (dependencies first,
-/// the world's package last) into a component.
-pub fn component(wits: &[&str], world: &str, wat: &str) -> Vec<u8> {
-    let mut module = wat::parse_str(wat).expect("hostile WAT parses");
-    let mut resolve = wit_parser::Resolve::default();
-    let mut last = None;
-    for (i, w) in wits.iter().enumerate() {
-        last = Some(
-            resolve
-                .push_str(format!("pkg{i}.wit"), w)
-                .expect("WIT parses"),
-        );
-    }
-    let pkg = last.expect("at least one WIT package");
-    let world = resolve
-        .select_world(&[pkg], Some(world))
-        .expect("world exists");
-    wit_component::embed_component_metadata(
-        &mut module,
-        &resolve,
-        world,
-        wit_component::StringEncoding::UTF8,
-    )
-    .expect("metadata embeds");
-    wit_component::ComponentEncoder::default()
-        .module(&module)
-        .expect("module accepted")
-        .validate(true)
-        .encode()
-        .expect("component encodes")
 }
 
 /// A 4x7 patch frame: `d` deploy patches, `c` coral, rest no_deploy, per side given.
