@@ -2,6 +2,7 @@
 //! plugin declares in its metadata (before `init` ever sees them), so that a bad
 //! setting is named by its path in the profile rather than by the plugin's wording.
 
+use crate::text::{MAX_CAUSE_BYTES, bounded};
 use serde_json::Value;
 
 /// One way the settings break the plugin's schema.
@@ -9,7 +10,8 @@ use serde_json::Value;
 pub struct SettingsProblem {
     /// JSON Pointer of the offending value inside the settings (`""` for the object itself).
     pub pointer: String,
-    /// What is wrong, as the validator says it.
+    /// What is wrong, as the validator says it (it may quote the plugin's schema, so it
+    /// is escaped and cut to [`crate::MAX_CAUSE_BYTES`]).
     pub message: String,
 }
 
@@ -25,15 +27,18 @@ impl std::fmt::Display for SettingsProblem {
 
 /// Compiles a declared schema (draft taken from its `$schema`, 2020-12 otherwise).
 fn compile(schema_text: &str) -> Result<jsonschema::Validator, String> {
+    // The schema is the plugin's text: what the parser or the validator quote of it is
+    // escaped and cut like any plugin-supplied text.
+    let quoted = |m: String| bounded(&m, MAX_CAUSE_BYTES);
     let schema: Value = serde_json::from_str(schema_text)
-        .map_err(|e| format!("settings schema is not JSON: {e}"))?;
+        .map_err(|e| quoted(format!("settings schema is not JSON: {e}")))?;
     if !matches!(schema, Value::Object(_) | Value::Bool(_)) {
         return Err("settings schema is not a JSON Schema (object or boolean)".to_string());
     }
     jsonschema::options()
         .with_draft(jsonschema::Draft::Draft202012)
         .build(&schema)
-        .map_err(|e| format!("settings schema is not a valid JSON Schema: {e}"))
+        .map_err(|e| quoted(format!("settings schema is not a valid JSON Schema: {e}")))
 }
 
 /// Whether a declared schema is usable.
@@ -51,7 +56,7 @@ pub(crate) fn problems(
         .iter_errors(settings)
         .map(|e| SettingsProblem {
             pointer: e.instance_path().as_str().to_string(),
-            message: e.to_string(),
+            message: bounded(&e.to_string(), MAX_CAUSE_BYTES),
         })
         .collect();
     out.sort_by(|a, b| a.pointer.cmp(&b.pointer).then(a.message.cmp(&b.message)));
@@ -103,5 +108,17 @@ mod tests {
                 .contains("not a valid JSON Schema")
         );
         assert!(check_schema("true").is_ok());
+    }
+
+    #[test]
+    fn what_the_validator_quotes_of_the_schema_is_escaped() {
+        let schema = r#"{"properties": {"x": {"type": "string", "pattern": "^a\nFORGED$"}}}"#;
+        let p = problems(schema, &json!({"x": "b"})).unwrap();
+        assert_eq!(p.len(), 1, "{p:?}");
+        assert!(
+            !p[0].message.contains('\n') && p[0].message.contains("FORGED"),
+            "{}",
+            p[0]
+        );
     }
 }

@@ -21,7 +21,7 @@
 //! The epoch deadline interrupts guest code only: a host call runs to its end. So no
 //! call a plugin can make through this context may take time (or host memory) in
 //! proportion to a length the plugin chooses, or wait in real time. The host redefines
-//! the calls of wasmtime-wasi's implementation that could ([`add_bounded_calls`]):
+//! the calls of wasmtime-wasi's implementation that could (`add_bounded_calls`):
 //!
 //! - `wasi:random` `get-random-bytes` and `get-insecure-random-bytes` give at most
 //!   [`MAX_RANDOM_BYTES`] per call; a bigger request traps ([`crate::FailureCause::HostLimit`]);
@@ -66,10 +66,11 @@ pub const ALLOWED_WASI_PACKAGES: &[&str] = &[
 pub const OUTPUT_CAPACITY: usize = 64 << 10;
 
 /// Most bytes one `get-random-bytes` or `get-insecure-random-bytes` call gives: 16 KiB,
-/// microseconds in a release build and about 2.5 ms in a debug one (whose generic
-/// lowering copies byte by byte: 64 KiB took 10 ms there). An interpreter asks for a few
-/// dozen bytes (wasi-libc's `getentropy` at most 256, CPython's seeding of `random` 2,496);
-/// more can be had in several calls, between which the deadline is checked.
+/// microseconds in a release build and 2.5 to 7 ms in a debug one (whose generic
+/// lowering copies byte by byte: 64 KiB took 10 to 18 ms there, 64 MiB 9.6 s). An
+/// interpreter asks for a few dozen bytes (wasi-libc's `getentropy` at most 256,
+/// CPython's seeding of `random` 2,496); more can be had in several calls, between
+/// which the deadline is checked.
 pub const MAX_RANDOM_BYTES: u64 = 16 << 10;
 
 /// Most pollables one `wasi:io/poll` `poll` call takes.
