@@ -19,31 +19,6 @@ use std::time::{Duration, Instant};
 const MIB: u64 = 1 << 20;
 const SPARSE_LEN: u64 = 3 << 29; // 1.5 GiB
 
-/// Demo frames (small) from the project's generator.
-fn make_frames(dir: &Path, count: usize) -> Vec<PathBuf> {
-    let out = Command::new(python())
-        .arg(repo_root().join("demo/make_frames.py"))
-        .arg(dir)
-        .args([
-            "--count",
-            &count.to_string(),
-            "--width",
-            "896",
-            "--height",
-            "512",
-        ])
-        .output()
-        .expect("python runs");
-    assert!(
-        out.status.success(),
-        "make_frames.py: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    (0..count)
-        .map(|i| dir.join(format!("frame-{i:04}.jpg")))
-        .collect()
-}
-
 fn sparse(p: &Path, magic: &[u8]) {
     let mut f = std::fs::File::create(p).expect("create");
     f.write_all(magic).expect("write");
@@ -219,7 +194,7 @@ fn check_run(recs: &[Value], log_text: &str, stderr: &str, good: &[PathBuf]) -> 
 fn a_hostile_frames_folder_gets_error_records_in_bounded_memory() {
     let tmp = tempfile::tempdir().expect("tempdir");
     let frames = tmp.path().join("frames");
-    let good = make_frames(&frames, 3);
+    let good = common::demo_frames(&frames, 3, 7);
     for (name, _) in REFUSED {
         hostile(&frames, name);
     }
@@ -260,7 +235,7 @@ fn a_hostile_frames_folder_gets_error_records_in_bounded_memory() {
 #[test]
 fn a_watched_folder_refuses_the_same_entries() {
     let tmp = tempfile::tempdir().expect("tempdir");
-    let made = make_frames(&tmp.path().join("made"), 2);
+    let made = common::demo_frames(&tmp.path().join("made"), 2, 7);
     let frames = tmp.path().join("frames");
     std::fs::create_dir(&frames).expect("mkdir");
     let out = tmp.path().join("out");
@@ -331,7 +306,7 @@ fn a_watched_folder_refuses_the_same_entries() {
 fn a_camera_may_allow_links_that_stay_inside_its_folder() {
     let tmp = tempfile::tempdir().expect("tempdir");
     let dir = tmp.path().join("frames");
-    let good = make_frames(&dir, 2);
+    let good = common::demo_frames(&dir, 2, 7);
     // A camera that names its frames by links: one inside the folder, one out of it.
     std::os::unix::fs::symlink(&good[0], dir.join("link-inside.jpg")).expect("symlink");
     let outside = tmp.path().join("elsewhere.jpg");

@@ -9,9 +9,9 @@ mod common;
 #[path = "../crates/policy-host/tests/common/wat_plugins.rs"]
 mod wat_plugins;
 
-use common::{python, repo_root, rgs};
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use common::{repo_root, rgs};
+use std::path::PathBuf;
+use std::process::Output;
 
 /// The wall-clock budget of one call in these profiles (`decision.limits.time_per_call_ms`):
 /// 100 ms, so that a loaded 2-core CI machine still schedules the epoch ticker well inside
@@ -50,28 +50,6 @@ impl Run {
     }
 }
 
-fn make_frames(dir: &Path) {
-    let out = Command::new(python())
-        .arg("demo/make_frames.py")
-        .arg(dir)
-        .args([
-            "--count",
-            &FRAMES.to_string(),
-            "--width",
-            "896",
-            "--height",
-            "512",
-        ])
-        .current_dir(repo_root())
-        .output()
-        .expect("python runs");
-    assert!(
-        out.status.success(),
-        "demo/make_frames.py failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-}
-
 /// Runs `rgs run` on patch-threshold's profile with `plugin` as the policy and the
 /// given `memory_mib`, `time_per_call_ms` and `fuel`.
 fn run_with_plugin(plugin: &[u8], memory_mib: u32, time_per_call_ms: u64, fuel: u64) -> Run {
@@ -96,7 +74,7 @@ fn run_with_plugin_and_alarm(
 ) -> Run {
     let dir = tempfile::tempdir().expect("tempdir");
     let frames = dir.path().join("frames");
-    make_frames(&frames);
+    common::demo_frames(&frames, FRAMES, 7);
     let wasm = dir.path().join("plugin.wasm");
     std::fs::write(&wasm, plugin).expect("write plugin");
     let root = repo_root();

@@ -744,20 +744,7 @@ fn real_moorea_photos_end_to_end() {
 
 /// Demo frames with their own seed (a different scene per seed).
 fn make_frames_seeded(dir: &Path, count: usize, seed: u32) {
-    let d = dir.to_str().expect("utf-8");
-    let (n, s) = (count.to_string(), seed.to_string());
-    run_py(&[
-        "demo/make_frames.py",
-        d,
-        "--count",
-        &n,
-        "--width",
-        "896",
-        "--height",
-        "512",
-        "--seed",
-        &s,
-    ]);
+    common::demo_frames(dir, count, seed);
 }
 
 /// The committed, trained MobileNetV3-small (sees coral everywhere in the demo frames).

@@ -79,3 +79,24 @@ pub fn check_golden(golden: &Path, actual: &str) -> Option<String> {
         ))
     }
 }
+
+/// `count` frames (896 x 512, EXIF time and GPS) of the demo generator's scene `seed` in
+/// `dir`, named `frame-0000.jpg`, ...; returns their paths.
+pub fn demo_frames(dir: &Path, count: usize, seed: u32) -> Vec<PathBuf> {
+    let out = Command::new(python())
+        .arg(repo_root().join("demo/make_frames.py"))
+        .arg(dir)
+        .args(["--count", &count.to_string(), "--seed", &seed.to_string()])
+        .args(["--width", "896", "--height", "512"])
+        .current_dir(repo_root())
+        .output()
+        .expect("python runs");
+    assert!(
+        out.status.success(),
+        "demo/make_frames.py failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    (0..count)
+        .map(|i| dir.join(format!("frame-{i:04}.jpg")))
+        .collect()
+}
