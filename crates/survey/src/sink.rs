@@ -57,6 +57,9 @@ pub enum Sink {
     Udp(SocketAddr, UdpSocket),
     /// One line per trigger on a TCP connection (reconnected once when it broke).
     Tcp(SocketAddr, Option<TcpStream>),
+    /// Triggers that go nowhere: re-deciding an archived survey (`rgs-batch`) records what
+    /// the boat would have dropped without sending it anywhere.
+    Discard,
 }
 
 fn resolve(addr: &str) -> Result<SocketAddr, SinkError> {
@@ -105,6 +108,7 @@ impl Sink {
         let mut line = serde_json::to_vec(t).unwrap_or_default();
         line.push(b'\n');
         match self {
+            Sink::Discard => Ok(()),
             Sink::Stdout => {
                 let mut out = std::io::stdout().lock();
                 out.write_all(&line)

@@ -38,6 +38,87 @@ pub struct Analysed {
     pub latency: StageLatency,
 }
 
+/// One camera's frame as the model saw it: what a record keeps of it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CameraResult {
+    /// Grid rows (1 at image level).
+    pub rows: u32,
+    /// Grid columns (1 at image level).
+    pub cols: u32,
+    /// Probabilities, row-major: patch by patch, class by class.
+    pub probs: Vec<f32>,
+    /// Read, decode, preprocess and inference times (ms); the other stages are 0.
+    pub latency: StageLatency,
+}
+
+impl CameraResult {
+    /// What a record keeps of an engine's analysis.
+    pub fn of(a: &rgs_infer::FrameAnalysis) -> CameraResult {
+        let t = &a.timings;
+        let mut probs = Vec::new();
+        for p in &a.patches {
+            probs.extend_from_slice(&p.probabilities);
+        }
+        CameraResult {
+            rows: a.rows,
+            cols: a.cols,
+            probs,
+            latency: StageLatency {
+                read: t.read_ms,
+                decode: t.decode_ms,
+                preprocess: t.preprocess_ms,
+                inference: t.inference_ms,
+                ..StageLatency::default()
+            },
+        }
+    }
+}
+
+/// A frame set's analysis from each camera's result, in set order: a camera whose frame
+/// could not be analysed is missing, and its error is the set's fault `camera C: why`.
+pub fn assemble(
+    set_missing: &[String],
+    results: Vec<(String, Result<CameraResult, String>)>,
+    sides: &BTreeMap<String, Side>,
+    level: rgs_profile::Level,
+    classes: &[String],
+    seq: u64,
+) -> Analysed {
+    let mut out = Analysed {
+        missing: set_missing.to_vec(),
+        ..Analysed::default()
+    };
+    let mut cams = Vec::new();
+    for (camera, r) in results {
+        match r {
+            Ok(c) => {
+                out.latency.read += c.latency.read;
+                out.latency.decode += c.latency.decode;
+                out.latency.preprocess += c.latency.preprocess;
+                out.latency.inference += c.latency.inference;
+                cams.push(CameraAnalysis {
+                    side: sides.get(&camera).copied().unwrap_or(Side::Centre),
+                    id: camera,
+                    rows: c.rows,
+                    cols: c.cols,
+                    probs: c.probs,
+                });
+            }
+            Err(e) => {
+                tracing::error!(seq, camera = %camera, error = %e, "frame could not be analysed");
+                out.faults.push(format!("camera {camera}: {e}"));
+                out.missing.push(camera);
+            }
+        }
+    }
+    out.analysis = (!cams.is_empty()).then(|| Analysis {
+        level,
+        classes: classes.to_vec(),
+        cameras: cams,
+    });
+    out
+}
+
 /// Analyses every frame of a set; `keep_frames` keeps the decoded frames for overlays.
 pub fn analyse_set(
     engine: &mut Engine,
@@ -48,54 +129,26 @@ pub fn analyse_set(
     keep_frames: bool,
     seq: u64,
 ) -> Analysed {
-    let mut out = Analysed {
-        missing: set.missing.clone(),
-        ..Analysed::default()
-    };
-    let mut cams = Vec::new();
+    let mut results = Vec::with_capacity(set.frames.len());
+    let mut frames = Vec::new();
     let mut bytes = Vec::new();
     for f in &set.frames {
-        match analyse_frame(engine, f, &mut bytes) {
-            Ok(a) => {
-                let t = &a.analysis.timings;
-                out.latency.read += t.read_ms;
-                out.latency.decode += t.decode_ms;
-                out.latency.preprocess += t.preprocess_ms;
-                out.latency.inference += t.inference_ms;
-                let patches = &a.analysis.patches;
-                let mut probs = Vec::with_capacity(patches.len() * classes.len());
-                for p in patches {
-                    probs.extend_from_slice(&p.probabilities);
-                }
-                let grid = (a.analysis.rows, a.analysis.cols);
-                if keep_frames {
-                    out.frames.push(CameraFrame {
-                        camera: f.camera.clone(),
-                        argmax: patches.iter().map(|p| p.argmax).collect(),
-                        cells: frame_cells(&a.frame, grid, level),
-                        frame: a.frame,
-                    });
-                }
-                cams.push(CameraAnalysis {
-                    id: f.camera.clone(),
-                    side: sides.get(&f.camera).copied().unwrap_or(Side::Centre),
-                    rows: grid.0,
-                    cols: grid.1,
-                    probs,
+        let r = analyse_frame(engine, f, &mut bytes).map(|a| {
+            let c = CameraResult::of(&a.analysis);
+            if keep_frames {
+                frames.push(CameraFrame {
+                    camera: f.camera.clone(),
+                    argmax: a.analysis.patches.iter().map(|p| p.argmax).collect(),
+                    cells: frame_cells(&a.frame, (c.rows, c.cols), level),
+                    frame: a.frame,
                 });
             }
-            Err(e) => {
-                tracing::error!(seq, camera = %f.camera, error = %e, "frame could not be analysed");
-                out.faults.push(format!("camera {}: {e}", f.camera));
-                out.missing.push(f.camera.clone());
-            }
-        }
+            c
+        });
+        results.push((f.camera.clone(), r));
     }
-    out.analysis = (!cams.is_empty()).then(|| Analysis {
-        level,
-        classes: classes.to_vec(),
-        cameras: cams,
-    });
+    let mut out = assemble(&set.missing, results, sides, level, classes, seq);
+    out.frames = frames;
     out
 }
 
@@ -112,8 +165,9 @@ fn frame_cells(f: &DecodedFrame, grid: (u32, u32), level: rgs_profile::Level) ->
         .collect()
 }
 
-/// One frame through the engine. The error names the frame once.
-fn analyse_frame(
+/// One frame through the engine (a file read bounded, without following a link swapped in
+/// since listing). The error names the frame once.
+pub fn analyse_frame(
     engine: &mut Engine,
     f: &Frame,
     bytes: &mut Vec<u8>,

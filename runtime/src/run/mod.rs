@@ -11,6 +11,7 @@
 pub mod actuate;
 pub mod analyse;
 pub mod products;
+pub mod record;
 pub mod sources;
 pub mod survey_loop;
 

@@ -109,7 +109,7 @@ impl Drop for Sets {
 
 /// What a camera's file sources accept: frames up to the profile's `max_bytes` (refused on
 /// their size before a byte is read), symbolic links as the camera's `symlinks` says.
-fn folder_options(plan: &RunPlan, cam: &rgs_profile::Camera) -> frames::FolderOptions {
+pub fn folder_options(plan: &RunPlan, cam: &rgs_profile::Camera) -> frames::FolderOptions {
     let mut o = frames::FolderOptions::new(plan.profile.classifier.frame_limits.max_bytes.get());
     o.symlinks = match cam.symlinks {
         rgs_profile::Symlinks::Refuse => frames::Symlinks::Refuse,

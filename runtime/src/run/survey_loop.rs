@@ -1,13 +1,12 @@
 //! The loop: for every frame set, analyse, decide, check the deadline, actuate, record
 //! (fsynced before the next set), and at the end the products.
 
-use super::actuate::{actuate, dispensers};
 use super::analyse::analyse_set;
 use super::products::{write_overlay, write_products};
+use super::record::{Actuator, SetInfo, decide_set};
 use super::sources::Sets;
 use super::{OutputPaths, RunError, RunOptions, Survey};
-use rgs_profile::{Side, TriggerSink, WhenEmpty};
-use rgs_survey::dispenser::{Dispenser, TrackPoint};
+use rgs_profile::{Side, TriggerSink};
 use rgs_survey::sink::Sink;
 use rgs_survey::*;
 use std::collections::BTreeMap;
@@ -46,13 +45,6 @@ pub struct RunSummary {
     pub median_record_ms: f64,
 }
 
-fn now_ms() -> u64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_millis() as u64)
-        .unwrap_or(0)
-}
-
 fn median(mut v: Vec<f64>) -> f64 {
     if v.is_empty() {
         return 0.0;
@@ -81,13 +73,13 @@ impl Survey {
                 "resuming the decision log"
             );
         }
-        let mut dispensers = dispensers(&self.plan, &earlier);
-        let mut sink = match &self.plan.profile.dispenser.trigger {
+        let sink = match &self.plan.profile.dispenser.trigger {
             TriggerSink::Stdout => Sink::Stdout,
             TriggerSink::File(p) => Sink::file(&p.resolve(&self.plan.base))?,
             TriggerSink::Udp(a) => Sink::udp(a.as_str())?,
             TriggerSink::Tcp(a) => Sink::tcp(a.as_str())?,
         };
+        let mut actuator = Actuator::new(&self.plan, &earlier, sink);
         let mut summary = RunSummary {
             resumed: earlier.len() as u64,
             provider: self.provider(),
@@ -116,50 +108,20 @@ impl Survey {
             let t0 = Instant::now();
             let mut rec = self.frame_set(seq, &arrived, out, &mut overlays);
             let analysis_decision_ms = ms_since(t0);
-            let ta = Instant::now();
-            let at = TrackPoint {
-                gps: rec.gps,
-                time_ms: rec
-                    .timestamp_ms
-                    .unwrap_or_else(|| started.elapsed().as_millis() as i64),
-            };
-            let late = rec.late_by_ms.is_some();
-            rec.actuation = actuate(
-                &rec,
-                at,
-                late,
-                self.plan.profile.vessel.on_late,
-                &mut dispensers,
-                &mut sink,
-            );
-            rec.latency_ms.actuate = ms_since(ta);
+            actuator.apply(&mut rec, &mut summary);
             rec.latency_ms.record = last_record_ms;
-            if late {
-                summary.late += 1;
-                let skipped = rec
-                    .actuation
-                    .iter()
-                    .any(|a| a.outcome == super::actuate::LATE_OUTCOME);
-                summary.late_not_actuated += u64::from(skipped);
-            }
             let tr = Instant::now();
             log.append(&rec)?;
             last_record_ms = ms_since(tr);
             t_record.push(last_record_ms);
             t_ad.push(analysis_decision_ms);
             t_loop.push(ms_since(t0));
-            summary.sets += 1;
-            summary.deploy_decisions += u64::from(rec.decision.deploy);
-            summary.drops += rec.actuation.iter().filter(|a| a.triggered).count() as u64;
-            summary.fail_safe += u64::from(rec.decision.fail_safe || rec.fail_safe_cause.is_some());
+            summary.count(&rec);
             if opts.progress {
                 progress(seq + 1, total_sets, started, summary.sets);
             }
             seq += 1;
-            if self.plan.profile.dispenser.when_empty == WhenEmpty::StopRun
-                && dispensers.values().all(Dispenser::is_empty)
-            {
-                let why = "every dispenser is empty and the profile says `dispenser.when_empty: stop-run`";
+            if let Some(why) = actuator.stop_reason() {
                 tracing::warn!("{why}: ending the survey");
                 summary.stopped_early = Some(why.to_string());
                 break;
@@ -200,12 +162,8 @@ impl Survey {
         let set = &arrived.set;
         let p = &self.plan.profile;
         let classes = p.classifier.classes.names().to_vec();
-        let sides: BTreeMap<String, Side> = p
-            .cameras
-            .iter()
-            .map(|c| (c.id.to_string(), c.side))
-            .collect();
-        let analysed = analyse_set(
+        let sides = camera_sides(&self.plan);
+        let mut analysed = analyse_set(
             &mut self.engine,
             set,
             &sides,
@@ -214,79 +172,21 @@ impl Survey {
             out.overlays.is_some(),
             seq,
         );
-        let mut lat = analysed.latency;
         if !set.missing.is_empty() {
             tracing::warn!(seq, missing = ?set.missing, "frame set without a frame from every camera");
         }
-        let timestamp_ms = set.timestamp_ms();
-        let td = Instant::now();
-        let decided = self.policies.decide(
-            seq,
-            timestamp_ms,
-            analysed.analysis.as_ref(),
-            &analysed.missing,
-            analysed.faults.first().map(String::as_str),
+        let frames = std::mem::take(&mut analysed.frames);
+        let provider = self.provider();
+        let rec = decide_set(
+            &self.plan,
+            &mut self.policies,
+            &provider,
+            SetInfo::of(seq, set, arrived.dropped_before),
+            analysed,
+            Some(arrived.at),
         );
-        lat.decide = ms_since(td);
-        // The deadline counts from when the runtime had the frame set to when its decision
-        // is ready (a live set's wait in the mailbox included).
-        lat.total = ms_since(arrived.at);
-        let late_by_ms = self
-            .plan
-            .budget_ms()
-            .filter(|b| lat.total > *b)
-            .map(|b| lat.total - b);
-        if let Some(by) = late_by_ms {
-            tracing::warn!(
-                seq,
-                total_ms = lat.total,
-                late_by_ms = by,
-                on_late = self.plan.profile.vessel.on_late.as_str(),
-                "decision ready after the latency budget: the spot has left the view"
-            );
-        }
-        let mut cause = decided
-            .forced
-            .clone()
-            .or_else(|| analysed.faults.first().cloned());
-        if decided.decision.fail_safe && cause.is_none() {
-            cause = decided.decision.cause.clone();
-        }
-        let analysis = analysed.analysis;
-        let rec = DecisionRecord {
-            format: LOG_FORMAT,
-            seq,
-            written_at_ms: now_ms(),
-            timestamp_ms,
-            gps: set.gps(),
-            frames: set
-                .frames
-                .iter()
-                .map(|f| FrameRef {
-                    camera: f.camera.clone(),
-                    source: f.source.clone(),
-                    timestamp_ms: f.timestamp_ms,
-                })
-                .collect(),
-            missing_cameras: analysed.missing,
-            dropped_before: arrived.dropped_before,
-            patch_classes: analysis
-                .as_ref()
-                .map(Analysis::patch_classes)
-                .unwrap_or_default(),
-            coverage: analysis.as_ref().and_then(Analysis::coral_coverage),
-            analysis,
-            decision: decided.decision,
-            shadow: decided.shadow,
-            actuation: Vec::new(),
-            fail_safe_cause: cause,
-            provider: Some(self.provider()),
-            hashes: self.plan.hashes.clone(),
-            latency_ms: lat,
-            late_by_ms,
-        };
         if let Some(dir) = &out.overlays {
-            for cam in &analysed.frames {
+            for cam in &frames {
                 match write_overlay(dir, out.overlay_ext, cam, &rec, &classes) {
                     Ok(name) => overlays.push((seq, name)),
                     Err(e) => {
@@ -297,6 +197,15 @@ impl Survey {
         }
         rec
     }
+}
+
+/// Each camera's side, as the profile places it.
+pub fn camera_sides(plan: &crate::plan::RunPlan) -> BTreeMap<String, Side> {
+    plan.profile
+        .cameras
+        .iter()
+        .map(|c| (c.id.to_string(), c.side))
+        .collect()
 }
 
 fn progress(done: u64, total: Option<u64>, started: Instant, sets: u64) {

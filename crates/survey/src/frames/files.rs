@@ -252,17 +252,6 @@ fn file_frame(camera: &str, path: PathBuf, folder: &Path, opts: &FolderOptions) 
     }
 }
 
-/// Sorts frames by EXIF time (frames without one last), then by name.
-fn sort_frames(frames: &mut [Frame]) {
-    frames.sort_by(|a, b| {
-        (a.timestamp_ms.is_none(), a.timestamp_ms, &a.source).cmp(&(
-            b.timestamp_ms.is_none(),
-            b.timestamp_ms,
-            &b.source,
-        ))
-    });
-}
-
 /// Every frame file in a folder (not recursive), sorted by EXIF time, then name; refused
 /// entries (see the module docs) are frames too, without a time, so they come last.
 pub fn folder(camera: &str, dir: &Path, opts: &FolderOptions) -> Result<Vec<Frame>, FrameError> {
@@ -283,7 +272,7 @@ pub fn folder(camera: &str, dir: &Path, opts: &FolderOptions) -> Result<Vec<Fram
             warn_skipped(camera, &p);
         }
     }
-    sort_frames(&mut frames);
+    super::sort_frames(&mut frames);
     Ok(frames)
 }
 

@@ -126,13 +126,50 @@ impl Frame {
     }
 }
 
-/// Frames of several cameras that belong together.
+/// Frames of several cameras that belong together (`F` is [`Frame`] for the frame sources;
+/// `rgs-batch` matches frames that were analysed elsewhere with the same rule).
 #[derive(Debug, Clone, PartialEq)]
-pub struct FrameSet {
+pub struct FrameSet<F = Frame> {
     /// The frames, in camera order, one per camera that had one.
-    pub frames: Vec<Frame>,
+    pub frames: Vec<F>,
     /// Cameras without a frame in this set.
     pub missing: Vec<String>,
+}
+
+/// What frame-set matching needs to know of a frame.
+pub trait Timed {
+    /// Capture time, ms since the Unix epoch.
+    fn time_ms(&self) -> Option<i64>;
+    /// The name it is logged under (the order of frames with the same time).
+    fn source(&self) -> &str;
+    /// A refused file entry (see [`match_frame_sets`]).
+    fn refused(&self) -> bool {
+        false
+    }
+}
+
+impl Timed for Frame {
+    fn time_ms(&self) -> Option<i64> {
+        self.timestamp_ms
+    }
+    fn source(&self) -> &str {
+        &self.source
+    }
+    fn refused(&self) -> bool {
+        self.is_refused()
+    }
+}
+
+/// Sorts one camera's frames as a folder source does: by time (frames without one last),
+/// then by name.
+pub fn sort_frames<F: Timed>(frames: &mut [F]) {
+    frames.sort_by(|a, b| {
+        (a.time_ms().is_none(), a.time_ms(), a.source()).cmp(&(
+            b.time_ms().is_none(),
+            b.time_ms(),
+            b.source(),
+        ))
+    });
 }
 
 impl FrameSet {
@@ -153,23 +190,22 @@ impl FrameSet {
 /// A refused frame ([`Payload::Refused`]) has no time: when the other frames are timed it
 /// makes a set of its own when it reaches the head of its camera's queue (so that its
 /// record names it), and it does not turn the matching into matching by position.
-pub fn match_frame_sets(
+pub fn match_frame_sets<F: Timed>(
     cameras: &[String],
-    per_camera: Vec<Vec<Frame>>,
+    per_camera: Vec<Vec<F>>,
     tolerance_ms: f64,
-) -> Vec<FrameSet> {
-    let timed = per_camera.iter().all(|fs| {
-        fs.iter()
-            .all(|f| f.timestamp_ms.is_some() || f.is_refused())
-    });
-    let mut queues: Vec<std::collections::VecDeque<Frame>> =
+) -> Vec<FrameSet<F>> {
+    let timed = per_camera
+        .iter()
+        .all(|fs| fs.iter().all(|f| f.time_ms().is_some() || f.refused()));
+    let mut queues: Vec<std::collections::VecDeque<F>> =
         per_camera.into_iter().map(Into::into).collect();
     let mut sets = Vec::new();
     loop {
         if timed
             && let Some(q) = queues
                 .iter_mut()
-                .find(|q| q.front().is_some_and(|f| f.timestamp_ms.is_none()))
+                .find(|q| q.front().is_some_and(|f| f.time_ms().is_none()))
             && let Some(f) = q.pop_front()
         {
             sets.push(FrameSet {
@@ -180,7 +216,7 @@ pub fn match_frame_sets(
         }
         let heads: Vec<Option<i64>> = queues
             .iter()
-            .map(|q| q.front().map(|f| f.timestamp_ms.unwrap_or(0)))
+            .map(|q| q.front().map(|f| f.time_ms().unwrap_or(0)))
             .collect();
         if heads.iter().all(Option::is_none) {
             break;

@@ -1,0 +1,209 @@
+//! A frame set's record: the policies' decisions on its analysis, the deadline, and what the
+//! dispensers did with it. `rgs run` and `rgs-batch` (an archive re-decided from analyses made
+//! on a Ray cluster) both build every record here, so they decide and actuate alike.
+
+use super::actuate::{LATE_OUTCOME, actuate, dispensers};
+use super::analyse::Analysed;
+use super::survey_loop::RunSummary;
+use crate::decide::Policies;
+use crate::plan::RunPlan;
+use rgs_profile::{OnLate, WhenEmpty};
+use rgs_survey::dispenser::{Dispenser, TrackPoint};
+use rgs_survey::sink::Sink;
+use rgs_survey::{Analysis, DecisionRecord, FrameRef, Gps, LOG_FORMAT};
+use std::collections::BTreeMap;
+use std::time::Instant;
+
+/// What a record says of the frames of its set.
+#[derive(Debug, Clone, Default)]
+pub struct SetInfo {
+    /// Frame-set index.
+    pub seq: u64,
+    /// The frames, one per camera that delivered one.
+    pub frames: Vec<FrameRef>,
+    /// The set's time (the earliest frame time).
+    pub timestamp_ms: Option<i64>,
+    /// The set's position (the first frame's fix).
+    pub gps: Option<Gps>,
+    /// Sets dropped under backpressure before this one.
+    pub dropped_before: u64,
+}
+
+impl SetInfo {
+    /// The record's view of a frame set from a frame source.
+    pub fn of(seq: u64, set: &rgs_survey::frames::FrameSet, dropped_before: u64) -> SetInfo {
+        SetInfo {
+            seq,
+            frames: set
+                .frames
+                .iter()
+                .map(|f| FrameRef {
+                    camera: f.camera.clone(),
+                    source: f.source.clone(),
+                    timestamp_ms: f.timestamp_ms,
+                })
+                .collect(),
+            timestamp_ms: set.timestamp_ms(),
+            gps: set.gps(),
+            dropped_before,
+        }
+    }
+}
+
+fn now_ms() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_millis() as u64)
+        .unwrap_or(0)
+}
+
+fn ms_since(t: Instant) -> f64 {
+    t.elapsed().as_secs_f64() * 1e3
+}
+
+/// Decides an analysed frame set and builds its record (actuation still empty). With
+/// `arrived`, the latency budget counts from then and a set over it gets `late_by_ms`; an
+/// archive re-decided offline has no deadline (`None`).
+pub fn decide_set(
+    plan: &RunPlan,
+    policies: &mut Policies,
+    provider: &str,
+    info: SetInfo,
+    analysed: Analysed,
+    arrived: Option<Instant>,
+) -> DecisionRecord {
+    let mut lat = analysed.latency;
+    let seq = info.seq;
+    let td = Instant::now();
+    let decided = policies.decide(
+        seq,
+        info.timestamp_ms,
+        analysed.analysis.as_ref(),
+        &analysed.missing,
+        analysed.faults.first().map(String::as_str),
+    );
+    lat.decide = ms_since(td);
+    let mut late_by_ms = None;
+    if let Some(at) = arrived {
+        // The deadline counts from when the runtime had the frame set to when its decision
+        // is ready (a live set's wait in the mailbox included).
+        lat.total = ms_since(at);
+        late_by_ms = plan
+            .budget_ms()
+            .filter(|b| lat.total > *b)
+            .map(|b| lat.total - b);
+    } else {
+        lat.total = lat.read + lat.decode + lat.preprocess + lat.inference + lat.decide;
+    }
+    if let Some(by) = late_by_ms {
+        tracing::warn!(
+            seq,
+            total_ms = lat.total,
+            late_by_ms = by,
+            on_late = plan.profile.vessel.on_late.as_str(),
+            "decision ready after the latency budget: the spot has left the view"
+        );
+    }
+    let mut cause = decided
+        .forced
+        .clone()
+        .or_else(|| analysed.faults.first().cloned());
+    if decided.decision.fail_safe && cause.is_none() {
+        cause = decided.decision.cause.clone();
+    }
+    let analysis = analysed.analysis;
+    DecisionRecord {
+        format: LOG_FORMAT,
+        seq,
+        written_at_ms: now_ms(),
+        timestamp_ms: info.timestamp_ms,
+        gps: info.gps,
+        frames: info.frames,
+        missing_cameras: analysed.missing,
+        dropped_before: info.dropped_before,
+        patch_classes: analysis
+            .as_ref()
+            .map(Analysis::patch_classes)
+            .unwrap_or_default(),
+        coverage: analysis.as_ref().and_then(Analysis::coral_coverage),
+        analysis,
+        decision: decided.decision,
+        shadow: decided.shadow,
+        actuation: Vec::new(),
+        fail_safe_cause: cause,
+        provider: Some(provider.to_string()),
+        hashes: plan.hashes.clone(),
+        latency_ms: lat,
+        late_by_ms,
+    }
+}
+
+/// The dispensers of a run and where their triggers go.
+#[derive(Debug)]
+pub struct Actuator {
+    dispensers: BTreeMap<String, Dispenser>,
+    sink: Sink,
+    on_late: OnLate,
+    when_empty: WhenEmpty,
+    started: Instant,
+}
+
+impl Actuator {
+    /// The plan's dispensers, restored from the records already in a resumed log.
+    pub fn new(plan: &RunPlan, earlier: &[DecisionRecord], sink: Sink) -> Actuator {
+        Actuator {
+            dispensers: dispensers(plan, earlier),
+            sink,
+            on_late: plan.profile.vessel.on_late,
+            when_empty: plan.profile.dispenser.when_empty,
+            started: Instant::now(),
+        }
+    }
+
+    /// Every dispenser considers the record's decision (at the record's position and time;
+    /// time since the start when the frames had none); fills `actuation` and its latency,
+    /// and counts late sets in `summary`.
+    pub fn apply(&mut self, rec: &mut DecisionRecord, summary: &mut RunSummary) {
+        let ta = Instant::now();
+        let at = TrackPoint {
+            gps: rec.gps,
+            time_ms: rec
+                .timestamp_ms
+                .unwrap_or_else(|| self.started.elapsed().as_millis() as i64),
+        };
+        let late = rec.late_by_ms.is_some();
+        rec.actuation = actuate(
+            rec,
+            at,
+            late,
+            self.on_late,
+            &mut self.dispensers,
+            &mut self.sink,
+        );
+        rec.latency_ms.actuate = ms_since(ta);
+        if late {
+            summary.late += 1;
+            let skipped = rec.actuation.iter().any(|a| a.outcome == LATE_OUTCOME);
+            summary.late_not_actuated += u64::from(skipped);
+        }
+    }
+
+    /// Why the survey ends here: every dispenser is empty and the profile says
+    /// `dispenser.when_empty: stop-run`.
+    pub fn stop_reason(&self) -> Option<&'static str> {
+        (self.when_empty == WhenEmpty::StopRun && self.dispensers.values().all(Dispenser::is_empty))
+            .then_some(
+                "every dispenser is empty and the profile says `dispenser.when_empty: stop-run`",
+            )
+    }
+}
+
+impl RunSummary {
+    /// Counts a written record.
+    pub fn count(&mut self, rec: &DecisionRecord) {
+        self.sets += 1;
+        self.deploy_decisions += u64::from(rec.decision.deploy);
+        self.drops += rec.actuation.iter().filter(|a| a.triggered).count() as u64;
+        self.fail_safe += u64::from(rec.decision.fail_safe || rec.fail_safe_cause.is_some());
+    }
+}
