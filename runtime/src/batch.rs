@@ -121,6 +121,14 @@ pub fn decide_survey(
 ) -> Result<RunSummary, BatchError> {
     let sets = frame_sets(plan, frames)?;
     let partial = partial_path(log);
+    // A partial log is an attempt that did not finish (a lost worker, a killed job): this
+    // attempt re-decides the whole survey, so it starts the log afresh.
+    if partial.exists() {
+        std::fs::remove_file(&partial).map_err(|source| BatchError::Io {
+            path: partial.clone(),
+            source,
+        })?;
+    }
     let (mut writer, _) = DecisionLog::open(&partial, false)?;
     let mut actuator = Actuator::new(plan, &[], Sink::Discard);
     let mut summary = RunSummary {

@@ -38,6 +38,10 @@ fn main() -> Result<()> {
             setup(&root)?;
             bench_replay(&root)
         }
+        "bench-batch" => {
+            setup(&root)?;
+            bench_batch(&root, &rest)
+        }
         "help" | "--help" | "-h" => {
             print_help();
             Ok(())
@@ -57,7 +61,8 @@ fn print_help() {
          plugins build the policy plugins into components (--bless: copy to plugins/dist)\n          and the Python examples of plugins/examples/ (componentize-py)\n  \
          test    setup, then cargo fmt --check, clippy -D warnings and every test\n  \
          demo    setup, then run the main job on the bundled default\n  \
-         bench-replay  memory and time of rgs replay over 1,000 and 10,000 frame sets"
+         bench-replay  memory and time of rgs replay over 1,000 and 10,000 frame sets\n  \
+         bench-batch   frames/s of rgs run and of rgs-batch (1 and 2 actors) on the same surveys"
     );
 }
 
@@ -73,6 +78,7 @@ fn setup(root: &std::path::Path) -> Result<()> {
     plugins::ensure_plugins(root)?;
     examples::ensure_python_examples(root)?;
     browser::ensure_chromium(root)?;
+    python::ensure_rgs_package(root)?;
     Ok(())
 }
 
@@ -110,7 +116,28 @@ fn test(root: &std::path::Path, extra: &[String]) -> Result<()> {
     let training = root.join("training").display().to_string();
     let train_env = [("PYTHONPATH".to_string(), training)];
     util::run_with_env(root, &py, &pytest, &train_env)?;
+    // crates/python (the `rgs` package and rgs-batch on a local Ray cluster): the package
+    // finds ONNX Runtime in the venv's `onnxruntime` itself, so ORT_DYLIB_PATH is not set.
+    let rgs_bin = root.join("target").join("debug").join("rgs");
+    let pkg_env = [("RGS_BIN".to_string(), rgs_bin.display().to_string())];
+    let pkg = ["-m", "pytest", "crates/python/tests", "-q", "-rs"];
+    util::run_with_env(root, &py, &pkg, &pkg_env)?;
     Ok(())
+}
+
+/// Frames/s of `rgs run` and of `rgs-batch` on a local Ray cluster, on the same surveys.
+fn bench_batch(root: &std::path::Path, extra: &[String]) -> Result<()> {
+    let cargo = util::cargo();
+    util::run(root, &cargo, &["build", "--quiet", "--package", "rgs"])?;
+    let rgs = root.join("target").join("debug").join("rgs");
+    let py = python::venv_python(root).to_string_lossy().to_string();
+    let mut args = vec![
+        "crates/python/bench/bench_batch.py".to_string(),
+        rgs.display().to_string(),
+    ];
+    args.extend(extra.iter().cloned());
+    let args: Vec<&str> = args.iter().map(String::as_str).collect();
+    util::run_with_env(root, &py, &args, &[])
 }
 
 /// Replays long synthetic surveys (built from the demo's log) and prints peak RSS per length.

@@ -67,3 +67,50 @@ pub fn test_env(root: &Path) -> Vec<(String, String)> {
         venv_python(root).to_string_lossy().to_string(),
     )]
 }
+
+/// Builds the `rgs` Python package (crates/python: the PyO3 extension and `rgs-batch`) with
+/// maturin into a wheel and installs it into `.venv`. The wheel is built with the `dev`
+/// profile in the workspace's one target directory, so it reuses what `cargo build` already
+/// compiled (wasmtime and ort are built once). Cargo's own incremental build makes an
+/// unchanged package a few seconds' work.
+pub fn ensure_rgs_package(root: &Path) -> Result<()> {
+    let maturin = root.join(".venv").join("bin").join("maturin");
+    let py = venv_python(root);
+    let wheels = root.join("target").join("wheels");
+    let _ = std::fs::remove_dir_all(&wheels);
+    util::run(
+        root,
+        &maturin.to_string_lossy(),
+        &[
+            "build",
+            "--profile",
+            "dev",
+            "--manifest-path",
+            "crates/python/Cargo.toml",
+            "--interpreter",
+            &py.to_string_lossy(),
+            "--out",
+            &wheels.to_string_lossy(),
+            "--quiet",
+        ],
+    )?;
+    let wheel = std::fs::read_dir(&wheels)
+        .with_context(|| format!("reading {}", wheels.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .find(|p| p.extension().is_some_and(|x| x == "whl"))
+        .with_context(|| format!("maturin wrote no wheel into {}", wheels.display()))?;
+    util::run(
+        root,
+        &py.to_string_lossy(),
+        &[
+            "-m",
+            "pip",
+            "install",
+            "--quiet",
+            "--disable-pip-version-check",
+            "--no-deps",
+            "--force-reinstall",
+            &wheel.to_string_lossy(),
+        ],
+    )
+}

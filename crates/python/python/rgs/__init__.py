@@ -1,0 +1,207 @@
+"""The Reef Guidance System runtime for Python.
+
+Everything here runs the same library code as the ``rgs`` binary::
+
+    import rgs
+    plan = rgs.load("profiles/patch-threshold.yaml")   # load, check, plan (as rgs validate)
+    a = plan.analyze("frame.jpg")                       # bytes, a path, or an HxWx3 uint8 array
+    a.probs.shape                                       # (rows, cols, classes)
+    d = plan.decide(a)                                  # the profile's policy, sandboxed
+    for rec in rgs.read_log("out/decisions.jsonl"): ...
+    rgs.read_log("out/decisions.jsonl").to_pandas()
+
+ONNX Runtime: ``ORT_DYLIB_PATH`` when set, else the library of the ``onnxruntime`` package
+installed in this environment, else the project's ``.tools/onnxruntime``.
+``rgs.onnxruntime_library()`` says which.
+"""
+
+from __future__ import annotations
+
+import glob
+import json
+import logging
+import os
+from importlib import util as _importlib_util
+from typing import Any, Iterator, Optional
+
+from . import _rgs
+from ._rgs import (  # noqa: F401  (re-exported)
+    Analysis,
+    Decision,
+    Diagnostic,
+    FrameError,
+    Plan,
+    ProfileError,
+    RgsError,
+    __version__,
+    eval_decisions,
+)
+
+__all__ = [
+    "Analysis",
+    "Decision",
+    "Diagnostic",
+    "FrameError",
+    "eval_decisions",
+    "Log",
+    "Plan",
+    "ProfileError",
+    "RgsError",
+    "load",
+    "onnxruntime_library",
+    "read_log",
+    "replay",
+]
+
+_log = logging.getLogger("rgs")
+
+
+def onnxruntime_library() -> tuple[Optional[str], str]:
+    """The ONNX Runtime library a plan loads, and where it was found: ``("...", "ORT_DYLIB_PATH")``,
+    ``("...", "onnxruntime package")``, or ``(None, "project .tools/onnxruntime")`` (the
+    runtime's own search)."""
+    env = os.environ.get("ORT_DYLIB_PATH")
+    if env:
+        return env, "ORT_DYLIB_PATH"
+    spec = _importlib_util.find_spec("onnxruntime")
+    if spec is not None and spec.submodule_search_locations:
+        for loc in spec.submodule_search_locations:
+            libs = sorted(glob.glob(os.path.join(loc, "capi", "libonnxruntime.so*")))
+            libs += sorted(glob.glob(os.path.join(loc, "capi", "libonnxruntime*.dylib")))
+            libs += sorted(glob.glob(os.path.join(loc, "capi", "onnxruntime.dll")))
+            if libs:
+                return libs[0], "onnxruntime package"
+    return None, "project .tools/onnxruntime"
+
+
+def load(path: "str | os.PathLike[str]", onnxruntime: "str | os.PathLike[str] | None" = None) -> Plan:
+    """Loads, checks and plans a profile, as ``rgs validate`` and ``rgs run`` do.
+
+    Raises ``rgs.ProfileError`` (with ``.diagnostics``: file, line, column, key path and
+    message of each finding, and ``.report``: the validator's report) when the profile does
+    not load or the validator refuses it. The model and the policies load on first use.
+    """
+    if onnxruntime is None:
+        lib, where = onnxruntime_library()
+    else:
+        lib, where = os.fspath(onnxruntime), "argument"
+    _log.info("ONNX Runtime: %s (%s)", lib or "searched by the runtime", where)
+    return _rgs.load(os.fspath(path), lib)
+
+
+# One flat row per record for tables; the whole record stays in `record` (JSON text).
+_COLUMNS: list[tuple[str, str]] = [
+    ("seq", "int64"),
+    ("written_at_ms", "int64"),
+    ("timestamp_ms", "int64"),
+    ("lat", "float64"),
+    ("lon", "float64"),
+    ("cameras", "string"),
+    ("sources", "string"),
+    ("missing_cameras", "string"),
+    ("policy", "string"),
+    ("deploy", "bool"),
+    ("score", "float32"),
+    ("reason", "string"),
+    ("fail_safe", "bool"),
+    ("fail_safe_cause", "string"),
+    ("coverage", "float64"),
+    ("drops", "int64"),
+    ("late_by_ms", "float64"),
+    ("provider", "string"),
+    ("total_ms", "float64"),
+    ("inference_ms", "float64"),
+    ("decide_ms", "float64"),
+    ("profile_sha256", "string"),
+    ("model_sha256", "string"),
+    ("plugin_sha256", "string"),
+    ("record", "string"),
+]
+
+
+def flat_record(rec: dict[str, Any]) -> dict[str, Any]:
+    """The flat row of one record (the columns of ``Log.to_arrow``)."""
+    gps = rec.get("gps") or {}
+    d = rec.get("decision") or {}
+    lat = rec.get("latency_ms") or {}
+    h = rec.get("hashes") or {}
+    frames = rec.get("frames") or []
+    return {
+        "seq": rec.get("seq"),
+        "written_at_ms": rec.get("written_at_ms"),
+        "timestamp_ms": rec.get("timestamp_ms"),
+        "lat": gps.get("lat"),
+        "lon": gps.get("lon"),
+        "cameras": ",".join(f["camera"] for f in frames),
+        "sources": "\n".join(f["source"] for f in frames),
+        "missing_cameras": ",".join(rec.get("missing_cameras") or []),
+        "policy": d.get("policy"),
+        "deploy": d.get("deploy"),
+        "score": d.get("score"),
+        "reason": d.get("reason"),
+        "fail_safe": bool(d.get("fail_safe")) or rec.get("fail_safe_cause") is not None,
+        "fail_safe_cause": rec.get("fail_safe_cause"),
+        "coverage": rec.get("coverage"),
+        "drops": sum(1 for a in rec.get("actuation") or [] if a.get("triggered")),
+        "late_by_ms": rec.get("late_by_ms"),
+        "provider": rec.get("provider"),
+        "total_ms": lat.get("total"),
+        "inference_ms": lat.get("inference"),
+        "decide_ms": lat.get("decide"),
+        "profile_sha256": h.get("profile"),
+        "model_sha256": h.get("model"),
+        "plugin_sha256": h.get("plugin"),
+        "record": json.dumps(rec, separators=(",", ":")),
+    }
+
+
+def table_schema():
+    """The Arrow schema of ``Log.to_arrow`` (needs pyarrow)."""
+    import pyarrow as pa
+
+    return pa.schema([(name, pa.type_for_alias(t)) for name, t in _COLUMNS])
+
+
+def records_table(records: "list[dict[str, Any]]", extra: "dict[str, Any] | None" = None):
+    """An Arrow table of records (one flat row each, see ``flat_record``); ``extra`` adds
+    constant columns (``rgs-batch`` adds the survey id)."""
+    import pyarrow as pa
+
+    rows = [flat_record(r) for r in records]
+    schema = table_schema()
+    cols = {name: pa.array([r[name] for r in rows], type=schema.field(name).type) for name, _ in _COLUMNS}
+    table = pa.table(cols, schema=schema)
+    for k, v in (extra or {}).items():
+        table = table.append_column(k, pa.array([v] * len(rows), type=pa.string()))
+    return table
+
+
+class Log:
+    """A decision log: iterate its records (dicts, as written), or take them as a table."""
+
+    def __init__(self, path: "str | os.PathLike[str]"):
+        self.path = os.fspath(path)
+        # Opened once now so that a missing or unreadable log fails here.
+        _rgs.read_log(self.path)
+
+    def __iter__(self) -> Iterator[dict[str, Any]]:
+        return iter(_rgs.read_log(self.path))
+
+    def to_arrow(self):
+        """The records as a ``pyarrow.Table``, one flat row each (needs pyarrow)."""
+        return records_table(list(self))
+
+    def to_pandas(self):
+        """The records as a ``pandas.DataFrame`` (needs pyarrow and pandas)."""
+        return self.to_arrow().to_pandas()
+
+
+def read_log(path: "str | os.PathLike[str]") -> Log:
+    """The records of a decision log written by ``rgs run``, ``rgs replay`` or ``rgs-batch``."""
+    return Log(path)
+
+
+def replay(log: "str | os.PathLike[str]", plan: Plan, out: "str | os.PathLike[str] | None" = None) -> dict[str, Any]:
+    """Re-decides a log with a plan's policies (as ``rgs replay``); ``out`` writes the new log.
+    Returns the report: ``records``, ``redecided``, ``not_identical``, ``identical``, ..."""
+    return _rgs.replay(os.fspath(log), plan, None if out is None else os.fspath(out))

@@ -1,0 +1,519 @@
+//! `rgs.load(path) -> Plan`: a profile loaded, checked and planned as `rgs run` does it; the
+//! model and the policies are loaded on first use and kept for the plan's life.
+
+use crate::analysis::{Analysis, Decision};
+use crate::errors::{FrameError, chain, profile_error, rgs_err};
+use numpy::{PyReadonlyArray1, PyReadonlyArray3, PyUntypedArrayMethods};
+use pyo3::prelude::*;
+use pyo3::pybacked::PyBackedBytes;
+use pyo3::types::{PyDict, PyList};
+use rgs::batch::{ArchivedFrame, decide_survey};
+use rgs::decide::Policies;
+use rgs::plan::{PlanError, RunPlan};
+use rgs::run::analyse::{CameraResult, analyse_frame, assemble};
+use rgs::run::survey_loop::camera_sides;
+use rgs_profile::ProfileInput;
+use rgs_survey::frames::{self, Frame, Payload};
+use rgs_survey::{Gps, StageLatency};
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+
+/// A checked profile ready to run: `analyze` frames, `decide` frame sets, re-decide a
+/// whole archived survey.
+#[pyclass(frozen, module = "rgs")]
+pub struct Plan {
+    pub(crate) plan: RunPlan,
+    ort: Option<PathBuf>,
+    engine: Mutex<Option<rgs_infer::Engine>>,
+    policies: Mutex<Option<Policies>>,
+}
+
+impl std::fmt::Debug for Plan {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Plan")
+            .field("source", &self.plan.source)
+            .finish_non_exhaustive()
+    }
+}
+
+/// Loads, checks and plans a profile (the same load/check/plan as `rgs validate` and
+/// `rgs run`). `onnxruntime` is the ONNX Runtime library to load (`ORT_DYLIB_PATH` wins).
+#[pyfunction]
+#[pyo3(signature = (path, onnxruntime=None))]
+pub fn load(py: Python<'_>, path: PathBuf, onnxruntime: Option<PathBuf>) -> PyResult<Plan> {
+    let input = ProfileInput::from_arg(&path);
+    match py.detach(|| rgs::plan::prepare(&input)) {
+        Ok(plan) => Ok(Plan {
+            plan,
+            ort: onnxruntime,
+            engine: Mutex::new(None),
+            policies: Mutex::new(None),
+        }),
+        Err(PlanError::Rejected(report)) => Err(profile_error(py, &report)),
+        Err(e) => Err(crate::errors::unreadable_profile(py, &chain(&e))),
+    }
+}
+
+fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+impl Plan {
+    /// Runs `f` on the loaded model (loading it on first use).
+    fn with_engine<R>(
+        &self,
+        f: impl FnOnce(&mut rgs_infer::Engine) -> R,
+    ) -> Result<R, rgs_infer::InferError> {
+        let mut g = lock(&self.engine);
+        if g.is_none() {
+            let mut cfg = self.plan.inference.clone();
+            cfg.dylib_path = self.ort.clone();
+            *g = Some(rgs_infer::Engine::new(cfg)?);
+        }
+        Ok(f(g.as_mut().expect("loaded above")))
+    }
+
+    /// Runs `f` on the loaded policies (loading them on first use).
+    fn with_policies<R>(
+        &self,
+        f: impl FnOnce(&mut Policies) -> R,
+    ) -> Result<R, rgs::decide::PolicyLoadError> {
+        let mut g = lock(&self.policies);
+        if g.is_none() {
+            *g = Some(Policies::load(&self.plan)?);
+        }
+        Ok(f(g.as_mut().expect("loaded above")))
+    }
+
+    fn classes(&self) -> Vec<String> {
+        self.plan.profile.classifier.classes.names().to_vec()
+    }
+
+    fn analysis(&self, camera: Option<String>, source: String, r: CameraResult) -> Analysis {
+        Analysis {
+            camera,
+            source,
+            classes: self.classes(),
+            level: self.plan.profile.classifier.level,
+            result: r,
+        }
+    }
+
+    fn camera_ids(&self) -> Vec<String> {
+        self.plan
+            .profile
+            .cameras
+            .iter()
+            .map(|c| c.id.to_string())
+            .collect()
+    }
+}
+
+/// What `analyze` was given.
+enum Image {
+    Path(PathBuf),
+    Bytes(PyBackedBytes),
+    Rgb {
+        width: u32,
+        height: u32,
+        rgb: Vec<u8>,
+    },
+}
+
+fn image_arg(image: &Bound<'_, PyAny>) -> PyResult<Image> {
+    if let Ok(b) = image.extract::<PyBackedBytes>() {
+        return Ok(Image::Bytes(b));
+    }
+    if let Ok(a) = image.extract::<PyReadonlyArray3<'_, u8>>() {
+        let shape = a.shape();
+        if shape[2] != 3 {
+            return Err(pyo3::exceptions::PyValueError::new_err(format!(
+                "an image array must be H x W x 3 uint8 (RGB); this one is {}x{}x{}",
+                shape[0], shape[1], shape[2]
+            )));
+        }
+        let (h, w) = (shape[0], shape[1]);
+        let rgb = match a.as_slice() {
+            Ok(s) => s.to_vec(),
+            Err(_) => a.as_array().iter().copied().collect(),
+        };
+        let dim = |n: usize| {
+            u32::try_from(n).map_err(|_| pyo3::exceptions::PyValueError::new_err("image too large"))
+        };
+        return Ok(Image::Rgb {
+            width: dim(w)?,
+            height: dim(h)?,
+            rgb,
+        });
+    }
+    if let Ok(p) = image.extract::<PathBuf>() {
+        return Ok(Image::Path(p));
+    }
+    Err(pyo3::exceptions::PyTypeError::new_err(format!(
+        "analyze() takes encoded image bytes, a path, or an H x W x 3 uint8 numpy array, not {}",
+        image.get_type().name()?
+    )))
+}
+
+/// One row of an archived survey, as `decide_survey` takes it.
+fn archived_frame(row: &Bound<'_, PyAny>) -> PyResult<ArchivedFrame> {
+    let get = |k: &str| -> PyResult<Option<Bound<'_, PyAny>>> {
+        match row.get_item(k) {
+            Ok(v) if v.is_none() => Ok(None),
+            Ok(v) => {
+                // pandas / numpy missing values
+                if let Ok(f) = v.extract::<f64>()
+                    && f.is_nan()
+                {
+                    return Ok(None);
+                }
+                Ok(Some(v))
+            }
+            Err(e) if e.is_instance_of::<pyo3::exceptions::PyKeyError>(row.py()) => Ok(None),
+            Err(e) => Err(e),
+        }
+    };
+    let need = |k: &str| -> PyResult<Bound<'_, PyAny>> {
+        get(k)?.ok_or_else(|| {
+            pyo3::exceptions::PyValueError::new_err(format!("a survey frame needs `{k}`"))
+        })
+    };
+    let camera: String = need("camera")?.extract()?;
+    let source: String = need("source")?.extract()?;
+    let timestamp_ms = get("timestamp_ms")?
+        .map(|v| v.extract::<i64>())
+        .transpose()?;
+    let lat = get("lat")?.map(|v| v.extract::<f64>()).transpose()?;
+    let lon = get("lon")?.map(|v| v.extract::<f64>()).transpose()?;
+    let gps = lat.zip(lon).map(|(lat, lon)| Gps { lat, lon });
+    let result = if let Some(e) = get("error")? {
+        Err(e.extract::<String>()?)
+    } else {
+        let probs = need("probs")?;
+        let probs: Vec<f32> = if let Ok(a) = probs.extract::<PyReadonlyArray1<'_, f32>>() {
+            a.as_array().to_vec()
+        } else if let Ok(a) = probs.extract::<PyReadonlyArray1<'_, f64>>() {
+            a.as_array().iter().map(|v| *v as f32).collect()
+        } else {
+            probs.extract()?
+        };
+        let ms = |k: &str| -> PyResult<f64> {
+            Ok(get(k)?.map(|v| v.extract()).transpose()?.unwrap_or(0.0))
+        };
+        Ok(CameraResult {
+            rows: need("rows")?.extract()?,
+            cols: need("cols")?.extract()?,
+            probs,
+            latency: StageLatency {
+                read: ms("read_ms")?,
+                decode: ms("decode_ms")?,
+                preprocess: ms("preprocess_ms")?,
+                inference: ms("inference_ms")?,
+                ..StageLatency::default()
+            },
+        })
+    };
+    Ok(ArchivedFrame {
+        camera,
+        source,
+        timestamp_ms,
+        gps,
+        result,
+    })
+}
+
+#[pymethods]
+impl Plan {
+    /// The profile as named (its path as given).
+    #[getter]
+    fn source(&self) -> String {
+        self.plan.source.clone()
+    }
+
+    /// The profile's `name`.
+    #[getter]
+    fn name(&self) -> String {
+        self.plan.profile.name.to_string()
+    }
+
+    /// Class names in the model's output order.
+    #[getter(classes)]
+    fn py_classes(&self) -> Vec<String> {
+        self.classes()
+    }
+
+    /// `image` or `patch`.
+    #[getter]
+    fn level(&self) -> &'static str {
+        self.plan.profile.classifier.level.as_str()
+    }
+
+    /// The profile's camera ids, in profile order.
+    #[getter]
+    fn cameras(&self) -> Vec<String> {
+        self.camera_ids()
+    }
+
+    /// Frames larger than this many bytes are refused before they are read.
+    #[getter]
+    fn max_frame_bytes(&self) -> u64 {
+        self.plan.profile.classifier.frame_limits.max_bytes.get()
+    }
+
+    /// Whether the profile's execution providers ask for a GPU (CUDA or TensorRT).
+    #[getter]
+    fn wants_gpu(&self) -> bool {
+        self.plan
+            .profile
+            .classifier
+            .execution_providers
+            .iter()
+            .any(|p| !matches!(p, rgs_profile::ExecutionProvider::Cpu(_)))
+    }
+
+    /// SHA-256 of the profile text, the model and the actuating plugin that run.
+    #[getter]
+    fn hashes(&self, py: Python<'_>) -> PyResult<Py<PyAny>> {
+        to_py(py, &self.plan.hashes)
+    }
+
+    /// The execution provider running the model (loads the model).
+    #[getter]
+    fn provider(&self, py: Python<'_>) -> PyResult<String> {
+        py.detach(|| self.with_engine(|e| e.provider().as_str().to_string()))
+            .map_err(|e| rgs_err(&e))
+    }
+
+    /// Analyses one frame: encoded bytes (JPEG, PNG, TIFF), a path, or an H x W x 3 uint8
+    /// RGB numpy array. `camera` names the camera it came from; `name` is how errors name
+    /// bytes or an array. Raises `rgs.FrameError` when the frame cannot be analysed.
+    #[pyo3(signature = (image, camera=None, name=None))]
+    fn analyze(
+        &self,
+        py: Python<'_>,
+        image: &Bound<'_, PyAny>,
+        camera: Option<String>,
+        name: Option<String>,
+    ) -> PyResult<Analysis> {
+        let image = image_arg(image)?;
+        let cam = camera.clone().unwrap_or_default();
+        let (source, payload) = match image {
+            Image::Path(p) => {
+                let source = name.unwrap_or_else(|| p.display().to_string());
+                (source, Payload::File(p))
+            }
+            Image::Bytes(b) => (
+                name.unwrap_or_else(|| "<bytes>".to_string()),
+                Payload::Encoded {
+                    format: String::new(),
+                    bytes: b.to_vec(),
+                },
+            ),
+            Image::Rgb { width, height, rgb } => (
+                name.unwrap_or_else(|| "<array>".to_string()),
+                Payload::Raw {
+                    width,
+                    height,
+                    encoding: "rgb8".to_string(),
+                    step: width * 3,
+                    data: rgb,
+                },
+            ),
+        };
+        let frame = Frame {
+            camera: cam,
+            source: source.clone(),
+            timestamp_ms: None,
+            gps: None,
+            payload,
+        };
+        let r = py
+            .detach(|| {
+                self.with_engine(|e| {
+                    let mut buf = Vec::new();
+                    analyse_frame(e, &frame, &mut buf)
+                })
+            })
+            .map_err(|e| rgs_err(&e))?;
+        match r {
+            Ok(a) => Ok(self.analysis(camera, source, CameraResult::of(&a.analysis))),
+            Err(msg) => Err(FrameError::new_err(msg)),
+        }
+    }
+
+    /// Decides one frame set: an `Analysis`, or a list of them (one per camera; an
+    /// analysis without a camera takes the profile's camera at its position). `missing`
+    /// names cameras without a frame in the set. The same decide path as `rgs run`: the
+    /// fail-safe rule, then the actuating policy and the shadows, each in a fresh sandbox.
+    #[pyo3(signature = (analyses, seq=0, timestamp_ms=None, missing=None))]
+    fn decide(
+        &self,
+        py: Python<'_>,
+        analyses: &Bound<'_, PyAny>,
+        seq: u64,
+        timestamp_ms: Option<i64>,
+        missing: Option<Vec<String>>,
+    ) -> PyResult<Decision> {
+        let list: Vec<PyRef<'_, Analysis>> =
+            if let Ok(a) = analyses.extract::<PyRef<'_, Analysis>>() {
+                vec![a]
+            } else {
+                analyses.extract()?
+            };
+        let ids = self.camera_ids();
+        let results: Vec<(String, Result<CameraResult, String>)> = list
+            .iter()
+            .enumerate()
+            .map(|(i, a)| {
+                let cam = a
+                    .camera
+                    .clone()
+                    .or_else(|| ids.get(i).cloned())
+                    .unwrap_or_default();
+                (cam, Ok(a.result.clone()))
+            })
+            .collect();
+        let missing = missing.unwrap_or_default();
+        let p = &self.plan.profile;
+        let analysed = assemble(
+            &missing,
+            results,
+            &camera_sides(&self.plan),
+            p.classifier.level,
+            &self.classes(),
+            seq,
+        );
+        let decided = py
+            .detach(|| {
+                self.with_policies(|pol| {
+                    pol.decide(
+                        seq,
+                        timestamp_ms,
+                        analysed.analysis.as_ref(),
+                        &analysed.missing,
+                        analysed.faults.first().map(String::as_str),
+                    )
+                })
+            })
+            .map_err(|e| rgs_err(&e))?;
+        Ok(Decision::of(decided.decision, decided.shadow))
+    }
+
+    /// Re-decides an archived survey from its frames' analyses and writes its decision log
+    /// at `log` (`rgs-batch` calls this once per survey). `frames` is a list of mappings with
+    /// `camera`, `source`, `timestamp_ms`, `lat`, `lon` and either `probs` (flat, row-major
+    /// patch by patch, class by class), `rows`, `cols` (and optionally `read_ms`,
+    /// `decode_ms`, `preprocess_ms`, `inference_ms`), or `error`. Frames are sorted and
+    /// matched into frame sets as `rgs run` does with a folder, and every set is decided,
+    /// actuated on dispensers whose triggers go nowhere, and recorded by `rgs run`'s own
+    /// code. The policies are loaded fresh for each survey. Returns the survey's figures.
+    #[pyo3(signature = (frames, log, provider=None))]
+    fn decide_survey(
+        &self,
+        py: Python<'_>,
+        frames: &Bound<'_, PyAny>,
+        log: PathBuf,
+        provider: Option<String>,
+    ) -> PyResult<Py<PyAny>> {
+        let mut rows = Vec::new();
+        for row in frames.try_iter()? {
+            rows.push(archived_frame(&row?)?);
+        }
+        let provider = provider.unwrap_or_else(|| "cpu".to_string());
+        let summary = py
+            .detach(|| -> Result<_, String> {
+                let mut policies = Policies::load(&self.plan).map_err(|e| chain(&e))?;
+                decide_survey(&self.plan, &mut policies, &provider, rows, &log)
+                    .map_err(|e| chain(&e))
+            })
+            .map_err(crate::errors::RgsError::new_err)?;
+        let d = PyDict::new(py);
+        d.set_item("frame_sets", summary.sets)?;
+        d.set_item("deploy_decisions", summary.deploy_decisions)?;
+        d.set_item("drops", summary.drops)?;
+        d.set_item("fail_safe", summary.fail_safe)?;
+        d.set_item("alarm", summary.alarm)?;
+        d.set_item("stopped_early", summary.stopped_early)?;
+        Ok(d.into_any().unbind())
+    }
+
+    /// The frames of a survey folder, listed as `rgs run` lists a camera's folder (EXIF
+    /// time and position, refused entries with their reason as `error`): one sub-folder per
+    /// camera id, or the frames themselves when the profile has one camera and the folder
+    /// has no such sub-folder. Each row: `camera`, `source`, `path` (what to read),
+    /// `timestamp_ms`, `lat`, `lon`, `error`.
+    fn scan(&self, py: Python<'_>, folder: PathBuf) -> PyResult<Py<PyAny>> {
+        let listed = py
+            .detach(|| scan_survey(&self.plan, &folder))
+            .map_err(crate::errors::RgsError::new_err)?;
+        let out = PyList::empty(py);
+        for f in listed {
+            let d = PyDict::new(py);
+            d.set_item("camera", &f.camera)?;
+            d.set_item("source", &f.source)?;
+            let (path, error) = match &f.payload {
+                Payload::File(p) => (Some(p.display().to_string()), None),
+                Payload::Refused { reason } => {
+                    (None, Some(format!("frame {}: {reason}", f.source)))
+                }
+                _ => (None, None),
+            };
+            d.set_item("path", path)?;
+            d.set_item("timestamp_ms", f.timestamp_ms)?;
+            let gps = f.gps.map(Gps::from);
+            d.set_item("lat", gps.map(|g| g.lat))?;
+            d.set_item("lon", gps.map(|g| g.lon))?;
+            d.set_item("error", error)?;
+            out.append(d)?;
+        }
+        Ok(out.into_any().unbind())
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "<rgs.Plan {} ({}, {} level, cameras {})>",
+            self.plan.source,
+            self.plan.profile.name,
+            self.level(),
+            self.camera_ids().join(", ")
+        )
+    }
+}
+
+fn scan_survey(plan: &RunPlan, folder: &Path) -> Result<Vec<Frame>, String> {
+    let mut out = Vec::new();
+    let cams = &plan.profile.cameras;
+    let has_sub = cams.iter().any(|c| folder.join(c.id.as_str()).is_dir());
+    for cam in cams {
+        let dir = if has_sub {
+            folder.join(cam.id.as_str())
+        } else if cams.len() == 1 {
+            folder.to_path_buf()
+        } else {
+            return Err(format!(
+                "{}: a survey folder for a profile with several cameras needs one sub-folder per camera ({})",
+                folder.display(),
+                cams.iter()
+                    .map(|c| c.id.to_string())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ));
+        };
+        if !dir.is_dir() {
+            continue;
+        }
+        let o = rgs::run::sources::folder_options(plan, cam);
+        out.extend(
+            frames::folder(cam.id.as_str(), &dir, &o)
+                .map_err(|e| format!("camera `{}`: {}", cam.id, chain(&e)))?,
+        );
+    }
+    Ok(out)
+}
+
+/// A serde value as a Python object (through JSON, exactly as the log writes it).
+pub fn to_py<T: serde::Serialize>(py: Python<'_>, v: &T) -> PyResult<Py<PyAny>> {
+    let text =
+        serde_json::to_string(v).map_err(|e| crate::errors::RgsError::new_err(e.to_string()))?;
+    Ok(py.import("json")?.call_method1("loads", (text,))?.unbind())
+}

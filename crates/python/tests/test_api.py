@@ -1,0 +1,182 @@
+"""`import rgs`: load, analyze, decide, read_log, replay, through the same code as `rgs`."""
+
+import ast
+import os
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+import rgs
+from conftest import PROFILE, ROOT, records
+
+
+def test_plan_describes_the_profile():
+    plan = rgs.load(PROFILE)
+    assert plan.level == "patch"
+    assert plan.classes == ["no_deploy", "coral", "deploy"]
+    assert plan.cameras == ["down"]
+    assert len(plan.hashes["model"]) == 64
+    assert plan.provider == "cpu"
+
+
+def test_a_refused_profile_raises_with_the_validators_diagnostics(tmp_path):
+    text = PROFILE.read_text()
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(text + "bogus_key: 1\n")
+    with pytest.raises(rgs.ProfileError) as e:
+        rgs.load(bad)
+    d = [x for x in e.value.diagnostics if x.severity == "error"]
+    assert d, e.value.diagnostics
+    assert d[0].code == "unknown-key"
+    assert d[0].file == str(bad)
+    assert d[0].line == len(text.splitlines()) + 1 and d[0].column == 1
+    assert "bogus_key" in d[0].path or "bogus_key" in d[0].message
+    assert str(bad) in str(e.value) and "bogus_key" in e.value.report
+
+
+def test_a_swapped_model_is_refused_as_by_rgs_run(tmp_path):
+    # The profile pins its model by sha256: the same profile naming another model is refused
+    # (the copy stays beside the original so that its other relative paths still resolve).
+    text = PROFILE.read_text()
+    rel = "../models/mnv3s-human-patch.onnx"
+    assert f"path: {rel}" in text
+    swapped = tmp_path / "model.onnx"
+    swapped.write_bytes((PROFILE.parent / rel).read_bytes() + b"\0")
+    prof = PROFILE.parent / f".test-swapped-{os.getpid()}.yaml"
+    prof.write_text(text.replace(f"path: {rel}", f"path: {swapped}"))
+    try:
+        with pytest.raises(rgs.ProfileError) as e:
+            rgs.load(prof)
+        assert any(d.code == "sha256-mismatch" for d in e.value.diagnostics), e.value.diagnostics
+    finally:
+        prof.unlink()
+
+
+def test_analyze_takes_a_path_bytes_or_an_array(moorea):
+    plan = rgs.load(PROFILE)
+    f = sorted(moorea.glob("*.jpg"))[0]
+    a = plan.analyze(f)
+    assert a.probs.shape == (4, 7, 3) and a.probs.dtype == np.float32
+    np.testing.assert_allclose(a.probs.sum(axis=-1), 1.0, atol=1e-5)
+    assert a.argmax.shape == (4, 7)
+    b = plan.analyze(f.read_bytes())
+    assert np.array_equal(a.probs, b.probs)
+    rgb = np.asarray(Image.open(f).convert("RGB"))
+    c = plan.analyze(rgb)
+    assert c.probs.shape == (4, 7, 3)
+    # The array skips the DCT-scaled decode of the file: close, not identical.
+    assert np.abs(c.probs - a.probs).max() < 0.05
+    with pytest.raises(ValueError):
+        plan.analyze(np.zeros((8, 8, 4), np.uint8))
+    with pytest.raises(TypeError):
+        plan.analyze(1234)
+
+
+def test_a_bad_frame_raises_frame_error_naming_it():
+    plan = rgs.load(PROFILE)
+    with pytest.raises(rgs.FrameError, match="frame garbage.jpg: not a JPEG"):
+        plan.analyze(b"definitely not an image", name="garbage.jpg")
+
+
+def test_analyze_and_decide_give_what_rgs_run_logged(surveys):
+    inp, logs = surveys
+    plan = rgs.load(PROFILE)
+    recs = records(logs["s3-moorea"])
+    assert len(recs) == 6
+    deploys = 0
+    for r in recs:
+        src = r["frames"][0]["source"]
+        a = plan.analyze(src, camera="down")
+        logged = np.array(r["analysis"]["cameras"][0]["probs"], np.float32)
+        assert np.array_equal(a.probs.ravel(), logged), src
+        d = plan.decide(a, seq=r["seq"], timestamp_ms=r.get("timestamp_ms"))
+        assert (d.deploy, d.score, d.reason) == (
+            r["decision"]["deploy"], np.float32(r["decision"]["score"]), r["decision"]["reason"],
+        )
+        deploys += d.deploy
+    assert 0 < deploys < len(recs), "the photos should give both decisions"
+
+
+def test_a_missing_camera_is_the_fail_safe_decision():
+    plan = rgs.load(PROFILE)
+    d = plan.decide([], missing=["down"])
+    assert d.fail_safe and not d.deploy and "no analysis" in d.cause
+
+
+def test_read_log_iterates_records_and_makes_tables(surveys):
+    _, logs = surveys
+    log = logs["s1-demo"]
+    recs = list(rgs.read_log(log))
+    assert recs == records(log)
+    t = rgs.read_log(log).to_arrow()
+    assert t.num_rows == len(recs)
+    df = rgs.read_log(log).to_pandas()
+    assert list(df["seq"]) == [r["seq"] for r in recs]
+    assert list(df["deploy"]) == [r["decision"]["deploy"] for r in recs]
+    assert df["lat"].notna().all()
+    with pytest.raises(rgs.RgsError, match="no-such.jsonl"):
+        rgs.read_log(log.parent / "no-such.jsonl")
+
+
+def test_replay_with_the_recording_profile_is_identical(surveys, tmp_path):
+    _, logs = surveys
+    rep = rgs.replay(logs["s3-moorea"], rgs.load(PROFILE), tmp_path / "re.jsonl")
+    assert rep["identical"] and rep["records"] == 6 and rep["redecided"] == 6
+    assert len(records(tmp_path / "re.jsonl")) == 6
+
+
+def test_onnxruntime_comes_from_the_installed_package(monkeypatch):
+    monkeypatch.delenv("ORT_DYLIB_PATH", raising=False)
+    path, where = rgs.onnxruntime_library()
+    assert where == "onnxruntime package"
+    assert Path(path).exists() and "onnxruntime" in path
+
+
+def test_the_gil_is_released_while_the_model_runs(moorea):
+    plan = rgs.load(PROFILE)
+    data = sorted(moorea.glob("*.jpg"))[0].read_bytes()
+    plan.analyze(data)  # load the model first
+    ticks = 0
+    done = threading.Event()
+
+    def count():
+        nonlocal ticks
+        while not done.is_set():
+            ticks += 1
+
+    t = threading.Thread(target=count)
+    t.start()
+    try:
+        start = time.monotonic()
+        before = ticks
+        for _ in range(3):
+            plan.analyze(data)
+        during = ticks - before
+        elapsed = time.monotonic() - start
+    finally:
+        done.set()
+        t.join()
+    # A held GIL would stop the counter for the whole analysis.
+    assert elapsed > 0.05 and during > 1000, (elapsed, during)
+
+
+def test_the_stubs_name_what_the_module_has():
+    import rgs._rgs as ext
+
+    stub = ast.parse((Path(rgs.__file__).parent / "_rgs.pyi").read_text())
+    stubbed = {n.name for n in stub.body if isinstance(n, (ast.ClassDef, ast.FunctionDef))}
+    stubbed |= {t.id for n in stub.body if isinstance(n, (ast.AnnAssign,)) for t in [n.target]}
+    public = {n for n in dir(ext) if not n.startswith("_")} | {"__version__"}
+    assert public - {"Image"} <= stubbed | {"LogRecords"}, public - stubbed
+    assert stubbed - {"Image"} <= public, stubbed - public
+    for cls in ("Plan", "Analysis", "Decision", "Diagnostic"):
+        node = next(n for n in stub.body if isinstance(n, ast.ClassDef) and n.name == cls)
+        names = {getattr(b, "name", None) or getattr(getattr(b, "target", None), "id", None) for b in node.body}
+        names = {n for n in names if n and not n.startswith("_")}
+        have = {n for n in dir(getattr(ext, cls)) if not n.startswith("_")}
+        assert have <= names, (cls, have - names)
+        assert names <= have, (cls, names - have)
