@@ -68,38 +68,14 @@ pub fn test_env(root: &Path) -> Vec<(String, String)> {
     )]
 }
 
-/// Builds the `rgs` Python package (crates/python: the PyO3 extension and `rgs-batch`) with
-/// maturin into a wheel and installs it into `.venv`. The wheel is built with the `dev`
-/// profile in the workspace's one target directory, so it reuses what `cargo build` already
-/// compiled (wasmtime and ort are built once). Cargo's own incremental build makes an
-/// unchanged package a few seconds' work.
+/// Builds the `rgs` Python package (crates/python: the PyO3 extension and `rgs-batch`) and
+/// installs it into `.venv` with the command a user runs, `pip install ./crates/python`
+/// (maturin from the venv, no build isolation). maturin builds with the `dev` profile here
+/// (`MATURIN_PEP517_ARGS`) in the workspace's one target directory, so it reuses what `cargo
+/// build` compiled (wasmtime and ort are built once); an unchanged package takes seconds.
 pub fn ensure_rgs_package(root: &Path) -> Result<()> {
-    let maturin = root.join(".venv").join("bin").join("maturin");
     let py = venv_python(root);
-    let wheels = root.join("target").join("wheels");
-    let _ = std::fs::remove_dir_all(&wheels);
-    util::run(
-        root,
-        &maturin.to_string_lossy(),
-        &[
-            "build",
-            "--profile",
-            "dev",
-            "--manifest-path",
-            "crates/python/Cargo.toml",
-            "--interpreter",
-            &py.to_string_lossy(),
-            "--out",
-            &wheels.to_string_lossy(),
-            "--quiet",
-        ],
-    )?;
-    let wheel = std::fs::read_dir(&wheels)
-        .with_context(|| format!("reading {}", wheels.display()))?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .find(|p| p.extension().is_some_and(|x| x == "whl"))
-        .with_context(|| format!("maturin wrote no wheel into {}", wheels.display()))?;
-    util::run(
+    util::run_with_env(
         root,
         &py.to_string_lossy(),
         &[
@@ -108,9 +84,27 @@ pub fn ensure_rgs_package(root: &Path) -> Result<()> {
             "install",
             "--quiet",
             "--disable-pip-version-check",
+            "--no-build-isolation",
             "--no-deps",
             "--force-reinstall",
-            &wheel.to_string_lossy(),
+            "./crates/python",
+        ],
+        &[
+            (
+                "MATURIN_PEP517_ARGS".to_string(),
+                "--profile dev".to_string(),
+            ),
+            // the build backend runs the venv's `maturin`
+            ("PATH".to_string(), venv_path(root)),
         ],
     )
+}
+
+/// `PATH` with the venv's `bin/` first.
+fn venv_path(root: &Path) -> String {
+    let bin = root.join(".venv").join("bin");
+    match std::env::var_os("PATH") {
+        Some(p) => format!("{}:{}", bin.display(), p.to_string_lossy()),
+        None => bin.display().to_string(),
+    }
 }

@@ -64,6 +64,7 @@ def main() -> int:
         run_s = time.monotonic() - t0
         run_fps = n / run_s
         rows = [("rgs run (one process per survey)", run_s, run_fps, True)]
+        overhead = []
         for actors in [int(a) for a in args.actors.split(",")]:
             out = tmp / f"batch-{actors}"
             t0 = time.monotonic()
@@ -78,10 +79,22 @@ def main() -> int:
                 for s in inp.iterdir()
             )
             rows.append((f"rgs-batch, {actors} actor(s), local Ray (incl. cluster start)", wall, n / wall, same))
+            # Ray's overhead per frame: the job's time less the cluster start and the frames'
+            # own analysis + decision time (spread over the actors), per frame.
+            summary = json.loads((out / "summary.json").read_text())
+            work_ms = sum(
+                r["latency_ms"]["total"] for s in inp.iterdir() for r in records(out / "surveys" / s.name / "decisions.jsonl")
+            )
+            job_s = summary["seconds"] - summary["ray_start_seconds"]
+            overhead.append((actors, summary["ray_start_seconds"], (job_s * 1e3 - work_ms / actors) / n, job_s))
         print(f"{'':62} {'seconds':>8} {'frames/s':>9} {'vs run':>7} {'core-h/1M':>10} same")
         for name, s, fps, same in rows:
             core_h = 1e6 / fps / 3600 * cores
             print(f"{name:62} {s:8.1f} {fps:9.2f} {fps / run_fps:6.2f}x {core_h:10.0f} {'yes' if same else 'NO'}")
+        for actors, start_s, per_frame_ms, job_s in overhead:
+            print(f"rgs-batch, {actors} actor(s): Ray cluster start {start_s:.1f} s; job after it {job_s:.1f} s "
+                  f"({n / job_s:.2f} frames/s); Ray's overhead {per_frame_ms:.1f} ms per frame "
+                  f"(job time less the frames' own analysis + decision, per frame)")
         print("rgs run also writes overlays, GeoJSON and the HTML report, and starts a process and loads the model per survey;")
         print("rgs-batch loads the model once per actor and writes logs and Parquet only. core-h/1M: cores x hours per million frames.")
         if not all(r[3] for r in rows):

@@ -180,3 +180,22 @@ def test_the_stubs_name_what_the_module_has():
         have = {n for n in dir(getattr(ext, cls)) if not n.startswith("_")}
         assert have <= names, (cls, have - names)
         assert names <= have, (cls, names - have)
+
+
+def test_path_bytes_and_array_give_rgs_analyzes_probabilities(moorea, rgs_bin, tmp_path):
+    import json
+    import subprocess
+
+    # A PNG decodes to the same pixels everywhere, so the array case is exact too.
+    png = tmp_path / "frame.png"
+    Image.open(sorted(moorea.glob("*.jpg"))[1]).convert("RGB").save(png)
+    out = subprocess.run(
+        [str(rgs_bin), "analyze", "--profile", str(PROFILE), str(png)], capture_output=True, text=True,
+    )
+    assert out.returncode == 0, out.stderr
+    ref = json.loads(out.stdout.splitlines()[0])
+    want = np.array([p["probabilities"] for p in ref["patches"]], np.float32).reshape(ref["rows"], ref["cols"], -1)
+    plan = rgs.load(PROFILE)
+    for image in (png, png.read_bytes(), np.asarray(Image.open(png))):
+        got = plan.analyze(image).probs
+        assert np.array_equal(got, want), type(image)

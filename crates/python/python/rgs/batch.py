@@ -320,6 +320,7 @@ def run(args) -> dict[str, Any]:
         shutil.rmtree(survey_dir(out, s), ignore_errors=True)
     work = df[df["survey"].isin(todo)].reset_index(drop=True)
     started = time.monotonic()
+    ray_start = 0.0
     if len(work):
         if args.address:
             ray.init(address=args.address, log_to_driver=False)
@@ -330,7 +331,8 @@ def run(args) -> dict[str, Any]:
                 log_to_driver=False,
                 _node_ip_address="127.0.0.1",
             )
-        log(f"Ray cluster: {ray.cluster_resources()}")
+        ray_start = time.monotonic() - started
+        log(f"Ray cluster ({ray_start:.1f} s to start or join): {ray.cluster_resources()}")
         ctx = ray.data.DataContext.get_current()
         ctx.enable_progress_bars = sys.stderr.isatty()
         cluster_gpus = int(ray.cluster_resources().get("GPU", 0))
@@ -377,10 +379,10 @@ def run(args) -> dict[str, Any]:
             )
         ray.shutdown()
     elapsed = time.monotonic() - started
-    return summarise(out, surveys, plan, args, df, elapsed, len(work))
+    return summarise(out, surveys, plan, args, df, elapsed, ray_start, len(work))
 
 
-def summarise(out, surveys, plan, args, df, elapsed, analysed) -> dict[str, Any]:
+def summarise(out, surveys, plan, args, df, elapsed, ray_start, analysed) -> dict[str, Any]:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
@@ -402,6 +404,7 @@ def summarise(out, surveys, plan, args, df, elapsed, analysed) -> dict[str, Any]
         "overall": total,
         "frames_analysed_this_run": analysed,
         "seconds": elapsed,
+        "ray_start_seconds": ray_start,
         "frames_per_second": analysed / elapsed if elapsed > 0 and analysed else None,
     }
     labels = args.labels
