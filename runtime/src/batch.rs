@@ -29,6 +29,9 @@ pub struct ArchivedFrame {
     pub gps: Option<Gps>,
     /// The model's result, or why the frame could not be analysed.
     pub result: Result<CameraResult, String>,
+    /// A file entry the frame source refused before reading it (a link, not a regular file,
+    /// too large): matched into frame sets as `rgs run` matches refused entries.
+    pub refused: bool,
 }
 
 impl Timed for ArchivedFrame {
@@ -37,6 +40,9 @@ impl Timed for ArchivedFrame {
     }
     fn source(&self) -> &str {
         &self.source
+    }
+    fn refused(&self) -> bool {
+        self.refused
     }
 }
 

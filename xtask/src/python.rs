@@ -92,7 +92,8 @@ pub fn ensure_rgs_package(root: &Path) -> Result<()> {
         &[
             (
                 "MATURIN_PEP517_ARGS".to_string(),
-                "--profile dev".to_string(),
+                // debug info stripped: the dev build's is 150 MB
+                "--profile dev --strip".to_string(),
             ),
             // the build backend runs the venv's `maturin`
             ("PATH".to_string(), venv_path(root)),

@@ -213,12 +213,17 @@ fn archived_frame(row: &Bound<'_, PyAny>) -> PyResult<ArchivedFrame> {
             },
         })
     };
+    let refused = get("refused")?
+        .map(|v| v.is_truthy())
+        .transpose()?
+        .unwrap_or(false);
     Ok(ArchivedFrame {
         camera,
         source,
         timestamp_ms,
         gps,
         result,
+        refused,
     })
 }
 
@@ -401,7 +406,8 @@ impl Plan {
 
     /// Re-decides an archived survey from its frames' analyses and writes its decision log
     /// at `log` (`rgs-batch` calls this once per survey). `frames` is a list of mappings with
-    /// `camera`, `source`, `timestamp_ms`, `lat`, `lon` and either `probs` (flat, row-major
+    /// `camera`, `source`, `timestamp_ms`, `lat`, `lon`, optionally `refused` (an entry the
+    /// frame source refused, as `scan` says), and either `probs` (flat, row-major
     /// patch by patch, class by class), `rows`, `cols` (and optionally `read_ms`,
     /// `decode_ms`, `preprocess_ms`, `inference_ms`), or `error`. Frames are sorted and
     /// matched into frame sets as `rgs run` does with a folder, and every set is decided,
@@ -441,7 +447,7 @@ impl Plan {
     /// time and position, refused entries with their reason as `error`): one sub-folder per
     /// camera id, or the frames themselves when the profile has one camera and the folder
     /// has no such sub-folder. Each row: `camera`, `source`, `path` (what to read),
-    /// `timestamp_ms`, `lat`, `lon`, `error`.
+    /// `timestamp_ms`, `lat`, `lon`, `refused` (an entry refused before reading) and `error`.
     fn scan(&self, py: Python<'_>, folder: PathBuf) -> PyResult<Py<PyAny>> {
         let listed = py
             .detach(|| scan_survey(&self.plan, &folder))
@@ -463,6 +469,7 @@ impl Plan {
             let gps = f.gps.map(Gps::from);
             d.set_item("lat", gps.map(|g| g.lat))?;
             d.set_item("lon", gps.map(|g| g.lon))?;
+            d.set_item("refused", f.is_refused())?;
             d.set_item("error", error)?;
             out.append(d)?;
         }

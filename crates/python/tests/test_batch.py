@@ -186,6 +186,9 @@ def test_two_cameras_with_a_missing_frame_are_matched_as_rgs_run_matches_them(tm
     demo_frames(survey / "port", 6, 3)
     demo_frames(survey / "starboard", 6, 4)
     (survey / "starboard" / "frame-0002.jpg").unlink()
+    # A refused entry among timed frames is a set of its own (not a switch to matching by
+    # position): rgs-batch must match it so too.
+    os.symlink("/etc/passwd", survey / "port" / "zz-link.jpg")
     r = subprocess.run(
         [str(rgs_bin), "run", "--profile", str(profile), "--frames", f"port={survey / 'port'}",
          "--frames", f"starboard={survey / 'starboard'}", "--out", str(tmp_path / "run"), "--progress", "never"],
@@ -194,7 +197,33 @@ def test_two_cameras_with_a_missing_frame_are_matched_as_rgs_run_matches_them(tm
     assert r.returncode == 0, r.stderr
     run_log = tmp_path / "run" / "decisions.jsonl"
     recs = records(run_log)
-    assert [r.get("missing_cameras") for r in recs].count(["starboard"]) == 1
+    missing = [r.get("missing_cameras") for r in recs]
+    assert missing.count(["starboard"]) == 1 and missing.count(["port"]) == 1
+    assert len(recs) == 7
     out = tmp_path / "out"
     batch([profile, tmp_path / "in", "--out", out, "--num-cpus", "2"])
     decisions_equal(run_log, out / "surveys" / "twin" / "decisions.jsonl")
+
+
+def test_refused_and_broken_frames_get_the_records_rgs_run_gives_them(tmp_path, rgs_bin):
+    from conftest import demo_frames, rgs_run
+
+    # Refused entries among timed frames: each a frame set of its own, as rgs run does.
+    hostile = tmp_path / "in" / "hostile"
+    demo_frames(hostile, 4, 5)
+    os.symlink("/etc/passwd", hostile / "zz-link.jpg")  # refused: a link
+    (hostile / "empty.jpg").write_bytes(b"")  # refused: empty
+    # A frame that reads but does not decode (and has no time: matching goes by position).
+    broken = tmp_path / "in" / "broken"
+    demo_frames(broken, 3, 6)
+    (broken / "frame-0001.jpg").write_bytes(b"not a jpeg at all")
+    logs = {s.name: rgs_run(rgs_bin, s, tmp_path / "run" / s.name) for s in (hostile, broken)}
+    causes = [r.get("fail_safe_cause") or "" for r in records(logs["hostile"])]
+    assert sum("zz-link.jpg" in c for c in causes) == 1 and sum("empty.jpg" in c for c in causes) == 1
+    causes = [r.get("fail_safe_cause") or "" for r in records(logs["broken"])]
+    assert sum("frame-0001.jpg" in c for c in causes) == 1
+    out = tmp_path / "out"
+    batch([PROFILE, tmp_path / "in", "--out", out, "--num-cpus", "2"])
+    for sid, log in logs.items():
+        decisions_equal(log, out / "surveys" / sid / "decisions.jsonl")
+    assert "root:" not in (out / "surveys" / "hostile" / "decisions.jsonl").read_text()

@@ -38,7 +38,7 @@ import rgs
 SURVEYS_DIR = "surveys"
 
 # Columns the job carries from reading to deciding.
-META = ["survey", "camera", "source", "uri", "timestamp_ms", "lat", "lon", "error"]
+META = ["survey", "camera", "source", "uri", "timestamp_ms", "lat", "lon", "refused", "error"]
 
 
 def log(msg: str) -> None:
@@ -113,6 +113,7 @@ def read_manifest(path: str, plan: rgs.Plan):
             "timestamp_ms": [_timestamp_ms(v) for v in df[ts]] if ts else None,
             "lat": df[lat].astype(float) if lat else None,
             "lon": df[lon].astype(float) if lon else None,
+            "refused": False,
             "error": None,
         }
     )
@@ -146,6 +147,7 @@ def scan_folders(root: str, plan: rgs.Plan):
                     "timestamp_ms": f["timestamp_ms"],
                     "lat": f["lat"],
                     "lon": f["lon"],
+                    "refused": f["refused"],
                     "error": f["error"],
                 }
             )
@@ -216,17 +218,19 @@ class Analyzer:
             if not isinstance(err, str):
                 try:
                     a = self.plan.analyze(bytes(data), name=source)
-                except rgs.FrameError as e:
-                    err = str(e)
+                except Exception as e:  # the frame gets its error record; the job goes on
+                    err = str(e) if isinstance(e, rgs.FrameError) else f"frame {source}: {e}"
             if a is None:
-                probs.append(None)
+                # Probabilities travel as little-endian float32 bytes (empty here): one
+                # binary Arrow type whether or not a batch holds failed frames.
+                probs.append(b"")
                 rows.append(0)
                 cols.append(0)
                 errors.append(err)
                 for k in t:
                     t[k].append(0.0)
                 continue
-            probs.append(a.probs.ravel())
+            probs.append(a.probs.astype("<f4").ravel().tobytes())
             rows.append(a.rows)
             cols.append(a.cols)
             errors.append(None)
@@ -245,6 +249,7 @@ class Analyzer:
 
 def decide_group(group, profile: str, out: str):
     """One survey's frames -> its decision log, records table and figures (one row back)."""
+    import numpy as np
     import pandas as pd
     import pyarrow.parquet as pq
 
@@ -259,7 +264,7 @@ def decide_group(group, profile: str, out: str):
             f["error"] = r["error"]
         else:
             f["error"] = None
-            f["probs"] = r["probs"]
+            f["probs"] = np.frombuffer(r["probs"], dtype="<f4").astype(np.float32)
         if f.get("timestamp_ms") is not None and f["timestamp_ms"] == f["timestamp_ms"]:
             f["timestamp_ms"] = int(f["timestamp_ms"])
         else:
