@@ -289,6 +289,17 @@ impl Plan {
             .map_err(|e| rgs_err(&e))
     }
 
+    /// The ONNX Runtime library this process loaded (loads the model).
+    #[getter]
+    fn onnxruntime(&self, py: Python<'_>) -> PyResult<String> {
+        py.detach(|| {
+            self.with_engine(|_| ())?;
+            rgs_infer::runtime::environment(self.ort.as_deref())
+                .map(|(_, path)| path.display().to_string())
+        })
+        .map_err(|e| rgs_err(&e))
+    }
+
     /// Analyses one frame: encoded bytes (JPEG, PNG, TIFF), a path, or an H x W x 3 uint8
     /// RGB numpy array. `camera` names the camera it came from; `name` is how errors name
     /// bytes or an array. Raises `rgs.FrameError` when the frame cannot be analysed.

@@ -134,6 +134,8 @@ def test_onnxruntime_comes_from_the_installed_package(monkeypatch):
     path, where = rgs.onnxruntime_library()
     assert where == "onnxruntime package"
     assert Path(path).exists() and "onnxruntime" in path
+    # ... and it is the library this process loaded (the test process loads no other).
+    assert os.path.realpath(rgs.load(PROFILE).onnxruntime) == os.path.realpath(path)
 
 
 def test_the_gil_is_released_while_the_model_runs(moorea):
