@@ -46,8 +46,9 @@ def batch(args, **kw):
 def test_batch_decides_every_survey_as_rgs_run_did(surveys, tmp_path):
     inp, logs = surveys
     out = tmp_path / "out"
-    r = batch([PROFILE, inp, "--out", out, "--num-cpus", "2", "--actors", "2"])
+    r = batch([PROFILE, inp, "--out", out, "--num-cpus", "2", "--actors", "2", "--progress-every", "0.5"])
     assert "frames/s" in r.stderr
+    assert "analysed " in r.stderr, "a progress line while it runs"
     total = 0
     for sid, log in logs.items():
         total += decisions_equal(log, out / "surveys" / sid / "decisions.jsonl")
@@ -123,6 +124,16 @@ def test_an_actor_killed_mid_job_still_gives_complete_identical_logs(surveys, tm
     assert "nothing to analyse" in again.stderr
     for sid, log in logs.items():
         decisions_equal(log, out / "surveys" / sid / "decisions.jsonl")
+
+
+def test_a_bad_manifest_time_names_its_row(surveys, tmp_path):
+    inp, _ = surveys
+    f = sorted((inp / "s1-demo").glob("*.jpg"))[0]
+    man = tmp_path / "m.csv"
+    man.write_text(f"uri,survey,timestamp\n{f},a,1797000000000\n{f},a,yesterday\n")
+    r = subprocess.run(BATCH + [str(PROFILE), str(man), "--out", str(tmp_path / "o")], capture_output=True, text=True)
+    assert r.returncode != 0
+    assert "row 3, column `timestamp`: 'yesterday' is not a time" in r.stderr, r.stderr
 
 
 def test_a_manifest_with_labels_gives_the_rgs_eval_metrics(surveys, tmp_path, rgs_bin):

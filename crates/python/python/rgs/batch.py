@@ -30,6 +30,7 @@ import json
 import os
 import shutil
 import sys
+import threading
 import time
 from typing import Any, Optional
 
@@ -67,6 +68,17 @@ def _timestamp_ms(v: Any) -> Optional[int]:
     if t.tzinfo is None:
         t = t.tz_localize("UTC")
     return int(t.value // 1_000_000)
+
+
+def _row_time(path: str, column: str, i: int, v: Any) -> Optional[int]:
+    try:
+        return _timestamp_ms(v)
+    except (ValueError, TypeError, OverflowError) as e:
+        # Row numbers as a spreadsheet shows them: the header is row 1.
+        raise SystemExit(
+            f"{path}: row {i + 2}, column `{column}`: {v!r} is not a time "
+            f"(ms since the Unix epoch, or ISO 8601): {e}"
+        )
 
 
 def read_manifest(path: str, plan: rgs.Plan):
@@ -110,7 +122,7 @@ def read_manifest(path: str, plan: rgs.Plan):
             "survey": df[survey].astype(str),
             "camera": df[camera].astype(str) if camera else plan.cameras[0],
             "uri": [resolve(u) for u in df[uri]],
-            "timestamp_ms": [_timestamp_ms(v) for v in df[ts]] if ts else None,
+            "timestamp_ms": [_row_time(path, ts, i, v) for i, v in enumerate(df[ts])] if ts else None,
             "lat": df[lat].astype(float) if lat else None,
             "lon": df[lon].astype(float) if lon else None,
             "refused": False,
@@ -203,14 +215,21 @@ def read_bytes(batch, max_bytes: int):
 class Analyzer:
     """A Ray actor holding one loaded plan: the model is loaded once per actor."""
 
-    def __init__(self, profile: str, throttle_ms: float = 0.0):
+    def __init__(self, profile: str, throttle_ms: float = 0.0, progress=None):
         self.plan = rgs.load(profile)
         self.provider = self.plan.provider  # loads the model now, not on the first batch
         self.throttle = throttle_ms / 1e3
+        self.progress = progress
 
     def __call__(self, batch):
         if self.throttle:
             time.sleep(self.throttle)
+        batch = self._analyse(batch)
+        if self.progress is not None:
+            self.progress.add.remote(len(batch))  # not waited on
+        return batch
+
+    def _analyse(self, batch):
         probs, rows, cols, errors = [], [], [], []
         t = {k: [] for k in ("read_ms", "decode_ms", "preprocess_ms", "inference_ms")}
         for data, source, err in zip(batch["bytes"], batch["source"], batch["error"]):
@@ -289,6 +308,33 @@ def decide_group(group, profile: str, out: str):
     return pd.DataFrame([{"survey": survey, "figures": json.dumps(figures)}])
 
 
+class Progress:
+    """A counter the analysis actors add to, read by the driver's progress line (as a Ray
+    actor, made in ``run``)."""
+
+    def __init__(self):
+        self.frames = 0
+
+    def add(self, n: int) -> None:
+        self.frames += n
+
+    def get(self) -> int:
+        return self.frames
+
+
+def report_progress(counter, total: int, started: float, every: float, stop) -> None:
+    """Logs frames analysed and frames/s every ``every`` seconds until ``stop`` is set."""
+    import ray
+
+    while not stop.wait(every):
+        try:
+            n = ray.get(counter.get.remote(), timeout=every)
+        except Exception:
+            continue
+        el = time.monotonic() - started
+        log(f"analysed {n}/{total} frames, {n / el if el > 0 else 0:.1f} frames/s")
+
+
 # --- the job ----------------------------------------------------------------------------
 
 
@@ -349,6 +395,14 @@ def run(args) -> dict[str, Any]:
             f"{len(work)} frames in {len(todo)} survey(s); {actors} analysis actor(s)"
             + (", 1 GPU each" if gpus else "")
         )
+        counter = ray.remote(num_cpus=0)(Progress).remote()
+        stop = threading.Event()
+        reporter = threading.Thread(
+            target=report_progress,
+            args=(counter, len(work), time.monotonic(), args.progress_every, stop),
+            daemon=True,
+        )
+        reporter.start()
         ds = ray.data.from_pandas(work[META])
         ds = ds.map_batches(
             read_bytes,
@@ -360,7 +414,7 @@ def run(args) -> dict[str, Any]:
             Analyzer,
             batch_format="pandas",
             batch_size=args.batch_size,
-            fn_constructor_kwargs={"profile": profile, "throttle_ms": args.throttle_ms},
+            fn_constructor_kwargs={"profile": profile, "throttle_ms": args.throttle_ms, "progress": counter},
             # Ray Data restarts a lost actor and retries its batches (max_restarts and
             # max_task_retries are -1 for actor pools by default).
             compute=ray.data.ActorPoolStrategy(size=actors),
@@ -382,6 +436,8 @@ def run(args) -> dict[str, Any]:
                 f"{fig['drops']} drops, {fig['fail_safe']} fail-safe ({i + 1}/{len(todo)} surveys, "
                 f"{n_frames / el if el > 0 else 0:.1f} frames/s)"
             )
+        stop.set()
+        reporter.join()
         ray.shutdown()
     elapsed = time.monotonic() - started
     return summarise(out, surveys, plan, args, df, elapsed, ray_start, len(work))
@@ -441,6 +497,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--batch-size", type=int, default=8, help="frames per batch")
     p.add_argument("--labels", help="CSV `image,label` (deploy / no_deploy) for the rgs eval decisions metrics")
     p.add_argument("--force", action="store_true", help="re-do surveys whose logs are complete")
+    p.add_argument("--progress-every", type=float, default=10.0, help="seconds between progress lines (frames analysed, frames/s)")
     p.add_argument(
         "--throttle-ms",
         type=float,
