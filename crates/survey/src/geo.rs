@@ -1,48 +1,52 @@
-//! GeoJSON of the survey track (RFC 7946): one Point per frame set with a GPS fix, with its
-//! decision, coverage and frames, and a LineString of the track. QGIS and other GIS tools
-//! open it directly.
+//! GeoJSON of the survey track (RFC 7946, typed by the `geojson` crate): one Point per frame
+//! set with a GPS fix, with its decision, coverage and frames, and a LineString of the track.
+//! QGIS and other GIS tools open it directly.
 
 use crate::record::DecisionRecord;
-use serde_json::{Value, json};
+use geojson::{Feature, FeatureCollection, Geometry, JsonObject};
+use serde_json::json;
 
 /// The track as a GeoJSON FeatureCollection.
-pub fn track_geojson(records: &[DecisionRecord]) -> Value {
+pub fn track_geojson(records: &[DecisionRecord]) -> FeatureCollection {
     let mut features = Vec::new();
     let mut line = Vec::new();
     for r in records {
         let Some(g) = r.gps else { continue };
-        let coords = json!([round7(g.lon), round7(g.lat)]);
-        line.push(coords.clone());
+        let at = [round7(g.lon), round7(g.lat)];
+        line.push(at);
         let dropped: Vec<&str> = r
             .actuation
             .iter()
             .filter(|a| a.triggered)
             .map(|a| a.dispenser.as_str())
             .collect();
-        features.push(json!({
-            "type": "Feature",
-            "geometry": { "type": "Point", "coordinates": coords },
-            "properties": {
-                "seq": r.seq,
-                "timestamp_ms": r.timestamp_ms,
-                "deploy": r.decision.deploy,
-                "score": r.decision.score,
-                "reason": r.decision.reason,
-                "fail_safe": r.decision.fail_safe,
-                "coverage": r.coverage,
-                "dropped": dropped.join(","),
-                "frames": r.frames.iter().map(|f| f.source.as_str()).collect::<Vec<_>>().join(";"),
-            }
-        }));
+        let mut p = JsonObject::new();
+        p.insert("seq".into(), json!(r.seq));
+        p.insert("timestamp_ms".into(), json!(r.timestamp_ms));
+        p.insert("deploy".into(), json!(r.decision.deploy));
+        p.insert("score".into(), json!(r.decision.score));
+        p.insert("reason".into(), json!(r.decision.reason));
+        p.insert("fail_safe".into(), json!(r.decision.fail_safe));
+        p.insert("coverage".into(), json!(r.coverage));
+        p.insert("dropped".into(), json!(dropped.join(",")));
+        let frames: Vec<&str> = r.frames.iter().map(|f| f.source.as_str()).collect();
+        p.insert("frames".into(), json!(frames.join(";")));
+        features.push(feature(Geometry::new_point(at), p));
     }
     if line.len() >= 2 {
-        features.push(json!({
-            "type": "Feature",
-            "geometry": { "type": "LineString", "coordinates": line },
-            "properties": { "name": "track" }
-        }));
+        let mut p = JsonObject::new();
+        p.insert("name".into(), json!("track"));
+        features.push(feature(Geometry::new_line_string(line), p));
     }
-    json!({ "type": "FeatureCollection", "features": features })
+    FeatureCollection::new(features)
+}
+
+fn feature(geometry: Geometry, properties: JsonObject) -> Feature {
+    Feature {
+        geometry: Some(geometry),
+        properties: Some(properties),
+        ..Feature::default()
+    }
 }
 
 fn round7(v: f64) -> f64 {
