@@ -145,6 +145,7 @@ fn images_in(dir: &Path) -> Result<Vec<PathBuf>, EvalError> {
 /// Patch classification from folders of patch images, one folder per class (each image is
 /// one patch, resized whole to the model input).
 pub fn patches_from_folders(
+    progress: crate::progress::Mode,
     plan: &RunPlan,
     dir: &Path,
     map: &LabelMap,
@@ -161,6 +162,7 @@ pub fn patches_from_folders(
         .filter(|p| p.is_dir())
         .collect();
     folders.sort();
+    let bar = crate::progress::Progress::new(progress, None, "patches");
     for f in folders {
         let label = f
             .file_name()
@@ -180,14 +182,17 @@ pub fn patches_from_folders(
         for img in images_in(&f)? {
             let a = engine.analyze(&img)?;
             conf.add(truth, a.patches[0].argmax);
+            bar.inc(1);
         }
     }
+    bar.finish();
     Ok(conf)
 }
 
 /// Patch classification from a CSV of grid cells `image,row,col,label`; image paths are
 /// relative to `images` (default: the CSV's folder).
 pub fn patches_from_csv(
+    progress: crate::progress::Mode,
     plan: &RunPlan,
     csv_path: &Path,
     images: Option<&Path>,
@@ -236,8 +241,10 @@ pub fn patches_from_csv(
             .push((i, parse(cr)?, parse(cc)?, truth));
     }
     let mut conf = Confusion::new(classes);
+    let bar = crate::progress::Progress::new(progress, Some(by_image.len() as u64), "images");
     for (image, cells) in by_image {
         let a = engine.analyze(&dir.join(&image))?;
+        bar.inc(1);
         for (_, r, c, truth) in cells {
             let k = (r * cols_n + c) as usize;
             let p = a.patches.get(k).ok_or_else(|| {
@@ -249,6 +256,7 @@ pub fn patches_from_csv(
             conf.add(truth, p.argmax);
         }
     }
+    bar.finish();
     Ok(conf)
 }
 
@@ -267,6 +275,7 @@ pub struct LabelledAnalysis {
 /// a window `top,left,height,width` in pixels per row: that part of the photo is the frame),
 /// analysed with the profile's model; `sel` picks the CSV's rows and image folder.
 pub fn analyse_labelled_frames(
+    progress: crate::progress::Mode,
     plan: &RunPlan,
     source: &Path,
     sel: &CsvSelection<'_>,
@@ -348,7 +357,9 @@ pub fn analyse_labelled_frames(
         .unwrap_or_else(|| "camera".into());
     let mut out = Vec::new();
     let mut photo = FullFrame::default();
+    let bar = crate::progress::Progress::new(progress, Some(frames.len() as u64), "frames");
     for (p, deploy, region) in frames {
+        bar.inc(1);
         let (a, frame) = match region {
             None => (engine.analyze(&p)?, p.display().to_string()),
             Some((reg, line)) => {
@@ -389,6 +400,7 @@ pub fn analyse_labelled_frames(
             },
         });
     }
+    bar.finish();
     Ok(out)
 }
 
@@ -747,6 +759,7 @@ pub fn point_coverage(
 
 /// Predicted vs point-count coverage for each annotated image in `images`.
 pub fn coverage(
+    progress: crate::progress::Mode,
     plan: &RunPlan,
     images: &Path,
     truth: &BTreeMap<String, (f64, usize)>,
@@ -755,7 +768,9 @@ pub fn coverage(
     let coral = cfg.classes.iter().position(|c| c == "coral");
     let mut engine = rgs_infer::Engine::new(cfg).map_err(EvalError::Model)?;
     let mut out = Vec::new();
+    let bar = crate::progress::Progress::new(progress, Some(truth.len() as u64), "images");
     for (name, (pts, n)) in truth {
+        bar.inc(1);
         let p = images.join(name);
         if !p.exists() {
             continue;
@@ -769,6 +784,7 @@ pub fn coverage(
             n_points: *n,
         });
     }
+    bar.finish();
     Ok(out)
 }
 

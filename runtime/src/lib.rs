@@ -8,6 +8,7 @@ pub mod decide;
 pub mod eval;
 pub mod metrics;
 pub mod plan;
+pub mod progress;
 pub mod replay;
 pub mod report;
 pub mod run;

@@ -72,6 +72,16 @@ impl ReplayReport {
 /// Re-decides every record of `log` with the plan's policies (the same decide path as
 /// `rgs run`); with `out`, writes the re-decided records as a new log.
 pub fn replay(log: &Path, plan: &RunPlan, out: Option<&Path>) -> Result<ReplayReport, ReplayError> {
+    replay_with(log, plan, out, &crate::progress::Progress::hidden())
+}
+
+/// [`replay`], counting each record on `progress`.
+pub fn replay_with(
+    log: &Path,
+    plan: &RunPlan,
+    out: Option<&Path>,
+    progress: &crate::progress::Progress,
+) -> Result<ReplayReport, ReplayError> {
     let mut policies = Policies::load(plan)?;
     let mut writer = match out {
         Some(p) => Some(DecisionLog::open(p, false)?.0),
@@ -81,6 +91,7 @@ pub fn replay(log: &Path, plan: &RunPlan, out: Option<&Path>) -> Result<ReplayRe
     for rec in LogReader::open(log)? {
         let mut rec = rec?;
         rep.records += 1;
+        progress.inc(1);
         rep.deploys_recorded += u64::from(rec.decision.deploy);
         let Some(a) = rec.analysis.as_ref() else {
             rep.without_analysis += 1;

@@ -35,6 +35,9 @@ pub enum EvalCmd {
         /// Output format.
         #[arg(long, value_enum, default_value_t = EvalFormat::Table)]
         format: EvalFormat,
+        /// Progress on stderr (rate, ETA): auto (when a terminal), always, never.
+        #[arg(long, value_enum, default_value_t = rgs::progress::Mode::Auto)]
+        progress: rgs::progress::Mode,
     },
     /// Deployment decisions (Table III) and the α sweep (PR curve).
     Decisions {
@@ -60,6 +63,9 @@ pub enum EvalCmd {
         /// Output format.
         #[arg(long, value_enum, default_value_t = EvalFormat::Table)]
         format: EvalFormat,
+        /// Progress on stderr (rate, ETA): auto (when a terminal), always, never.
+        #[arg(long, value_enum, default_value_t = rgs::progress::Mode::Auto)]
+        progress: rgs::progress::Mode,
     },
     /// Coral coverage per frame against point annotations, and its mean absolute error.
     Coverage {
@@ -81,6 +87,9 @@ pub enum EvalCmd {
         /// Output format.
         #[arg(long, value_enum, default_value_t = EvalFormat::Table)]
         format: EvalFormat,
+        /// Progress on stderr (rate, ETA): auto (when a terminal), always, never.
+        #[arg(long, value_enum, default_value_t = rgs::progress::Mode::Auto)]
+        progress: rgs::progress::Mode,
     },
 }
 
@@ -104,13 +113,14 @@ pub fn run(cmd: &EvalCmd) -> Result<ExitCode> {
             images,
             map,
             format,
+            progress,
         } => {
             let plan = super::plan_profile(profile)?;
             let map = label_map(map)?;
             let conf = if input.is_dir() {
-                eval::patches_from_folders(&plan, input, &map)?
+                eval::patches_from_folders(*progress, &plan, input, &map)?
             } else {
-                eval::patches_from_csv(&plan, input, images.as_deref(), &map)?
+                eval::patches_from_csv(*progress, &plan, input, images.as_deref(), &map)?
             };
             match format {
                 EvalFormat::Table => {
@@ -137,6 +147,7 @@ pub fn run(cmd: &EvalCmd) -> Result<ExitCode> {
             split,
             plots,
             format,
+            progress,
         } => {
             let plan = super::plan_profile(profile)?;
             let prof = &plan.profile;
@@ -147,7 +158,7 @@ pub fn run(cmd: &EvalCmd) -> Result<ExitCode> {
                         images: images.as_deref(),
                         split: split.as_deref(),
                     };
-                    eval::analyse_labelled_frames(&plan, input, &sel)?
+                    eval::analyse_labelled_frames(*progress, &plan, input, &sel)?
                 }
             };
             if frames.is_empty() {
@@ -210,10 +221,11 @@ pub fn run(cmd: &EvalCmd) -> Result<ExitCode> {
             images,
             ignore,
             format,
+            progress,
         } => {
             let plan = super::plan_profile(profile)?;
             let truth = eval::point_coverage(points, labelset, ignore)?;
-            let rows = eval::coverage(&plan, images, &truth)?;
+            let rows = eval::coverage(*progress, &plan, images, &truth)?;
             let mae = eval::coverage_mae(&rows);
             match format {
                 EvalFormat::Table => {

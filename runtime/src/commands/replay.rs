@@ -22,13 +22,18 @@ pub struct ReplayArgs {
     /// Exit 1 when any re-decided decision is not bit-identical to the recorded one.
     #[arg(long)]
     pub check: bool,
+    /// Progress on stderr (count, rate): auto (when a terminal), always, never.
+    #[arg(long, value_enum, default_value_t = rgs::progress::Mode::Auto)]
+    pub progress: rgs::progress::Mode,
 }
 
 /// Runs `rgs replay`: exit 0, or with `--check` 1 when a decision differs; 2 when it could
 /// not run.
 pub fn run(args: &ReplayArgs) -> Result<ExitCode> {
     let plan = super::plan_profile(&args.profile)?;
-    let rep = rgs::replay::replay(&args.log, &plan, args.out.as_deref())?;
+    let progress = rgs::progress::Progress::new(args.progress, None, "frame sets");
+    let rep = rgs::replay::replay_with(&args.log, &plan, args.out.as_deref(), &progress)?;
+    progress.finish();
     if args.json {
         println!("{}", serde_json::to_string_pretty(&rep)?);
     } else {

@@ -3,7 +3,6 @@
 use anyhow::{Context, Result, bail};
 use rgs::run::{OutputPaths, RunOptions, Survey};
 use std::collections::BTreeMap;
-use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
@@ -33,9 +32,9 @@ pub struct RunArgs {
     /// The ONNX Runtime library (after ORT_DYLIB_PATH, before the project-local default).
     #[arg(long)]
     pub onnxruntime: Option<PathBuf>,
-    /// Progress line on stderr: auto (when a terminal), always, never.
-    #[arg(long, default_value = "auto", value_parser = ["auto", "always", "never"])]
-    pub progress: String,
+    /// Progress bar on stderr (rate, ETA): auto (when a terminal), always, never.
+    #[arg(long, value_enum, default_value_t = rgs::progress::Mode::Auto)]
+    pub progress: rgs::progress::Mode,
     /// Pause this many ms after each frame set (for tests that interrupt a run).
     #[arg(long, hide = true)]
     pub throttle_ms: Option<u64>,
@@ -80,11 +79,7 @@ pub fn run(args: &RunArgs) -> Result<ExitCode> {
         live: args.live,
         frames_override,
         max_sets: args.max_sets,
-        progress: match args.progress.as_str() {
-            "always" => true,
-            "never" => false,
-            _ => std::io::stderr().is_terminal(),
-        },
+        progress: args.progress,
         throttle: args.throttle_ms.map(Duration::from_millis),
     };
     let source = plan.source.clone();

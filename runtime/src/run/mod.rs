@@ -121,8 +121,8 @@ pub struct RunOptions {
     pub frames_override: BTreeMap<String, PathBuf>,
     /// Stop after this many frame sets (from the start of the survey).
     pub max_sets: Option<u64>,
-    /// Print a progress line on stderr.
-    pub progress: bool,
+    /// Progress on stderr.
+    pub progress: crate::progress::Mode,
     /// Sleep this long after each frame set (lets tests kill a run mid-way).
     pub throttle: Option<Duration>,
 }

@@ -6,6 +6,7 @@ use super::products::{write_overlay, write_products};
 use super::record::{Actuator, SetInfo, decide_set};
 use super::sources::Sets;
 use super::{OutputPaths, RunError, RunOptions, Survey};
+use crate::progress::Progress;
 use rgs_profile::{Side, TriggerSink};
 use rgs_survey::sink::Sink;
 use rgs_survey::*;
@@ -88,7 +89,8 @@ impl Survey {
         let skip = log.next_seq();
         let mut sets = Sets::open(&self.plan, opts, skip)?;
         let total_sets = sets.remaining().map(|r| r + skip);
-        let started = Instant::now();
+        let progress = Progress::new(opts.progress, total_sets, "frame sets");
+        progress.set_position(skip);
         let (mut t_ad, mut t_loop, mut t_record) = (Vec::new(), Vec::new(), Vec::new());
         let mut last_record_ms = 0.0;
         let mut overlays = Vec::new();
@@ -117,9 +119,7 @@ impl Survey {
             t_ad.push(analysis_decision_ms);
             t_loop.push(ms_since(t0));
             summary.count(&rec);
-            if opts.progress {
-                progress(seq + 1, total_sets, started, summary.sets);
-            }
+            progress.inc(1);
             seq += 1;
             if let Some(why) = actuator.stop_reason() {
                 tracing::warn!("{why}: ending the survey");
@@ -131,9 +131,7 @@ impl Survey {
             }
         }
         sets.close();
-        if opts.progress {
-            eprintln!();
-        }
+        progress.finish();
         summary.alarm = self.policies.alarm_raised();
         summary.median_analysis_decision_ms = median(t_ad);
         summary.median_loop_ms = median(t_loop);
@@ -206,22 +204,4 @@ pub fn camera_sides(plan: &crate::plan::RunPlan) -> BTreeMap<String, Side> {
         .iter()
         .map(|c| (c.id.to_string(), c.side))
         .collect()
-}
-
-fn progress(done: u64, total: Option<u64>, started: Instant, sets: u64) {
-    let el = started.elapsed().as_secs_f64();
-    let fps = if el > 0.0 { sets as f64 / el } else { 0.0 };
-    let eta = match total {
-        Some(t) if fps > 0.0 && t >= done => format!(" ETA {:.0} s", (t - done) as f64 / fps),
-        _ => String::new(),
-    };
-    let of = total.map(|t| format!("/{t}")).unwrap_or_default();
-    let bar = match total {
-        Some(t) if t > 0 => {
-            let n = (done * 30 / t) as usize;
-            format!("[{}{}] ", "#".repeat(n.min(30)), ".".repeat(30 - n.min(30)))
-        }
-        _ => String::new(),
-    };
-    eprint!("\r{bar}{done}{of} frame sets, {fps:.1} frames/s{eta}   ");
 }
