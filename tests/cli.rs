@@ -153,6 +153,49 @@ fn sarif_format_is_sarif_2_1_0() {
     assert!(rules.contains(&"sha256-mismatch"));
 }
 
+/// Every SARIF log `rgs validate` writes (valid, invalid, warnings, several files) is valid
+/// against the SARIF 2.1.0 schema.
+#[test]
+fn sarif_output_validates_against_the_sarif_2_1_0_schema() {
+    let text = std::fs::read_to_string(repo_root().join("tests/fixtures/sarif-schema-2.1.0.json"))
+        .expect("schema");
+    // The published schema's `language` pattern ends in `]?$`, a literal `]` to ECMA regex
+    // but an error to Rust's regex engines: escaped here, the same pattern.
+    let text = text.replace(r#"{2}]?$"#, r#"{2}\\]?$"#);
+    let schema: serde_json::Value = serde_json::from_str(&text).expect("schema JSON");
+    let validator = jsonschema::draft7::new(&schema).expect("the SARIF schema compiles");
+    let cases: &[&[&str]] = &[
+        &["valid/base.yaml"],
+        &["invalid/sha256-mismatch.yaml"],
+        &["invalid/alpha-above-one.yaml", "invalid/zero-speed.yaml"],
+        &["invalid/unknown-nested-key.yaml", "valid/base.yaml"],
+        &["invalid"],
+    ];
+    for files in cases {
+        let mut args = vec!["validate", "--format", "sarif"];
+        args.extend_from_slice(files);
+        let out = run_in(&golden(), &args);
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+        let errors: Vec<String> = validator.iter_errors(&v).map(|e| e.to_string()).collect();
+        assert!(errors.is_empty(), "{files:?}: {errors:#?}");
+        // The check is not vacuous: the same log with a wrong version or a bad level fails.
+        let mut broken = v.clone();
+        broken["version"] = serde_json::json!("9.9");
+        assert!(!validator.is_valid(&broken));
+        broken["version"] = serde_json::json!("2.1.0");
+        if let Some(r) = broken["runs"][0]["results"].get_mut(0) {
+            r["level"] = serde_json::json!("fatal");
+            assert!(!validator.is_valid(&broken));
+        }
+        if files != &["valid/base.yaml"] {
+            assert!(
+                !v["runs"][0]["results"].as_array().unwrap().is_empty(),
+                "{files:?}"
+            );
+        }
+    }
+}
+
 #[test]
 fn human_format_is_coloured_only_when_asked() {
     let plain = run_in(&golden(), &["validate", "invalid/zero-speed.yaml"]);

@@ -5,6 +5,7 @@
 use crate::validate::FileReport;
 use rgs_profile::{Diagnostic, Severity};
 use serde_json::json;
+use serde_sarif::sarif;
 use std::fmt::Write as _;
 
 /// An output format.
@@ -252,50 +253,81 @@ fn github(reports: &[FileReport]) -> String {
     out
 }
 
-fn sarif(reports: &[FileReport]) -> serde_json::Value {
+/// The SARIF 2.1.0 log of the reports, typed by `serde-sarif` (one rule per diagnostic
+/// code, one result per finding with its file, line and column).
+fn sarif(reports: &[FileReport]) -> sarif::Sarif {
     let mut rules: Vec<&str> = reports
         .iter()
         .flat_map(|r| r.diagnostics.iter().map(|d| d.code))
         .collect();
     rules.sort_unstable();
     rules.dedup();
-    let results: Vec<_> = reports
+    let results: Vec<sarif::Result> = reports
         .iter()
         .flat_map(|r| {
             r.diagnostics.iter().map(move |d| {
-                let mut region = serde_json::Map::new();
-                if let Some(p) = d.position {
-                    region.insert("startLine".into(), json!(p.line));
-                    region.insert("startColumn".into(), json!(p.column));
-                }
-                let mut phys = json!({ "artifactLocation": { "uri": r.name.replace('\\', "/") } });
-                if !region.is_empty() {
-                    phys["region"] = serde_json::Value::Object(region);
-                }
+                let artifact = sarif::ArtifactLocation::builder()
+                    .uri(r.name.replace('\\', "/"))
+                    .build();
+                let phys = match d.position {
+                    Some(p) => sarif::PhysicalLocation::builder()
+                        .artifact_location(artifact)
+                        .region(
+                            sarif::Region::builder()
+                                .start_line(p.line as i64)
+                                .start_column(p.column as i64)
+                                .build(),
+                        )
+                        .build(),
+                    None => sarif::PhysicalLocation::builder()
+                        .artifact_location(artifact)
+                        .build(),
+                };
                 let msg = if d.path.is_empty() {
                     d.message.clone()
                 } else {
                     format!("{}: {}", d.path, d.message)
                 };
-                json!({
-                    "ruleId": d.code,
-                    "level": match d.severity { Severity::Error => "error", Severity::Warning => "warning" },
-                    "message": { "text": msg },
-                    "locations": [ { "physicalLocation": phys } ],
-                })
+                sarif::Result::builder()
+                    .rule_id(d.code)
+                    .level(match d.severity {
+                        Severity::Error => sarif::ResultLevel::Error,
+                        Severity::Warning => sarif::ResultLevel::Warning,
+                    })
+                    .message(sarif::Message::builder().text(msg).build())
+                    .locations(vec![
+                        sarif::Location::builder().physical_location(phys).build(),
+                    ])
+                    .build()
             })
         })
         .collect();
-    json!({
-        "$schema": "https://json.schemastore.org/sarif-2.1.0.json",
-        "version": "2.1.0",
-        "runs": [{
-            "tool": { "driver": {
-                "name": "rgs",
-                "version": env!("CARGO_PKG_VERSION"),
-                "rules": rules.iter().map(|id| json!({"id": id, "shortDescription": {"text": id.replace('-', " ")}})).collect::<Vec<_>>(),
-            }},
-            "results": results,
-        }]
-    })
+    let rules: Vec<sarif::ReportingDescriptor> = rules
+        .iter()
+        .map(|id| {
+            sarif::ReportingDescriptor::builder()
+                .id(*id)
+                .short_description(
+                    sarif::MultiformatMessageString::builder()
+                        .text(id.replace('-', " "))
+                        .build(),
+                )
+                .build()
+        })
+        .collect();
+    let driver = sarif::ToolComponent::builder()
+        .name("rgs")
+        .version(env!("CARGO_PKG_VERSION"))
+        .rules(rules)
+        .build();
+    sarif::Sarif::builder()
+        .schema("https://json.schemastore.org/sarif-2.1.0.json")
+        .version(json!("2.1.0"))
+        .runs(vec![
+            sarif::Run::builder()
+                .tool(sarif::Tool::builder().driver(driver).build())
+                .results(results)
+                .build(),
+        ])
+        .build()
 }
