@@ -75,21 +75,22 @@ pub fn read_file(path: &Path, limits: &Limits, buf: &mut Vec<u8>) -> Result<(), 
     Ok(())
 }
 
+/// The frame's format from its magic bytes (`image`'s table); formats other than JPEG,
+/// PNG and TIFF are refused.
 fn sniff(bytes: &[u8]) -> Result<Format, FrameError> {
-    if bytes.starts_with(&[0xFF, 0xD8, 0xFF]) {
-        Ok(Format::Jpeg)
-    } else if bytes.starts_with(b"\x89PNG\r\n\x1a\n") {
-        Ok(Format::Png)
-    } else if bytes.starts_with(b"II*\0") || bytes.starts_with(b"MM\0*") {
-        Ok(Format::Tiff)
-    } else {
-        let magic = bytes
-            .iter()
-            .take(8)
-            .map(|b| format!("{b:02x}"))
-            .collect::<Vec<_>>()
-            .join(" ");
-        Err(FrameError::UnknownFormat { magic })
+    match image::guess_format(bytes) {
+        Ok(image::ImageFormat::Jpeg) => Ok(Format::Jpeg),
+        Ok(image::ImageFormat::Png) => Ok(Format::Png),
+        Ok(image::ImageFormat::Tiff) => Ok(Format::Tiff),
+        _ => {
+            let magic = bytes
+                .iter()
+                .take(8)
+                .map(|b| format!("{b:02x}"))
+                .collect::<Vec<_>>()
+                .join(" ");
+            Err(FrameError::UnknownFormat { magic })
+        }
     }
 }
 
@@ -400,30 +401,23 @@ fn decode_other(
     Ok(())
 }
 
-/// Applies EXIF orientation `o` (2..=8) to an RGB buffer; returns the new (width, height).
+/// Applies EXIF orientation `o` (2..=8) to an RGB buffer (`image`'s orientation
+/// transforms); returns the new (width, height) with the pixels in `dst`.
 fn orient(src: &[u8], w: u32, h: u32, o: u16, dst: &mut Vec<u8>) -> (u32, u32) {
-    let (w, h) = (w as usize, h as usize);
-    let (nw, nh) = if o >= 5 { (h, w) } else { (w, h) };
-    dst.resize(w * h * 3, 0);
-    for y in 0..h {
-        for x in 0..w {
-            // destination coordinates of source pixel (x, y)
-            let (dx, dy) = match o {
-                2 => (w - 1 - x, y),
-                3 => (w - 1 - x, h - 1 - y),
-                4 => (x, h - 1 - y),
-                5 => (y, x),
-                6 => (h - 1 - y, x),
-                7 => (h - 1 - y, w - 1 - x),
-                8 => (y, w - 1 - x),
-                _ => (x, y),
-            };
-            let s = (y * w + x) * 3;
-            let d = (dy * nw + dx) * 3;
-            dst[d..d + 3].copy_from_slice(&src[s..s + 3]);
-        }
-    }
-    (nw as u32, nh as u32)
+    let orientation = u8::try_from(o)
+        .ok()
+        .and_then(image::metadata::Orientation::from_exif)
+        .unwrap_or(image::metadata::Orientation::NoTransforms);
+    let Some(img) = image::RgbImage::from_raw(w, h, src.to_vec()) else {
+        dst.clear();
+        dst.extend_from_slice(src);
+        return (w, h);
+    };
+    let mut img = image::DynamicImage::ImageRgb8(img);
+    img.apply_orientation(orientation);
+    let (nw, nh) = (img.width(), img.height());
+    *dst = img.into_rgb8().into_raw();
+    (nw, nh)
 }
 
 /// Takes raw interleaved RGB8 pixels (a ROS 2 `sensor_msgs/Image` after conversion) as a
