@@ -113,42 +113,47 @@ pub fn render(
     Ok(img)
 }
 
+/// The banner's font: DejaVu Sans Bold, bundled (`assets/fonts`, Bitstream Vera licence).
+const FONT: &[u8] = include_bytes!("../assets/fonts/DejaVuSans-Bold.ttf");
+
+/// The decision written across the top of the overlay, white on green (deploy) or red, in a
+/// size readable on the overlay's width (24 px text on a 960 px overlay); text that does not
+/// fit is cut with an ellipsis.
 fn banner(img: &mut RgbImage, text: &str, deploy: bool) {
+    use ab_glyph::{FontRef, PxScale};
+    use imageproc::drawing::{draw_text_mut, text_size};
     let (w, h) = img.dimensions();
-    let scale = (w / 480).clamp(1, 4);
-    let band = (8 * scale + 6 * scale).min(h);
+    let px = (w as f32 / 40.0).clamp(12.0, 64.0);
+    let band = ((px * 1.5) as u32).min(h);
     let bg = if deploy { [20, 110, 40] } else { [140, 20, 20] };
     for y in 0..band {
         for x in 0..w {
             img.put_pixel(x, y, Rgb(bg));
         }
     }
-    let mut x0 = 3 * scale;
-    for ch in text.chars() {
-        if x0 + 8 * scale > w {
-            break;
+    let Ok(font) = FontRef::try_from_slice(FONT) else {
+        return;
+    };
+    let scale = PxScale::from(px);
+    let margin = (px / 4.0) as u32;
+    let room = w.saturating_sub(2 * margin);
+    let mut shown: String = text.chars().filter(|c| !c.is_control()).collect();
+    if text_size(scale, &font, &shown).0 > room {
+        while !shown.is_empty() && text_size(scale, &font, &format!("{shown}…")).0 > room {
+            shown.pop();
         }
-        let glyph = font8x8::legacy::BASIC_LEGACY
-            .get(ch as usize)
-            .copied()
-            .unwrap_or(font8x8::legacy::BASIC_LEGACY[b'?' as usize]);
-        for (gy, row) in glyph.iter().enumerate() {
-            for gx in 0..8u32 {
-                if row & (1 << gx) != 0 {
-                    for sy in 0..scale {
-                        for sx in 0..scale {
-                            let x = x0 + gx * scale + sx;
-                            let y = 3 * scale + gy as u32 * scale + sy;
-                            if x < w && y < h {
-                                img.put_pixel(x, y, Rgb([255, 255, 255]));
-                            }
-                        }
-                    }
-                }
-            }
-        }
-        x0 += 8 * scale;
+        shown.push('…');
     }
+    let y = ((band as f32 - px) / 2.0).max(0.0) as i32;
+    draw_text_mut(
+        img,
+        Rgb([255, 255, 255]),
+        margin as i32,
+        y,
+        scale,
+        &font,
+        &shown,
+    );
 }
 
 /// Writes the overlay as JPEG (quality 85) or PNG, by the path's extension.
@@ -178,6 +183,38 @@ pub fn save(img: &RgbImage, path: &std::path::Path) -> Result<(), OverlayError> 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// White text pixels in the banner's band, by column: what was drawn and how far.
+    fn text_columns(img: &RgbImage, band: u32) -> Vec<u32> {
+        (0..img.width())
+            .filter(|&x| (0..band).any(|y| img.get_pixel(x, y).0.iter().all(|&v| v > 200)))
+            .collect()
+    }
+
+    #[test]
+    fn the_banner_is_readable_on_a_960_px_overlay_and_long_text_is_cut() {
+        let mut img = RgbImage::new(960, 540);
+        banner(&mut img, "#12 port: DEPLOY 0.71", true);
+        // 24 px text in a 36 px band: a green band with white glyphs in it.
+        assert_eq!(img.get_pixel(959, 35).0, [20, 110, 40]);
+        let cols = text_columns(&img, 36);
+        assert!(cols.len() > 150, "{} text columns", cols.len());
+        assert!(*cols.last().unwrap() < 480, "short text stays short");
+        // Glyphs are taller than the 8 px bitmap font's: rows with white pixels.
+        let rows = (0..36)
+            .filter(|&y| (0..960).any(|x| img.get_pixel(x, y).0.iter().all(|&v| v > 200)))
+            .count();
+        assert!(rows >= 16, "{rows} rows of text");
+        let mut long = RgbImage::new(960, 540);
+        banner(
+            &mut long,
+            &"no deploy, the reason goes on ".repeat(20),
+            false,
+        );
+        let cols = text_columns(&long, 36);
+        assert!(*cols.last().unwrap() < 960 - 4, "cut inside the overlay");
+        assert!(*cols.last().unwrap() > 800, "but it uses the width");
+    }
 
     #[test]
     fn tints_each_cell_by_its_class() {
