@@ -8,12 +8,12 @@
 use crate::decide::Policies;
 use crate::plan::RunPlan;
 use crate::run::analyse::{CameraResult, assemble};
-use crate::run::record::{Actuator, SetInfo, decide_set};
+use crate::run::record::{Actuator, SetInfo, decide_set, frame_ref};
 use crate::run::survey_loop::camera_sides;
 use crate::run::{RunError, RunSummary};
 use rgs_survey::frames::{FrameSet, Timed, match_frame_sets, sort_frames};
 use rgs_survey::sink::Sink;
-use rgs_survey::{DecisionLog, FrameRef, Gps, LogError};
+use rgs_survey::{DecisionLog, Gps, LogError};
 use std::path::{Path, PathBuf};
 
 /// One frame of an archived survey, analysed (or not) elsewhere.
@@ -146,21 +146,13 @@ pub fn decide_survey(
     let sides = camera_sides(plan);
     for (i, set) in sets.into_iter().enumerate() {
         let seq = i as u64;
-        let info = SetInfo {
-            seq,
-            frames: set
-                .frames
-                .iter()
-                .map(|f| FrameRef {
-                    camera: f.camera.clone(),
-                    source: f.source.clone(),
-                    timestamp_ms: f.timestamp_ms,
-                })
-                .collect(),
-            timestamp_ms: set.frames.iter().filter_map(|f| f.timestamp_ms).min(),
-            gps: set.frames.iter().find_map(|f| f.gps),
-            dropped_before: 0,
-        };
+        let frames = set
+            .frames
+            .iter()
+            .map(|f| frame_ref(&f.camera, &f.source, f.timestamp_ms))
+            .collect();
+        let gps = set.frames.iter().find_map(|f| f.gps);
+        let info = SetInfo::new(seq, frames, gps, 0);
         let results = set
             .frames
             .into_iter()

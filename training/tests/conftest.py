@@ -1,4 +1,3 @@
-import os
 import sys
 from pathlib import Path
 
@@ -11,28 +10,13 @@ sys.path.insert(0, str(TRAINING))
 
 from rgs_train.dataset import data_root_default  # noqa: E402
 
-# The one skip rule of the Python tests, as the Rust tests' `tests/common/skip.rs`: a test
-# whose real data is absent skips with its reason in the run's summary, and fails instead
-# under RGS_REQUIRE_DATA=1 (`.ci/run` sets it: CI has ../shared).
-REQUIRE_VAR = "RGS_REQUIRE_DATA"
-
-
-def required() -> bool:
-    return os.environ.get(REQUIRE_VAR) == "1"
-
-
-def skip(why: str):
-    """Skips the calling test (visibly) or, under RGS_REQUIRE_DATA=1, fails it."""
-    if required():
-        pytest.fail(f"{REQUIRE_VAR}=1 but {why}", pytrace=False)
-    pytest.skip(f"{why} ({REQUIRE_VAR}=1 makes this a failure)")
+# The one skip rule of the Python tests: tests/common/skip_rule.py.
+sys.path.insert(0, str(ROOT / "tests" / "common"))
+from skip_rule import REQUIRE_VAR, required, show_skips, skip  # noqa: E402,F401
 
 
 def pytest_configure(config):
-    # Skip reasons are listed in the short summary even without `-rs`: a skip is never silent.
-    chars = config.option.reportchars or ""
-    if not any(c in chars for c in "sSaA"):
-        config.option.reportchars = chars + "s"
+    show_skips(config)
 
 
 @pytest.fixture(scope="session")

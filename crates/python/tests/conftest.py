@@ -2,7 +2,7 @@
 run once through `rgs run` for the tests to compare against.
 
 A test whose data or tool is absent skips with its reason in the summary, and fails
-instead under RGS_REQUIRE_DATA=1 (`.ci/run` sets it), as every test of the project does.
+instead under RGS_REQUIRE_DATA=1 (`.ci/run` sets it): tests/common/skip_rule.py.
 """
 
 import json
@@ -16,20 +16,13 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[3]
 PROFILE = ROOT / "profiles" / "patch-threshold.yaml"
-REQUIRE_VAR = "RGS_REQUIRE_DATA"
-
-
-def skip(why: str):
-    """Skips the calling test (visibly) or, under RGS_REQUIRE_DATA=1, fails it."""
-    if os.environ.get(REQUIRE_VAR) == "1":
-        pytest.fail(f"{REQUIRE_VAR}=1 but {why}", pytrace=False)
-    pytest.skip(f"{why} ({REQUIRE_VAR}=1 makes this a failure)")
+# The one skip rule of the Python tests: tests/common/skip_rule.py.
+sys.path.insert(0, str(ROOT / "tests" / "common"))
+from skip_rule import show_skips, skip  # noqa: E402
 
 
 def pytest_configure(config):
-    chars = config.option.reportchars or ""
-    if not any(c in chars for c in "sSaA"):
-        config.option.reportchars = chars + "s"
+    show_skips(config)
 
 
 @pytest.fixture(scope="session")

@@ -30,23 +30,34 @@ pub struct SetInfo {
 }
 
 impl SetInfo {
-    /// The record's view of a frame set from a frame source.
-    pub fn of(seq: u64, set: &rgs_survey::frames::FrameSet, dropped_before: u64) -> SetInfo {
+    /// A record's view of a frame set: its time is the earliest frame time.
+    pub fn new(seq: u64, frames: Vec<FrameRef>, gps: Option<Gps>, dropped_before: u64) -> SetInfo {
         SetInfo {
             seq,
-            frames: set
-                .frames
-                .iter()
-                .map(|f| FrameRef {
-                    camera: f.camera.clone(),
-                    source: f.source.clone(),
-                    timestamp_ms: f.timestamp_ms,
-                })
-                .collect(),
-            timestamp_ms: set.timestamp_ms(),
-            gps: set.gps(),
+            timestamp_ms: frames.iter().filter_map(|f| f.timestamp_ms).min(),
+            frames,
+            gps,
             dropped_before,
         }
+    }
+
+    /// The record's view of a frame set from a frame source.
+    pub fn of(seq: u64, set: &rgs_survey::frames::FrameSet, dropped_before: u64) -> SetInfo {
+        let frames = set
+            .frames
+            .iter()
+            .map(|f| frame_ref(&f.camera, &f.source, f.timestamp_ms))
+            .collect();
+        SetInfo::new(seq, frames, set.gps(), dropped_before)
+    }
+}
+
+/// A record's reference to one frame.
+pub fn frame_ref(camera: &str, source: &str, timestamp_ms: Option<i64>) -> FrameRef {
+    FrameRef {
+        camera: camera.to_string(),
+        source: source.to_string(),
+        timestamp_ms,
     }
 }
 
