@@ -139,6 +139,14 @@ pub struct BenchReport {
     pub end_to_end_over_model: f64,
     /// Pipelined wall time per frame / median model-only.
     pub pipelined_over_model: f64,
+    /// Cores the decode limit was measured on.
+    pub cores: usize,
+    /// The decode limit: frames/s of read + decode + preprocess alone, on every core.
+    pub decode_limit_frames_per_s: f64,
+    /// The model limit: frames/s of the model alone (1000 / median model-only).
+    pub model_limit_frames_per_s: f64,
+    /// Pipelined frames/s as a fraction of the smaller limit.
+    pub pipelined_of_limit: f64,
     /// Peak RSS of this process in MiB (VmHWM).
     pub peak_rss_mib: f64,
     /// The other decode choice (DCT scaling toggled): its decode and total statistics.
@@ -285,6 +293,9 @@ pub fn run(
     }
     let pipelined_ms = t.elapsed().as_secs_f64() * 1e3 / n.max(1) as f64;
     let model_only = Stat::of(&engine.time_model_only(10 * opts.passes.max(1))?);
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let decode_limit = engine.preparation_frames_per_s(&frames, cores, opts.passes.max(1))?;
+    let model_limit = 1000.0 / model_only.median_ms;
     let other_decode = if opts.compare_dct {
         let mut other = cfg.clone();
         other.dct_scaling = !cfg.dct_scaling;
@@ -317,6 +328,10 @@ pub fn run(
         model_only,
         end_to_end_over_model: ours / model_only.median_ms,
         pipelined_over_model: pipelined_ms / model_only.median_ms,
+        cores,
+        decode_limit_frames_per_s: decode_limit,
+        model_limit_frames_per_s: model_limit,
+        pipelined_of_limit: (1000.0 / pipelined_ms) / decode_limit.min(model_limit),
         peak_rss_mib: peak_rss_mib(),
         other_decode,
         speedup_vs_python: python.map(|p| p.total.median_ms / ours),
@@ -426,6 +441,15 @@ impl std::fmt::Display for BenchReport {
             self.pipelined_frames_per_s,
             self.end_to_end_over_model,
             self.pipelined_over_model
+        )?;
+        writeln!(
+            f,
+            "limits: decode (read + decode + preprocess, {} cores) {:.2} frames/s, model alone {:.2} frames/s; pipelined {:.2} frames/s = {:.0}% of the smaller",
+            self.cores,
+            self.decode_limit_frames_per_s,
+            self.model_limit_frames_per_s,
+            self.pipelined_frames_per_s,
+            self.pipelined_of_limit * 100.0
         )?;
         writeln!(f, "peak RSS: {:.0} MiB", self.peak_rss_mib)?;
         if let Some((on, d, t)) = self.other_decode {

@@ -409,6 +409,46 @@ impl Engine {
         });
     }
 
+    /// The decode limit: frames/s of reading, decoding and preprocessing alone (no model),
+    /// `threads` frames at a time, each thread with its own decoder and buffer, over
+    /// `passes` passes of `frames`. What the frame path could feed a model that took no time.
+    pub fn preparation_frames_per_s(
+        &self,
+        frames: &[PathBuf],
+        threads: usize,
+        passes: usize,
+    ) -> Result<f64, InferError> {
+        let threads = threads.max(1);
+        let cfg = &self.cfg;
+        let item = self.prep.pre.item_len() * cfg.batch();
+        let work: Vec<&PathBuf> = (0..passes.max(1)).flat_map(|_| frames.iter()).collect();
+        let t = Instant::now();
+        let results: Vec<Result<(), InferError>> = std::thread::scope(|scope| {
+            let handles: Vec<_> = (0..threads)
+                .map(|k| {
+                    let work = &work;
+                    scope.spawn(move || {
+                        let mut prep = Prep::new(cfg);
+                        let mut buf = vec![0.0f32; item];
+                        for f in work.iter().skip(k).step_by(threads) {
+                            prep.prepare(f, cfg, &mut buf)?;
+                        }
+                        Ok(())
+                    })
+                })
+                .collect();
+            handles
+                .into_iter()
+                .map(|h| h.join().unwrap_or(Ok(())))
+                .collect()
+        });
+        let secs = t.elapsed().as_secs_f64();
+        for r in results {
+            r?;
+        }
+        Ok(work.len() as f64 / secs.max(1e-9))
+    }
+
     /// Runs the model alone on the current input buffer `iterations` times (no decode, no
     /// preprocessing, no softmax); returns the milliseconds of each run. For benchmarks.
     pub fn time_model_only(&mut self, iterations: usize) -> Result<Vec<f64>, InferError> {

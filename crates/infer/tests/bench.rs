@@ -36,6 +36,11 @@ fn bench_reports_every_figure() {
     assert!(r.stages.total.median_ms >= r.stages.inference.median_ms);
     assert!(r.frames_per_s > 0.0 && r.pipelined_frames_per_s > 0.0);
     assert!(r.peak_rss_mib > 0.0);
+    // The limits: decode alone on every core, the model alone, the pipeline against the
+    // smaller (consistent figures, no timing asserted).
+    assert!(r.cores >= 1 && r.decode_limit_frames_per_s > 0.0 && r.model_limit_frames_per_s > 0.0);
+    let smaller = r.decode_limit_frames_per_s.min(r.model_limit_frames_per_s);
+    assert!((r.pipelined_of_limit - r.pipelined_frames_per_s / smaller).abs() < 1e-9);
     let p = r.python.expect("python figures");
     assert!(p.total.median_ms > 0.0 && p.peak_rss_mib > 0.0);
     assert!(r.speedup_vs_python.unwrap() > 0.0);
@@ -52,6 +57,8 @@ fn bench_reports_every_figure() {
         "peak RSS",
         "provider cpu",
         "speed-up vs Python",
+        "limits: decode",
+        "of the smaller",
     ] {
         assert!(text.contains(needle), "missing {needle} in\n{text}");
     }
