@@ -11,8 +11,8 @@ Everything here runs the same library code as the ``rgs`` binary::
     rgs.read_log("out/decisions.jsonl").to_pandas()
 
 ONNX Runtime: ``ORT_DYLIB_PATH`` when set, else the library of the ``onnxruntime`` package
-installed in this environment, else the project's ``.tools/onnxruntime``.
-``rgs.onnxruntime_library()`` says which.
+installed in this environment (``pip install rgs[cpu]``, or onnxruntime-gpu / a Jetson wheel),
+else the project's ``.tools/onnxruntime``. ``rgs.onnxruntime_library()`` says which.
 """
 
 from __future__ import annotations
