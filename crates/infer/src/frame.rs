@@ -169,9 +169,7 @@ fn check_pixels(width: u64, height: u64, limits: &Limits) -> Result<(), FrameErr
 
 /// Decodes frames into reused buffers.
 #[derive(Debug, Default)]
-pub struct FrameDecoder {
-    scratch: Vec<u8>,
-}
+pub struct FrameDecoder {}
 
 /// What the caller needs from the decoded frame, to pick a reduced DCT scale.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -210,14 +208,7 @@ impl FrameDecoder {
             Format::Png | Format::Tiff => decode_other(bytes, format, limits, out)?,
         }
         if out.exif.orientation != 1 {
-            let (w, h) = orient(
-                &out.rgb,
-                out.width,
-                out.height,
-                out.exif.orientation,
-                &mut self.scratch,
-            );
-            std::mem::swap(&mut out.rgb, &mut self.scratch);
+            let (w, h) = orient(&mut out.rgb, out.width, out.height, out.exif.orientation);
             out.width = w;
             out.height = h;
             if swap {
@@ -401,22 +392,20 @@ fn decode_other(
     Ok(())
 }
 
-/// Applies EXIF orientation `o` (2..=8) to an RGB buffer (`image`'s orientation
-/// transforms); returns the new (width, height) with the pixels in `dst`.
-fn orient(src: &[u8], w: u32, h: u32, o: u16, dst: &mut Vec<u8>) -> (u32, u32) {
+/// Applies EXIF orientation `o` (2..=8) to an RGB buffer in place (`image`'s orientation
+/// transforms: flips in place, rotations into one new buffer); returns the new (width, height).
+fn orient(rgb: &mut Vec<u8>, w: u32, h: u32, o: u16) -> (u32, u32) {
     let orientation = u8::try_from(o)
         .ok()
         .and_then(image::metadata::Orientation::from_exif)
         .unwrap_or(image::metadata::Orientation::NoTransforms);
-    let Some(img) = image::RgbImage::from_raw(w, h, src.to_vec()) else {
-        dst.clear();
-        dst.extend_from_slice(src);
+    let Some(img) = image::RgbImage::from_raw(w, h, std::mem::take(rgb)) else {
         return (w, h);
     };
     let mut img = image::DynamicImage::ImageRgb8(img);
     img.apply_orientation(orientation);
     let (nw, nh) = (img.width(), img.height());
-    *dst = img.into_rgb8().into_raw();
+    *rgb = img.into_rgb8().into_raw();
     (nw, nh)
 }
 
@@ -456,16 +445,18 @@ mod tests {
     #[test]
     fn orientation_maps_corners() {
         // 2x1 image: red, green
-        let src = [255, 0, 0, 0, 255, 0];
-        let mut dst = Vec::new();
-        assert_eq!(orient(&src, 2, 1, 2, &mut dst), (2, 1));
-        assert_eq!(dst, [0, 255, 0, 255, 0, 0]);
+        let src = vec![255, 0, 0, 0, 255, 0];
+        let mut px = src.clone();
+        assert_eq!(orient(&mut px, 2, 1, 2), (2, 1));
+        assert_eq!(px, [0, 255, 0, 255, 0, 0]);
         // rotate 90 CW (6): 2x1 -> 1x2, red on top
-        assert_eq!(orient(&src, 2, 1, 6, &mut dst), (1, 2));
-        assert_eq!(dst, [255, 0, 0, 0, 255, 0]);
+        let mut px = src.clone();
+        assert_eq!(orient(&mut px, 2, 1, 6), (1, 2));
+        assert_eq!(px, [255, 0, 0, 0, 255, 0]);
         // rotate 90 CCW (8): green on top
-        assert_eq!(orient(&src, 2, 1, 8, &mut dst), (1, 2));
-        assert_eq!(dst, [0, 255, 0, 255, 0, 0]);
+        let mut px = src;
+        assert_eq!(orient(&mut px, 2, 1, 8), (1, 2));
+        assert_eq!(px, [0, 255, 0, 255, 0, 0]);
     }
 
     #[test]

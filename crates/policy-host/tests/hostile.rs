@@ -5,51 +5,27 @@
 
 mod common;
 
-use common::wat_plugins::{WASI_RANDOM, world_importing};
+use common::wat_plugins::{Parts, WASI_RANDOM, module_from, world_importing};
 use common::{WIT_V1, component, frame};
 use rgs_policy_host::{
     FailureCause, HostOptions, LoadError, MAX_CAUSE_BYTES, PluginConfig, PolicyHost, sha256_hex,
 };
 use std::time::Duration;
 
-/// A hand-written core module implementing `rgs:policy/policy@1.0.0` with the
-/// canonical ABI. `decide` misbehaves (runs `hostile`) only on frame 1, so that
-/// frame 2 shows the next (fresh) instance decides normally.
+/// The corpus's module (`hostile`, from the shared template): `decide` misbehaves (runs
+/// `hostile`) only on frame 1, so that frame 2 shows the next (fresh) instance decides
+/// normally; `extra` goes first in the module (imports, helpers).
 fn module(version: &str, init_body: &str, hostile: &str, extra: &str, pages: u32) -> String {
-    format!(
-        r#"(module
-  {extra}
-  (memory (export "memory") {pages})
-  (global $heap (mut i32) (i32.const 0x8000))
-  (func (export "cabi_realloc") (param i32 i32 i32 i32) (result i32)
-    (local $p i32)
-    (local.set $p (i32.and (i32.add (global.get $heap) (i32.sub (local.get 2) (i32.const 1)))
-                           (i32.sub (i32.const 0) (local.get 2))))
-    (global.set $heap (i32.add (local.get $p) (local.get 3)))
-    (if (i32.gt_u (global.get $heap) (i32.mul (memory.size) (i32.const 65536)))
-      (then (drop (memory.grow (i32.add (i32.div_u (local.get 3) (i32.const 65536)) (i32.const 1))))))
-    (local.get $p))
-  (data (i32.const 0x100) "hostile")
-  (data (i32.const 0x110) "0.1.0")
-  (data (i32.const 0x120) "\00\01")
-  (data (i32.const 0x130) "{{}}")
-  ;; metadata record: name, version, levels, schema, needs-alpha
-  (data (i32.const 0x200) "\00\01\00\00\07\00\00\00\10\01\00\00\05\00\00\00\20\01\00\00\02\00\00\00\30\01\00\00\02\00\00\00\00")
-  ;; result<decision, string>: ok, deploy=1, score=0.5, sides=[], coverage=none, reason="ok"
-  (data (i32.const 0x400) "\00\00\00\00\01\00\00\00\00\00\00\3f\00\00\00\00\00\00\00\00\00\00\00\00\00\00\00\00\00\05\00\00\02\00\00\00")
-  (data (i32.const 0x500) "ok")
-  (data (i32.const 0x650) "bow")
-  (data (i32.const 0x700) "no grid in this frame")
-  (func (export "rgs:policy/policy@{version}#metadata") (result i32) (i32.const 0x200))
-  (func (export "rgs:policy/policy@{version}#init") (param i32 i32 i32 i32) (result i32)
-    {init_body}
-    (i32.const 0x300))
-  (func (export "rgs:policy/policy@{version}#decide")
-    (param i64 i32 i64 i32 i32 i32 i32 f32 i32 i32) (result i32)
-    (if (i64.eq (local.get 0) (i64.const 1)) (then {hostile}))
-    (i32.const 0x400))
-)"#
-    )
+    module_from(&Parts {
+        name: "hostile",
+        version,
+        imports: extra,
+        funcs: r#"(data (i32.const 0x650) "bow")
+  (data (i32.const 0x700) "no grid in this frame")"#,
+        init: init_body,
+        decide: &format!("(if (i64.eq (local.get 0) (i64.const 1)) (then {hostile}))"),
+        pages,
+    })
 }
 
 fn policy_component(init_body: &str, hostile: &str, extra: &str, pages: u32) -> Vec<u8> {

@@ -109,16 +109,44 @@ pub fn component(wits: &[&str], world: &str, wat: &str) -> Vec<u8> {
         .expect("component encodes")
 }
 
-/// A core module whose `decide` runs `body` on every frame before it returns the
-/// decision at 0x400 (deploy, score 0.5, no sides, reason at 0x500 of length 2, "ok").
+/// The parts of a hand-written core module implementing `rgs:policy/policy@VERSION` with the
+/// canonical ABI (see [`module_from`]).
+pub struct Parts<'a> {
+    /// The plugin's name in its metadata (at most 16 bytes).
+    pub name: &'a str,
+    /// The WIT interface version it exports.
+    pub version: &'a str,
+    /// First in the module: imports (WASI), or anything else.
+    pub imports: &'a str,
+    /// After the memory: helper functions, globals, data.
+    pub funcs: &'a str,
+    /// Run by `init` before it returns Ok.
+    pub init: &'a str,
+    /// Run by `decide` on every frame before it returns the decision at 0x400; may use
+    /// the locals `$i`, `$j` (i32) and `$n` (i64).
+    pub decide: &'a str,
+    /// Initial memory pages.
+    pub pages: u32,
+}
+
+/// A core module from its [`Parts`]; `decide` returns the decision at 0x400 (deploy, score
+/// 0.5, no sides, reason at 0x500 of length 2, "ok").
 ///
-/// `imports` goes first in the module (WASI imports); `funcs` after the memory (helper
-/// functions, globals, data). `body` may use the locals `$i`, `$j` (i32) and `$n` (i64).
 /// Layout: a bump allocator (`cabi_realloc`) from 0x8000, growing memory as needed;
 /// the result `result<decision, string>` at 0x400 (tag byte at 0x400; the decision from
 /// 0x404: deploy 0x404, score 0x408, sides 0x40c/0x410, coverage 0x414/0x418, reason
 /// 0x41c/0x420; an `Err` string at 0x404/0x408); scratch from 0x900.
-pub fn policy_module(imports: &str, funcs: &str, body: &str, pages: u32) -> String {
+pub fn module_from(p: &Parts<'_>) -> String {
+    let Parts {
+        name,
+        version,
+        imports,
+        funcs,
+        init,
+        decide,
+        pages,
+    } = p;
+    let name_len = format!("\\{:02x}", name.len());
     format!(
         r#"(module
   {imports}
@@ -132,26 +160,41 @@ pub fn policy_module(imports: &str, funcs: &str, body: &str, pages: u32) -> Stri
     (if (i32.gt_u (global.get $heap) (i32.mul (memory.size) (i32.const 65536)))
       (then (drop (memory.grow (i32.add (i32.div_u (local.get 3) (i32.const 65536)) (i32.const 1))))))
     (local.get $p))
-  (data (i32.const 0x100) "wat-test")
+  (data (i32.const 0x100) "{name}")
   (data (i32.const 0x110) "0.1.0")
   (data (i32.const 0x120) "\00\01")
   (data (i32.const 0x130) "{{}}")
   ;; metadata record: name, version, levels, schema, needs-alpha
-  (data (i32.const 0x200) "\00\01\00\00\08\00\00\00\10\01\00\00\05\00\00\00\20\01\00\00\02\00\00\00\30\01\00\00\02\00\00\00\00")
+  (data (i32.const 0x200) "\00\01\00\00{name_len}\00\00\00\10\01\00\00\05\00\00\00\20\01\00\00\02\00\00\00\30\01\00\00\02\00\00\00\00")
   ;; result<decision, string>: ok, deploy=1, score=0.5, sides=[], coverage=none, reason="ok"
   (data (i32.const 0x400) "\00\00\00\00\01\00\00\00\00\00\00\3f\00\00\00\00\00\00\00\00\00\00\00\00\00\00\00\00\00\05\00\00\02\00\00\00")
   (data (i32.const 0x500) "ok")
   {funcs}
-  (func (export "rgs:policy/policy@1.0.0#metadata") (result i32) (i32.const 0x200))
-  (func (export "rgs:policy/policy@1.0.0#init") (param i32 i32 i32 i32) (result i32)
+  (func (export "rgs:policy/policy@{version}#metadata") (result i32) (i32.const 0x200))
+  (func (export "rgs:policy/policy@{version}#init") (param i32 i32 i32 i32) (result i32)
+    {init}
     (i32.const 0x300))
-  (func (export "rgs:policy/policy@1.0.0#decide")
+  (func (export "rgs:policy/policy@{version}#decide")
     (param i64 i32 i64 i32 i32 i32 i32 f32 i32 i32) (result i32)
     (local $i i32) (local $j i32) (local $n i64)
-    {body}
+    {decide}
     (i32.const 0x400))
 )"#
     )
+}
+
+/// A `rgs:policy/policy@1.0.0` module (`wat-test`) whose `decide` runs `body` on every
+/// frame (see [`module_from`]): `imports` first, `funcs` after the memory.
+pub fn policy_module(imports: &str, funcs: &str, body: &str, pages: u32) -> String {
+    module_from(&Parts {
+        name: "wat-test",
+        version: "1.0.0",
+        imports,
+        funcs,
+        init: "",
+        decide: body,
+        pages,
+    })
 }
 
 /// `decide` spins for ever (only the fuel or the epoch deadline stop it).
