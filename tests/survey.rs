@@ -1042,3 +1042,98 @@ fn replay_check_exits_1_when_a_decision_differs() {
     );
     assert_eq!(diff.status.code(), Some(1), "{text}");
 }
+
+#[test]
+fn decode_workers_ahead_of_the_model_give_the_loop_threads_decisions_and_overlays() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let (port, stbd) = (tmp.path().join("port"), tmp.path().join("stbd"));
+    make_frames(&port, 9);
+    make_frames_seeded(&stbd, 9, 7);
+    std::fs::write(port.join("frame-0004.jpg"), b"\xff\xd8 truncated").expect("corrupt");
+    std::fs::remove_file(stbd.join("frame-0006.jpg")).expect("a missing frame");
+    let model = make_model(tmp.path(), "tiny");
+    let profile = write_profile(
+        tmp.path(),
+        &Setup::new(model, two_cameras(&port, &stbd), tmp.path().join("unused")),
+    );
+    let run = |workers: &str| {
+        let out = tmp.path().join(format!("out-{workers}"));
+        let o = run_survey(
+            &profile,
+            &[
+                "--decode-workers",
+                workers,
+                "--out",
+                out.to_str().expect("utf-8"),
+            ],
+        );
+        let log = String::from_utf8_lossy(&o.stderr).to_string();
+        (out, log)
+    };
+    let (on_loop, log0) = run("0");
+    let (ahead, log3) = run("3");
+    assert!(
+        log0.contains("frames decoded on the loop's thread"),
+        "{log0}"
+    );
+    assert!(
+        log3.contains("ahead of the model by 3 decode workers"),
+        "{log3}"
+    );
+    let (a, b) = (
+        records(&on_loop.join("decisions.jsonl")),
+        records(&ahead.join("decisions.jsonl")),
+    );
+    assert_eq!(a.len(), 9);
+    assert_eq!(a.len(), b.len());
+    for (x, y) in a.iter().zip(&b) {
+        assert_eq!(x.seq, y.seq);
+        assert_eq!(x.frames, y.frames, "set {}", x.seq);
+        assert_eq!(x.analysis, y.analysis, "set {}", x.seq);
+        let timeless = |d: &rgs_survey::PolicyDecision| rgs_survey::PolicyDecision {
+            latency_us: 0,
+            ..d.clone()
+        };
+        assert_eq!(
+            timeless(&x.decision),
+            timeless(&y.decision),
+            "set {}",
+            x.seq
+        );
+        assert_eq!(x.fail_safe_cause, y.fail_safe_cause, "set {}", x.seq);
+        assert_eq!(x.missing_cameras, y.missing_cameras, "set {}", x.seq);
+    }
+    let faulted: Vec<_> = b
+        .iter()
+        .filter(|r| r.missing_cameras.iter().any(|c| c == "port"))
+        .collect();
+    assert_eq!(faulted.len(), 1, "the corrupt port frame's set");
+    assert!(
+        faulted[0]
+            .fail_safe_cause
+            .as_deref()
+            .is_some_and(|c| c.contains("frame-0004.jpg")),
+        "{:?}",
+        faulted[0].fail_safe_cause
+    );
+    // The overlays are drawn from the frames the workers decoded: byte for byte the same.
+    let listing = |d: &Path| {
+        let mut v: Vec<_> = std::fs::read_dir(d.join("overlays"))
+            .expect("overlays")
+            .map(|e| e.expect("entry").path())
+            .collect();
+        v.sort();
+        v
+    };
+    let (oa, ob) = (listing(&on_loop), listing(&ahead));
+    assert!(oa.len() >= 16, "{} overlays", oa.len());
+    assert_eq!(oa.len(), ob.len());
+    for (x, y) in oa.iter().zip(&ob) {
+        assert_eq!(x.file_name(), y.file_name());
+        assert!(
+            std::fs::read(x).expect("overlay") == std::fs::read(y).expect("overlay"),
+            "{} differs",
+            y.display()
+        );
+    }
+}

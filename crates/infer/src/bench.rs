@@ -6,7 +6,9 @@
 use crate::config::InferenceConfig;
 use crate::engine::{Engine, StageTimings};
 use crate::error::InferError;
+use crate::pipeline::PipelineOptions;
 use serde::Serialize;
+use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -19,6 +21,10 @@ pub struct BenchOptions {
     pub python: bool,
     /// Also measure the other JPEG decode choice (DCT scaling on/off) for comparison.
     pub compare_dct: bool,
+    /// Decode workers of the pipeline (default: the cores left after the model's threads).
+    pub workers: Option<usize>,
+    /// Frames in flight in the pipeline (default: workers + 2).
+    pub depth: Option<usize>,
 }
 
 impl Default for BenchOptions {
@@ -27,6 +33,8 @@ impl Default for BenchOptions {
             passes: 3,
             python: true,
             compare_dct: true,
+            workers: None,
+            depth: None,
         }
     }
 }
@@ -131,8 +139,16 @@ pub struct BenchReport {
     pub stages: StageStats,
     /// Sequential frames/s (1000 / median total).
     pub frames_per_s: f64,
-    /// Pipelined (decode of N+1 overlapping inference of N) frames/s, wall clock.
+    /// Pipelined frames/s (decode workers ahead of the model), wall clock.
     pub pipelined_frames_per_s: f64,
+    /// Decode workers of the pipeline.
+    pub pipeline_workers: usize,
+    /// Input tensors in circulation (frames in flight) in the pipeline.
+    pub pipeline_depth: usize,
+    /// Per-frame latency in the pipeline: from the start of its read to its analysis.
+    pub pipelined_latency: Stat,
+    /// Pipelined frames/s over sequential frames/s.
+    pub pipelined_over_sequential: f64,
     /// The model alone (session.run on a prepared tensor).
     pub model_only: Stat,
     /// Median end-to-end / median model-only.
@@ -147,6 +163,9 @@ pub struct BenchReport {
     pub model_limit_frames_per_s: f64,
     /// Pipelined frames/s as a fraction of the smaller limit.
     pub pipelined_of_limit: f64,
+    /// What decode and model together allow when they share the same cores (CPU provider):
+    /// `1 / (1/decode + 1/model)`, each limit measured on every core.
+    pub shared_cores_limit_frames_per_s: f64,
     /// Peak RSS of this process in MiB (VmHWM).
     pub peak_rss_mib: f64,
     /// The other decode choice (DCT scaling toggled): its decode and total statistics.
@@ -277,17 +296,31 @@ pub fn run(
     let (timings, decode_scale, frame_size) = sequential(&mut engine, &frames, opts.passes.max(1))?;
     let stages = StageStats::of(&timings);
     // pipelined: wall clock over all passes
+    let mut options = PipelineOptions::for_engine(&engine);
+    if let Some(w) = opts.workers {
+        options.workers = w.max(1);
+        options.depth = options.workers + 1;
+    }
+    if let Some(d) = opts.depth {
+        options.depth = d.max(1);
+    }
     let t = Instant::now();
     let mut n = 0usize;
     let mut first_err = None;
-    for _ in 0..opts.passes.max(1) {
-        engine.analyze_pipelined(frames.clone(), |r| {
-            n += 1;
-            if let Err(e) = r {
-                first_err.get_or_insert(e);
+    let mut latency = Vec::new();
+    let work: Vec<PathBuf> = (0..opts.passes.max(1))
+        .flat_map(|_| frames.iter().cloned())
+        .collect();
+    engine.analyze_all(work, options, |_, r| {
+        n += 1;
+        match r {
+            Ok(a) => latency.push(a.analysis.timings.total_ms),
+            Err(e) => {
+                first_err.get_or_insert(e.into_infer());
             }
-        });
-    }
+        }
+        ControlFlow::Continue(())
+    })?;
     if let Some(e) = first_err {
         return Err(e);
     }
@@ -325,6 +358,10 @@ pub fn run(
         stages,
         frames_per_s: 1000.0 / ours,
         pipelined_frames_per_s: 1000.0 / pipelined_ms,
+        pipeline_workers: options.workers,
+        pipeline_depth: options.depth,
+        pipelined_latency: Stat::of(&latency),
+        pipelined_over_sequential: ours / pipelined_ms,
         model_only,
         end_to_end_over_model: ours / model_only.median_ms,
         pipelined_over_model: pipelined_ms / model_only.median_ms,
@@ -332,6 +369,7 @@ pub fn run(
         decode_limit_frames_per_s: decode_limit,
         model_limit_frames_per_s: model_limit,
         pipelined_of_limit: (1000.0 / pipelined_ms) / decode_limit.min(model_limit),
+        shared_cores_limit_frames_per_s: 1.0 / (1.0 / decode_limit + 1.0 / model_limit),
         peak_rss_mib: peak_rss_mib(),
         other_decode,
         speedup_vs_python: python.map(|p| p.total.median_ms / ours),
@@ -444,12 +482,33 @@ impl std::fmt::Display for BenchReport {
         )?;
         writeln!(
             f,
+            "pipeline: {} decode workers, {} frames in flight; pipelined / sequential {:.2}x (target 1.40x); per-frame latency median {:.1} ms, p95 {:.1} ms (sequential {:.1} ms)",
+            self.pipeline_workers,
+            self.pipeline_depth,
+            self.pipelined_over_sequential,
+            self.pipelined_latency.median_ms,
+            self.pipelined_latency.p95_ms,
+            self.stages.total.median_ms
+        )?;
+        writeln!(
+            f,
             "limits: decode (read + decode + preprocess, {} cores) {:.2} frames/s, model alone {:.2} frames/s; pipelined {:.2} frames/s = {:.0}% of the smaller",
             self.cores,
             self.decode_limit_frames_per_s,
             self.model_limit_frames_per_s,
             self.pipelined_frames_per_s,
             self.pipelined_of_limit * 100.0
+        )?;
+        writeln!(
+            f,
+            "  (target 85%; decode and model sharing the same {} cores allow at most {:.2} frames/s = {:.0}% of the smaller)",
+            self.cores,
+            self.shared_cores_limit_frames_per_s,
+            self.shared_cores_limit_frames_per_s
+                / self
+                    .decode_limit_frames_per_s
+                    .min(self.model_limit_frames_per_s)
+                * 100.0
         )?;
         writeln!(f, "peak RSS: {:.0} MiB", self.peak_rss_mib)?;
         if let Some((on, d, t)) = self.other_decode {

@@ -4,11 +4,13 @@ use crate::config::{InferenceConfig, Level, OutputKind, ProviderKind};
 use crate::contract::{self, Finding, ModelInfo};
 use crate::error::InferError;
 use crate::frame::{DecodedFrame, FrameDecoder, FrameExif, Limits, ScaleRequest};
+use crate::pipeline::{FrameFault, FrameJob, Pipeline, PipelineOptions};
 use crate::preprocess::{Preprocessor, grid_cells};
 use crate::runtime::{self, ProviderAttempt};
 use ort::session::Session;
 use ort::value::TensorRef;
 use serde::Serialize;
+use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -75,23 +77,24 @@ fn ms(t: Instant) -> f64 {
 
 /// Reading, decoding and preprocessing state (one per thread).
 #[derive(Debug)]
-struct Prep {
+pub(crate) struct Prep {
     decoder: FrameDecoder,
     pre: Preprocessor,
     bytes: Vec<u8>,
-    frame: DecodedFrame,
+    pub(crate) frame: DecodedFrame,
 }
 
 /// What preparing a frame produced (besides the filled tensor).
 #[derive(Debug, Clone)]
-struct Prepared {
+pub(crate) struct Prepared {
     path: PathBuf,
     width: u32,
     height: u32,
     scale: u32,
     exif: FrameExif,
-    timings: StageTimings,
-    started: Instant,
+    pub(crate) timings: StageTimings,
+    /// When work on the frame began (its total time counts from here).
+    pub(crate) started: Instant,
 }
 
 /// Where a frame's pixels come from.
@@ -123,7 +126,7 @@ pub struct Analyzed {
 }
 
 impl Prep {
-    fn new(cfg: &InferenceConfig) -> Self {
+    pub(crate) fn new(cfg: &InferenceConfig) -> Self {
         Self {
             decoder: FrameDecoder::new(),
             pre: Preprocessor::new(cfg),
@@ -143,7 +146,7 @@ impl Prep {
 
     /// Reads (or takes) and decodes a frame, then fills `input`. `name` names the frame in
     /// errors and results.
-    fn prepare_input(
+    pub(crate) fn prepare_input(
         &mut self,
         path: &Path,
         src: FrameInput<'_>,
@@ -372,41 +375,58 @@ impl Engine {
         })
     }
 
-    /// Analyses frames in order, decoding frame N+1 on a second thread while frame N runs
-    /// through the model; `sink` gets every result in input order.
-    pub fn analyze_pipelined<I, F>(&mut self, paths: I, mut sink: F)
+    /// Analyses frames through a [`Pipeline`] (decode workers ahead of the model, as
+    /// `options` say); `sink` gets every result in input order, and ends the run early by
+    /// returning [`ControlFlow::Break`].
+    pub fn analyze_all<J, I, F>(
+        &mut self,
+        jobs: I,
+        options: PipelineOptions,
+        mut sink: F,
+    ) -> Result<(), InferError>
     where
-        I: IntoIterator<Item = PathBuf>,
-        I::IntoIter: Send,
+        J: FrameJob,
+        I: IntoIterator<Item = J>,
+        I::IntoIter: Send + 'static,
+        F: FnMut(J, Result<Analyzed, FrameFault>) -> ControlFlow<()>,
+    {
+        let mut pipeline = Pipeline::start(self, jobs, options)?;
+        while let Some((job, r)) = pipeline.next(self) {
+            if sink(job, r).is_break() {
+                break;
+            }
+        }
+        Ok(())
+    }
+
+    /// Analyses files in order through a [`Pipeline`] with the default options for this
+    /// engine; `sink` gets every result in input order.
+    pub fn analyze_pipelined<F>(&mut self, paths: Vec<PathBuf>, mut sink: F)
+    where
         F: FnMut(Result<FrameAnalysis, InferError>),
     {
-        use std::sync::mpsc::sync_channel;
-        let cfg = self.cfg.clone();
-        let item = self.prep.pre.item_len() * cfg.batch();
-        let (free_tx, free_rx) = sync_channel::<Vec<f32>>(2);
-        let (done_tx, done_rx) = sync_channel::<(Vec<f32>, Result<Prepared, InferError>)>(2);
-        for _ in 0..2 {
-            // capacity 2: never blocks
-            let _ = free_tx.send(vec![0.0f32; item]);
-        }
-        let paths = paths.into_iter();
-        std::thread::scope(|scope| {
-            scope.spawn(move || {
-                let mut prep = Prep::new(&cfg);
-                for path in paths {
-                    let Ok(mut buf) = free_rx.recv() else { return };
-                    let r = prep.prepare(&path, &cfg, &mut buf);
-                    if done_tx.send((buf, r)).is_err() {
-                        return;
-                    }
-                }
-            });
-            for (buf, prepared) in done_rx.iter() {
-                let r = prepared.and_then(|p| self.infer(p, &buf));
-                let _ = free_tx.send(buf);
-                sink(r);
-            }
+        let options = PipelineOptions::for_engine(self);
+        let started = self.analyze_all(paths, options, |_, r| {
+            sink(r.map(|a| a.analysis).map_err(FrameFault::into_infer));
+            ControlFlow::Continue(())
         });
+        if let Err(e) = started {
+            sink(Err(e));
+        }
+    }
+
+    /// Floats in one frame's input tensor.
+    pub(crate) fn input_len(&self) -> usize {
+        self.prep.pre.item_len() * self.cfg.batch()
+    }
+
+    /// Runs the model on a tensor a pipeline worker prepared.
+    pub(crate) fn infer_prepared(
+        &mut self,
+        p: Prepared,
+        input: &[f32],
+    ) -> Result<FrameAnalysis, InferError> {
+        self.infer(p, input)
     }
 
     /// The decode limit: frames/s of reading, decoding and preprocessing alone (no model),

@@ -14,6 +14,7 @@ pub mod contract;
 pub mod engine;
 pub mod error;
 pub mod frame;
+pub mod pipeline;
 pub mod preprocess;
 pub mod python;
 pub mod runtime;
@@ -24,4 +25,5 @@ pub use contract::{
 };
 pub use engine::{Analyzed, Engine, FrameAnalysis, FrameInput, PatchResult, StageTimings};
 pub use error::{FrameError, InferError};
+pub use pipeline::{FrameFault, FrameJob, Loaded, Pipeline, PipelineOptions};
 pub use runtime::{ProviderAttempt, resolve_dylib};

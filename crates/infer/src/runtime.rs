@@ -257,6 +257,12 @@ fn try_provider(
         .map_err(|e| e.to_string())?
         .with_optimization_level(GraphOptimizationLevel::All)
         .map_err(|e| e.to_string())?;
+    // The model's threads sleep between operators instead of spinning: decode workers,
+    // the policy host and the camera watch share the cores with them (measured on 2 cores:
+    // spinning threads starved the decode worker, pipelined 7.6 against 10.2 frames/s).
+    builder = builder
+        .with_intra_op_spinning(false)
+        .map_err(|e| e.to_string())?;
     if cfg.threads > 0 {
         builder = builder
             .with_intra_threads(cfg.threads)

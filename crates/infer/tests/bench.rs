@@ -19,6 +19,8 @@ fn bench_reports_every_figure() {
         passes: 1,
         python: true,
         compare_dct: true,
+        workers: None,
+        depth: None,
     };
     let r = run(&cfg, dir.path(), &opts).expect("bench");
     println!("{r}");

@@ -28,6 +28,13 @@ pub struct BenchArgs {
     /// Print JSON instead of text.
     #[arg(long)]
     pub json: bool,
+    /// Decode workers of the pipeline (default: every core on the CPU provider, all but one
+    /// with a GPU).
+    #[arg(long)]
+    pub workers: Option<usize>,
+    /// Frames in flight in the pipeline (default: workers + 1).
+    #[arg(long)]
+    pub depth: Option<usize>,
 }
 
 /// Runs `rgs bench`.
@@ -43,6 +50,8 @@ pub fn run(args: &BenchArgs, cfg_from_profile: Option<InferenceConfig>) -> Resul
         passes: args.passes,
         python: !args.no_python,
         compare_dct: !args.no_compare_dct,
+        workers: args.workers,
+        depth: args.depth,
     };
     match rgs_infer::bench::run(&cfg, &args.frames_dir, &opts) {
         Ok(report) => {

@@ -38,6 +38,11 @@ pub struct RunArgs {
     /// Pause this many ms after each frame set (for tests that interrupt a run).
     #[arg(long, hide = true)]
     pub throttle_ms: Option<u64>,
+    /// Decode workers reading frames of a folder, list or bag ahead of the model (default:
+    /// every core on the CPU provider, all but one with a GPU; 0: every frame is read and
+    /// decoded on the loop's own thread). Live sources never decode ahead.
+    #[arg(long, value_name = "N")]
+    pub decode_workers: Option<usize>,
 }
 
 /// Runs `rgs run`: exit 0 when the survey ran to its end with no alarm, 1 when a policy's
@@ -81,6 +86,7 @@ pub fn run(args: &RunArgs) -> Result<ExitCode> {
         max_sets: args.max_sets,
         progress: args.progress,
         throttle: args.throttle_ms.map(Duration::from_millis),
+        decode_workers: args.decode_workers,
     };
     let source = plan.source.clone();
     let mut survey = Survey::load(plan, args.onnxruntime.clone())
@@ -102,6 +108,13 @@ pub fn run(args: &RunArgs) -> Result<ExitCode> {
     eprintln!(
         "rgs run: median per frame set: analysis+decision {:.2} ms, whole loop {:.2} ms (record+fsync {:.2} ms)",
         summary.median_analysis_decision_ms, summary.median_loop_ms, summary.median_record_ms
+    );
+    eprintln!(
+        "rgs run: frames decoded {}",
+        match summary.decode_workers {
+            0 => "on the loop's thread".to_string(),
+            n => format!("ahead of the model by {n} decode workers"),
+        }
     );
     eprintln!("rgs run: decision log {}", out.decision_log.display());
     if let Some(d) = &out.overlays {

@@ -2,12 +2,13 @@
 //! that cannot be is a fault of that camera (logged, and the set goes on without it).
 
 use rgs_infer::frame::DecodedFrame;
-use rgs_infer::{Engine, FrameInput};
+use rgs_infer::{Engine, FrameInput, FrameJob, Loaded};
 use rgs_profile::Side;
 use rgs_survey::frames::{Frame, FrameSet, Payload};
 use rgs_survey::{Analysis, CameraAnalysis, StageLatency};
 use std::collections::BTreeMap;
 use std::path::Path;
+use std::sync::Arc;
 
 /// One camera's frame as analysed: what its overlay is drawn from.
 #[derive(Debug)]
@@ -119,7 +120,8 @@ pub fn assemble(
     out
 }
 
-/// Analyses every frame of a set; `keep_frames` keeps the decoded frames for overlays.
+/// Analyses every frame of a set on the caller's thread; `keep_frames` keeps the decoded
+/// frames for overlays.
 pub fn analyse_set(
     engine: &mut Engine,
     set: &FrameSet,
@@ -129,11 +131,27 @@ pub fn analyse_set(
     keep_frames: bool,
     seq: u64,
 ) -> Analysed {
+    let mut bytes = Vec::new();
+    analyse_set_with(set, sides, level, classes, keep_frames, seq, |f| {
+        analyse_frame(engine, f, &mut bytes)
+    })
+}
+
+/// A frame set's analysis from `analyse`, called once per frame in set order (on the
+/// caller's thread, or taking each frame's result from a [`rgs_infer::Pipeline`]).
+pub fn analyse_set_with(
+    set: &FrameSet,
+    sides: &BTreeMap<String, Side>,
+    level: rgs_profile::Level,
+    classes: &[String],
+    keep_frames: bool,
+    seq: u64,
+    mut analyse: impl FnMut(&Frame) -> Result<rgs_infer::Analyzed, String>,
+) -> Analysed {
     let mut results = Vec::with_capacity(set.frames.len());
     let mut frames = Vec::new();
-    let mut bytes = Vec::new();
     for f in &set.frames {
-        let r = analyse_frame(engine, f, &mut bytes).map(|a| {
+        let r = analyse(f).map(|a| {
             let c = CameraResult::of(&a.analysis);
             if keep_frames {
                 frames.push(CameraFrame {
@@ -152,6 +170,89 @@ pub fn analyse_set(
     out
 }
 
+/// One frame of a frame set, as a [`rgs_infer::Pipeline`] job.
+#[derive(Debug, Clone)]
+pub struct SetFrame {
+    /// The set.
+    pub set: Arc<FrameSet>,
+    /// The frame's index in the set.
+    pub index: usize,
+    /// The profile's `max_bytes` (a file is read bounded by it).
+    pub max_bytes: u64,
+}
+
+impl SetFrame {
+    /// Every frame of `sets`, in order.
+    pub fn all<'a>(
+        sets: impl IntoIterator<Item = &'a Arc<FrameSet>>,
+        max_bytes: u64,
+    ) -> Vec<SetFrame> {
+        sets.into_iter()
+            .flat_map(|set| {
+                (0..set.frames.len()).map(move |index| SetFrame {
+                    set: set.clone(),
+                    index,
+                    max_bytes,
+                })
+            })
+            .collect()
+    }
+
+    /// The frame.
+    pub fn frame(&self) -> &Frame {
+        &self.set.frames[self.index]
+    }
+}
+
+impl FrameJob for SetFrame {
+    fn load<'a>(&'a self, scratch: &'a mut Vec<u8>) -> Result<Loaded<'a>, String> {
+        load_frame(self.frame(), self.max_bytes, scratch)
+    }
+}
+
+/// A frame's pixels for the decoder: a file read here, bounded, without following a link
+/// swapped in since listing; a raw ROS image converted to RGB. The error names the frame.
+pub fn load_frame<'a>(
+    f: &'a Frame,
+    max_bytes: u64,
+    scratch: &'a mut Vec<u8>,
+) -> Result<Loaded<'a>, String> {
+    let name = Path::new(&f.source);
+    match &f.payload {
+        Payload::File(p) => {
+            rgs_survey::frames::read_frame(p, max_bytes, scratch)
+                .map_err(|r| format!("frame {}: {r}", f.source))?;
+            Ok(Loaded {
+                name: p,
+                input: FrameInput::Bytes(scratch),
+            })
+        }
+        Payload::Refused { reason } => Err(format!("frame {}: {reason}", f.source)),
+        Payload::Encoded { bytes, .. } => Ok(Loaded {
+            name,
+            input: FrameInput::Bytes(bytes),
+        }),
+        Payload::Raw {
+            width,
+            height,
+            encoding,
+            step,
+            data,
+        } => {
+            *scratch = raw_to_rgb(*width, *height, encoding, *step, data)
+                .map_err(|e| format!("frame {}: {e}", f.source))?;
+            Ok(Loaded {
+                name,
+                input: FrameInput::Rgb {
+                    width: *width,
+                    height: *height,
+                    rgb: scratch,
+                },
+            })
+        }
+    }
+}
+
 /// The model's cells on a decoded frame: the research tiling on the full-resolution frame,
 /// mapped at exactly the decode's 1/d scale (the whole frame at image level).
 fn frame_cells(f: &DecodedFrame, grid: (u32, u32), level: rgs_profile::Level) -> Vec<[u32; 4]> {
@@ -165,50 +266,24 @@ fn frame_cells(f: &DecodedFrame, grid: (u32, u32), level: rgs_profile::Level) ->
         .collect()
 }
 
-/// One frame through the engine (a file read bounded, without following a link swapped in
-/// since listing). The error names the frame once.
+/// One frame through the engine on the caller's thread (loaded by [`load_frame`]). The
+/// error names the frame once.
 pub fn analyse_frame(
     engine: &mut Engine,
     f: &Frame,
     bytes: &mut Vec<u8>,
 ) -> Result<rgs_infer::Analyzed, String> {
-    let name = Path::new(&f.source);
-    let r = match &f.payload {
-        Payload::File(p) => {
-            // Read here, bounded, without following a link swapped in since listing.
-            let t = std::time::Instant::now();
-            rgs_survey::frames::read_frame(p, engine.config().max_bytes, bytes)
-                .map_err(|r| format!("frame {}: {r}", f.source))?;
-            let read_ms = t.elapsed().as_secs_f64() * 1e3;
-            engine
-                .analyze_with_frame(p, FrameInput::Bytes(bytes))
-                .map(|mut a| {
-                    a.analysis.timings.read_ms += read_ms;
-                    a
-                })
-        }
-        Payload::Refused { reason } => return Err(format!("frame {}: {reason}", f.source)),
-        Payload::Encoded { bytes, .. } => engine.analyze_with_frame(name, FrameInput::Bytes(bytes)),
-        Payload::Raw {
-            width,
-            height,
-            encoding,
-            step,
-            data,
-        } => {
-            let rgb = raw_to_rgb(*width, *height, encoding, *step, data)
-                .map_err(|e| format!("frame {}: {e}", f.source))?;
-            engine.analyze_with_frame(
-                name,
-                FrameInput::Rgb {
-                    width: *width,
-                    height: *height,
-                    rgb: &rgb,
-                },
-            )
-        }
-    };
-    r.map_err(|e| e.to_string())
+    let t = std::time::Instant::now();
+    let max_bytes = engine.config().max_bytes;
+    let loaded = load_frame(f, max_bytes, bytes)?;
+    let load_ms = t.elapsed().as_secs_f64() * 1e3;
+    engine
+        .analyze_with_frame(loaded.name, loaded.input)
+        .map(|mut a| {
+            a.analysis.timings.read_ms += load_ms;
+            a
+        })
+        .map_err(|e| e.to_string())
 }
 
 /// Converts a ROS raw image to RGB8.

@@ -125,6 +125,10 @@ pub struct RunOptions {
     pub progress: crate::progress::Mode,
     /// Sleep this long after each frame set (lets tests kill a run mid-way).
     pub throttle: Option<Duration>,
+    /// Decode workers ahead of the model for folder, list and bag sources (`None`:
+    /// [`rgs_infer::pipeline::default_workers`]; `Some(0)`: none, frames decoded on the
+    /// loop's thread).
+    pub decode_workers: Option<usize>,
 }
 
 /// Everything a run holds: the plan, the model on its provider, the policies on their host.

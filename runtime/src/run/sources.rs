@@ -1,6 +1,7 @@
 //! Frame sets in: every camera's frames listed and matched by time (folders, lists, ROS 2
 //! bags), or a live watch thread that hands the newest frame set to the loop.
 
+use super::analyse::SetFrame;
 use super::{RunError, RunOptions};
 use crate::plan::RunPlan;
 use rgs_profile::Source;
@@ -13,7 +14,7 @@ use std::time::{Duration, Instant};
 #[derive(Debug)]
 pub struct Arrived {
     /// The frames.
-    pub set: FrameSet,
+    pub set: Arc<FrameSet>,
     /// When the runtime had the set.
     pub at: Instant,
     /// Frame sets replaced by newer ones before this one was taken (backpressure).
@@ -24,7 +25,7 @@ pub struct Arrived {
 #[derive(Debug)]
 pub enum Sets {
     /// Every camera's frames listed up front and matched into sets.
-    Batch(std::vec::IntoIter<FrameSet>),
+    Batch(std::vec::IntoIter<Arc<FrameSet>>),
     /// Folders watched as the cameras write them.
     Live {
         /// The single-slot mailbox the watch thread fills.
@@ -42,7 +43,11 @@ impl Sets {
         if !opts.live
             && let Some(batch) = batch_sources(plan, opts)?
         {
-            let mut it = batch.into_iter();
+            let mut it = batch
+                .into_iter()
+                .map(Arc::new)
+                .collect::<Vec<_>>()
+                .into_iter();
             for _ in 0..skip {
                 if it.next().is_none() {
                     break;
@@ -63,6 +68,16 @@ impl Sets {
     pub fn remaining(&self) -> Option<u64> {
         match self {
             Sets::Batch(it) => Some(it.len() as u64),
+            Sets::Live { .. } => None,
+        }
+    }
+
+    /// The frames of the sets left, in order, as pipeline jobs: every frame of a folder,
+    /// list or bag is known up front, so decode workers can run ahead of the loop. `None`
+    /// in live mode (the newest frame set wins; nothing is decoded ahead).
+    pub fn pipeline_jobs(&self, max_bytes: u64) -> Option<Vec<SetFrame>> {
+        match self {
+            Sets::Batch(it) => Some(SetFrame::all(it.as_slice(), max_bytes)),
             Sets::Live { .. } => None,
         }
     }
@@ -191,7 +206,7 @@ impl Mailbox {
             if let Some((set, at)) = g.set.take() {
                 let dropped_before = std::mem::take(&mut g.replaced);
                 return Some(Arrived {
-                    set,
+                    set: Arc::new(set),
                     at,
                     dropped_before,
                 });

@@ -1,17 +1,20 @@
 //! The loop: for every frame set, analyse, decide, check the deadline, actuate, record
 //! (fsynced before the next set), and at the end the products.
 
-use super::analyse::analyse_set;
+use super::analyse::{SetFrame, analyse_set, analyse_set_with};
 use super::products::{write_overlay, write_products};
 use super::record::{Actuator, SetInfo, decide_set};
 use super::sources::Sets;
 use super::{OutputPaths, RunError, RunOptions, Survey};
 use crate::progress::Progress;
+use rgs_infer::{Pipeline, PipelineOptions};
 use rgs_profile::{Side, TriggerSink};
+use rgs_survey::frames::{Frame, FrameSet};
 use rgs_survey::sink::Sink;
 use rgs_survey::*;
 use std::collections::BTreeMap;
-use std::time::Instant;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
 
 /// What a run did.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -44,6 +47,8 @@ pub struct RunSummary {
     pub median_loop_ms: f64,
     /// Median ms of the record write + fsync.
     pub median_record_ms: f64,
+    /// Decode workers that read frames ahead of the model (0: on the loop's thread).
+    pub decode_workers: usize,
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -89,6 +94,29 @@ impl Survey {
         let skip = log.next_seq();
         let mut sets = Sets::open(&self.plan, opts, skip)?;
         let total_sets = sets.remaining().map(|r| r + skip);
+        let keep_frames = out.overlays.is_some();
+        let max_bytes = self.engine.config().max_bytes;
+        let jobs = sets
+            .pipeline_jobs(max_bytes)
+            .filter(|_| opts.decode_workers != Some(0));
+        let mut pipeline = match jobs {
+            Some(jobs) => {
+                let mut options =
+                    PipelineOptions::for_engine(&self.engine).keeping_frames(keep_frames);
+                if let Some(w) = opts.decode_workers {
+                    options.workers = w;
+                    options.depth = w + 1;
+                }
+                tracing::info!(
+                    workers = options.workers,
+                    depth = options.depth,
+                    "decode workers ahead of the model"
+                );
+                summary.decode_workers = options.workers;
+                Some(Pipeline::start(&self.engine, jobs, options)?)
+            }
+            None => None,
+        };
         let progress = Progress::new(opts.progress, total_sets, "frame sets");
         progress.set_position(skip);
         let (mut t_ad, mut t_loop, mut t_record) = (Vec::new(), Vec::new(), Vec::new());
@@ -108,7 +136,7 @@ impl Survey {
             }
             summary.dropped_sets += arrived.dropped_before;
             let t0 = Instant::now();
-            let mut rec = self.frame_set(seq, &arrived, out, &mut overlays);
+            let mut rec = self.frame_set(seq, &arrived, out, &mut overlays, pipeline.as_mut());
             let analysis_decision_ms = ms_since(t0);
             actuator.apply(&mut rec, &mut summary);
             rec.latency_ms.record = last_record_ms;
@@ -130,6 +158,7 @@ impl Survey {
                 std::thread::sleep(t);
             }
         }
+        drop(pipeline);
         sets.close();
         progress.finish();
         summary.alarm = self.policies.alarm_raised();
@@ -149,27 +178,48 @@ impl Survey {
     }
 
     /// Analyses and decides one frame set (never fails: faults become fail-safe decisions),
-    /// and writes its overlays.
+    /// and writes its overlays. With a pipeline, the set's frames come from its decode
+    /// workers (in order), and the set's latency counts from when the first of them began
+    /// to be read.
     fn frame_set(
         &mut self,
         seq: u64,
         arrived: &super::sources::Arrived,
         out: &OutputPaths,
         overlays: &mut Vec<(u64, String)>,
+        pipeline: Option<&mut Pipeline<SetFrame>>,
     ) -> DecisionRecord {
         let set = &arrived.set;
         let p = &self.plan.profile;
         let classes = p.classifier.classes.names().to_vec();
         let sides = camera_sides(&self.plan);
-        let mut analysed = analyse_set(
-            &mut self.engine,
-            set,
-            &sides,
-            p.classifier.level,
-            &classes,
-            out.overlays.is_some(),
-            seq,
-        );
+        let keep_frames = out.overlays.is_some();
+        let level = p.classifier.level;
+        let mut at = arrived.at;
+        let mut analysed = match pipeline {
+            None => analyse_set(
+                &mut self.engine,
+                set,
+                &sides,
+                level,
+                &classes,
+                keep_frames,
+                seq,
+            ),
+            Some(pipeline) => {
+                let engine = &mut self.engine;
+                let mut index = 0;
+                analyse_set_with(set, &sides, level, &classes, keep_frames, seq, |f| {
+                    let r = pipeline_frame(pipeline, engine, set, index, f);
+                    index += 1;
+                    if let Ok(a) = &r {
+                        let began = Duration::from_secs_f64(a.analysis.timings.total_ms / 1e3);
+                        at = at.min(Instant::now().checked_sub(began).unwrap_or(at));
+                    }
+                    r
+                })
+            }
+        };
         if !set.missing.is_empty() {
             tracing::warn!(seq, missing = ?set.missing, "frame set without a frame from every camera");
         }
@@ -181,7 +231,7 @@ impl Survey {
             &provider,
             SetInfo::of(seq, set, arrived.dropped_before),
             analysed,
-            Some(arrived.at),
+            Some(at),
         );
         if let Some(dir) = &out.overlays {
             for cam in &frames {
@@ -194,6 +244,26 @@ impl Survey {
             }
         }
         rec
+    }
+}
+
+/// The pipeline's next result, which is frame `index` of `set` (the jobs are the sets'
+/// frames in order, and the loop takes the sets in that order).
+fn pipeline_frame(
+    pipeline: &mut Pipeline<SetFrame>,
+    engine: &mut rgs_infer::Engine,
+    set: &Arc<FrameSet>,
+    index: usize,
+    f: &Frame,
+) -> Result<rgs_infer::Analyzed, String> {
+    match pipeline.next(engine) {
+        Some((job, r)) if Arc::ptr_eq(&job.set, set) && job.index == index => {
+            r.map_err(|e| e.to_string())
+        }
+        _ => Err(format!(
+            "frame {}: the decode pipeline lost its place (internal error)",
+            f.source
+        )),
     }
 }
 
