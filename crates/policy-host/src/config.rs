@@ -31,9 +31,12 @@ pub struct PluginConfig {
     pub assets: Vec<(String, Vec<u8>)>,
     /// Cap on the plugin's linear memory, in bytes.
     pub memory_limit_bytes: usize,
-    /// Wall-clock budget of one frame (`init` + `decide`), enforced by epoch interruption.
+    /// Wall-clock budget of one frame (`decide`, after `init` where that runs per frame,
+    /// see [`crate::InitMode`]), enforced by epoch interruption. `init` at load gets at
+    /// least 1 s.
     pub time_per_call: Duration,
-    /// Deterministic budget of one frame (`init` + `decide`), in wasmtime fuel units.
+    /// Deterministic budget of one frame (`decide`, after `init` where that runs per
+    /// frame), in wasmtime fuel units; `init` at load gets as much.
     pub fuel_per_call: u64,
     /// The decision given on any fault.
     pub fail_safe: FailSafe,

@@ -1,8 +1,9 @@
 //! The engine, loading, and the per-frame sandboxed call.
 
-use crate::bindings::{Plugin as PluginBindings, PluginPre};
+use crate::bindings::{Plugin as PluginBindings, PluginIndices, PluginPre};
 use crate::config::{FailSafe, PluginConfig};
 use crate::error::{FailureCause, LoadError};
+use crate::snapshot::{self, InitMode, SnapshotError};
 use crate::text::{MAX_OUTPUT_LOG_BYTES, bounded};
 use crate::validate::{check_decision, check_metadata};
 use crate::wasi::{DenyAllWasi, HostCallRefused, add_bounded_calls, is_allowed_wasi_import};
@@ -17,7 +18,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
-use wasmtime::component::{Component, Linker};
+use wasmtime::component::{Component, Instance, Linker};
 use wasmtime::{Config, Engine, InstanceAllocationStrategy, PoolingAllocationConfig, Store, Trap};
 
 /// Engine-wide options (the same for every plugin of a run).
@@ -33,11 +34,19 @@ pub struct HostOptions {
     pub max_memory_bytes: usize,
     /// Guest call-stack cap.
     pub max_wasm_stack: usize,
-    /// Bytes of each pooled linear memory (and table) reset with `memset` instead of
-    /// `madvise` when an instance ends. 0 (the default): always `madvise`, measured faster
-    /// by the decide bench for the built-ins (30.7 us against 45.8 us with 1 MiB: a Rust
-    /// plugin's memory starts with a 1 MiB stack, so the memset clears far more than it dirtied).
+    /// Bytes of each pooled linear memory (and table) reset in place, and kept mapped, when
+    /// an instance ends; the rest is reset with `madvise`. Where the kernel has
+    /// `PAGEMAP_SCAN` (Linux 6.7+) only the pages the frame wrote are copied back from the
+    /// image (up to this many bytes), so the next frame takes no page faults: the default
+    /// there is 1 MiB (decide bench, patch-threshold: 9.8 us against 26 us with `madvise`
+    /// alone). Elsewhere the first bytes of memory are reset by `memset` whether written or
+    /// not, and the default is 0 (`madvise` only): a Rust plugin's memory starts with a
+    /// 1 MiB stack, so a memset clears far more than a frame dirtied.
     pub keep_resident_bytes: usize,
+    /// Run a pure plugin's `init` once at load and start every frame's fresh instance from
+    /// the initialised image ([`crate::snapshot`]); `false`: `init` runs in every frame's
+    /// instance before `decide` (what a WASI plugin always does).
+    pub init_once: bool,
 }
 
 impl Default for HostOptions {
@@ -48,7 +57,12 @@ impl Default for HostOptions {
             pooling: true,
             max_memory_bytes: 256 << 20,
             max_wasm_stack: 512 << 10,
-            keep_resident_bytes: 0,
+            keep_resident_bytes: if PoolingAllocationConfig::is_pagemap_scan_available() {
+                1 << 20
+            } else {
+                0
+            },
+            init_once: true,
         }
     }
 }
@@ -196,7 +210,11 @@ impl PolicyHost {
                 .total_tables(128)
                 .max_memory_size(options.max_memory_bytes)
                 .linear_memory_keep_resident(options.keep_resident_bytes)
-                .table_keep_resident(options.keep_resident_bytes.min(64 << 10));
+                .table_keep_resident(options.keep_resident_bytes.min(64 << 10))
+                // With a resident budget, reset only the pages a frame wrote (Linux 6.7+
+                // `PAGEMAP_SCAN`), copying them back from the image and keeping them
+                // mapped; elsewhere the first bytes are reset by memset as before.
+                .pagemap_scan(wasmtime::Enabled::Auto);
             cfg.allocation_strategy(InstanceAllocationStrategy::Pooling(pool));
         }
         let engine = Engine::new(&cfg)
@@ -259,7 +277,7 @@ impl PolicyHost {
                 actual,
             });
         }
-        let plugin = self.prepare(cfg, &bytes, &actual)?;
+        let mut plugin = self.prepare(cfg, &bytes, &actual)?;
         // The host checks the settings against the plugin's declared schema itself.
         let problems = crate::settings::problems(&plugin.metadata.settings_schema, &cfg.settings)
             .map_err(|message| LoadError::BadMetadata {
@@ -273,20 +291,96 @@ impl PolicyHost {
                 problems,
             });
         }
-        // Probe `init` once so that bad settings or assets are refused at load time.
-        let (settings, assets) = (plugin.settings.clone(), plugin.assets.clone());
+        // `init` runs here once either way, so that bad settings or assets are refused at
+        // load time; its initialised state becomes every frame's image where it can.
+        let init_error = |plugin: &Plugin, cause| LoadError::Init {
+            path: cfg.wasm_path.clone(),
+            name: plugin.metadata.name.clone(),
+            cause,
+        };
+        let why = if !self.options.init_once {
+            "the host runs init per frame (HostOptions::init_once is off)".to_string()
+        } else if plugin.sandbox != Sandbox::Pure {
+            "it imports WASI: state init leaves may hold host resources of its own store"
+                .to_string()
+        } else {
+            match self.init_and_snapshot(&plugin, &bytes) {
+                Ok(Ok(pre)) => {
+                    plugin.pre = pre;
+                    plugin.init = Init::Once;
+                    plugin.init_mode = InitMode::Once;
+                    tracing::debug!(plugin = %plugin.metadata.name, "init ran once; frames start from its snapshot");
+                    return Ok(plugin);
+                }
+                Ok(Err(e)) => e.to_string(),
+                Err(cause) => return Err(init_error(&plugin, cause)),
+            }
+        };
+        tracing::debug!(plugin = %plugin.metadata.name, "init runs on every frame: {why}");
+        let (settings, assets) = plugin.init.settings_and_assets();
         plugin
             .run(load_budget(cfg), 0, |p, store| {
                 Ok(p.rgs_policy_policy()
-                    .call_init(&mut *store, &settings, &assets)?
+                    .call_init(&mut *store, settings, assets)?
                     .map_err(FailureCause::InitFailed))
             })
-            .map_err(|cause| LoadError::Init {
-                path: cfg.wasm_path.clone(),
-                name: plugin.metadata.name.clone(),
-                cause,
-            })?;
+            .map_err(|cause| init_error(&plugin, cause))?;
+        plugin.init_mode = InitMode::EveryFrame { why };
         Ok(plugin)
+    }
+
+    /// Runs `init` once in an instrumented instance of the (pure) plugin and builds the
+    /// image every frame will start from. `Err`: `init` failed (a load error, as the
+    /// cause says); `Ok(Err)`: the plugin cannot be snapshotted, and `init` is to run
+    /// per frame.
+    fn init_and_snapshot(
+        &self,
+        plugin: &Plugin,
+        original: &[u8],
+    ) -> Result<Result<PluginPre<StoreState>, SnapshotError>, FailureCause> {
+        let path = &plugin.path;
+        let instrumented = match snapshot::instrument(original) {
+            Ok(i) => i,
+            Err(e) => return Ok(Err(e)),
+        };
+        let pre = |bytes: &[u8], what: &str| -> Result<PluginPre<StoreState>, SnapshotError> {
+            let component = self
+                .compile(path, bytes, &sha256_hex(bytes))
+                .map_err(|e| SnapshotError::Failed(format!("the {what} does not compile: {e}")))?;
+            Linker::new(&self.engine)
+                .instantiate_pre(&component)
+                .and_then(PluginPre::new)
+                .map_err(|e| SnapshotError::Failed(format!("the {what} does not link: {e:#}")))
+        };
+        let instrumented_pre = match pre(&instrumented.wasm, "instrumented component") {
+            Ok(p) => p,
+            Err(e) => return Ok(Err(e)),
+        };
+        let (settings, assets) = plugin.init.settings_and_assets();
+        let budget = load_budget(&plugin.cfg);
+        let image = plugin.run_in(
+            budget,
+            0,
+            |store| {
+                let instance = instrumented_pre.instance_pre().instantiate(&mut *store)?;
+                let bindings = PluginIndices::new(instrumented_pre.instance_pre())?
+                    .load(&mut *store, &instance)?;
+                Ok((bindings, instance))
+            },
+            |(p, instance): &(PluginBindings, Instance), store| {
+                if let Err(e) = p
+                    .rgs_policy_policy()
+                    .call_init(&mut *store, settings, assets)?
+                {
+                    return Ok(Err(FailureCause::InitFailed(e)));
+                }
+                // Reading the state back is the host's work, not the plugin's budget.
+                let _ = store.set_fuel(plugin.cfg.fuel_per_call);
+                store.set_epoch_deadline(plugin.deadline_ticks(budget));
+                Ok(Ok(instrumented.snapshot(store, *instance)))
+            },
+        )?;
+        Ok(image.and_then(|wasm| pre(&wasm, "initialised image")))
     }
 
     /// Checks, compiles and asks a plugin for its metadata without calling `init`
@@ -368,8 +462,10 @@ impl PolicyHost {
                 settings_schema: String::new(),
                 needs_alpha: false,
             },
-            settings,
-            assets,
+            init: Init::EveryFrame { settings, assets },
+            init_mode: InitMode::EveryFrame {
+                why: "not initialised yet".to_string(),
+            },
             cfg: cfg.clone(),
             stats: PluginStats::default(),
             consecutive_failures: 0,
@@ -516,12 +612,34 @@ pub struct Outcome {
     pub fail_safe: bool,
     /// Why the plugin failed, when it did.
     pub cause: Option<FailureCause>,
-    /// Wall-clock time of the whole call (instantiation, `init`, `decide`, checks).
+    /// Wall-clock time of the whole call (instantiation, `init` where it runs per frame,
+    /// `decide`, checks).
     pub latency: Duration,
     /// Failures in a row up to and including this frame.
     pub consecutive_failures: u32,
     /// Raised when `consecutive_failures` reached the profile's limit: report loudly.
     pub alarm: bool,
+}
+
+/// What a frame's fresh instance starts from.
+enum Init {
+    /// The image `init` left at load: a frame runs `decide` only.
+    Once,
+    /// The plugin's own image: a frame runs `init` with these inputs, then `decide`.
+    EveryFrame {
+        settings: String,
+        assets: Vec<Asset>,
+    },
+}
+
+impl Init {
+    /// The inputs of `init` (empty once the plugin is initialised).
+    fn settings_and_assets(&self) -> (&str, &[Asset]) {
+        match self {
+            Init::Once => ("", &[]),
+            Init::EveryFrame { settings, assets } => (settings, assets),
+        }
+    }
 }
 
 /// A loaded, checked, pre-instantiated plugin.
@@ -532,8 +650,9 @@ pub struct Plugin {
     wit_version: String,
     sandbox: Sandbox,
     metadata: PluginMetadata,
-    settings: String,
-    assets: Vec<Asset>,
+    /// Whether `pre` starts initialised, or `init` (with these inputs) runs per frame.
+    init: Init,
+    init_mode: InitMode,
     cfg: PluginConfig,
     stats: PluginStats,
     consecutive_failures: u32,
@@ -550,6 +669,7 @@ impl std::fmt::Debug for Plugin {
             .field("sha256", &self.sha256)
             .field("wit_version", &self.wit_version)
             .field("sandbox", &self.sandbox)
+            .field("init_mode", &self.init_mode)
             .field("metadata", &self.metadata)
             .field("stats", &self.stats)
             .finish_non_exhaustive()
@@ -570,6 +690,11 @@ impl Plugin {
     /// What its imports ask of the host (none, or the deny-all WASI context).
     pub fn sandbox(&self) -> Sandbox {
         self.sandbox
+    }
+
+    /// Whether `init` ran once at load (frames start from its image) or runs per frame.
+    pub fn init_mode(&self) -> &InitMode {
+        &self.init_mode
     }
 
     /// sha256 of the component file.
@@ -598,6 +723,17 @@ impl Plugin {
             &mut Store<StoreState>,
         ) -> wasmtime::Result<Result<R, FailureCause>>,
     ) -> Result<R, FailureCause> {
+        self.run_in(budget, frame_index, |store| self.pre.instantiate(store), f)
+    }
+
+    /// [`Self::run`] on the instance `instantiate` makes in the fresh store.
+    fn run_in<I, R>(
+        &self,
+        budget: Duration,
+        frame_index: u64,
+        instantiate: impl FnOnce(&mut Store<StoreState>) -> wasmtime::Result<I>,
+        f: impl FnOnce(&I, &mut Store<StoreState>) -> wasmtime::Result<Result<R, FailureCause>>,
+    ) -> Result<R, FailureCause> {
         let wasi = (self.sandbox == Sandbox::DenyAllWasi)
             .then(|| DenyAllWasi::new(self.cfg.random_seed, frame_index));
         let mut store = Store::new(
@@ -615,9 +751,7 @@ impl Plugin {
         let _ = store.set_fuel(self.cfg.fuel_per_call);
         store.set_epoch_deadline(self.deadline_ticks(budget));
         store.epoch_deadline_trap();
-        let result = self
-            .pre
-            .instantiate(&mut store)
+        let result = instantiate(&mut store)
             .map_err(|e| (true, e))
             .and_then(|inst| f(&inst, &mut store).map_err(|e| (false, e)));
         let mut result = match result {
@@ -680,14 +814,17 @@ impl Plugin {
         }
     }
 
-    /// Decides one frame: a fresh instance, `init`, `decide`, checks. Never fails:
-    /// any fault gives the fail-safe decision with its cause.
+    /// Decides one frame: a fresh instance (initialised, or running `init` first, see
+    /// [`Self::init_mode`]), `decide`, checks. Never fails: any fault gives the fail-safe
+    /// decision with its cause.
     pub fn decide(&mut self, analysis: &FrameAnalysis) -> Outcome {
         let start = Instant::now();
-        let (settings, assets) = (&self.settings, &self.assets);
+        let init = &self.init;
         let result = self.run(self.cfg.time_per_call, analysis.frame_index, |p, store| {
             let g = p.rgs_policy_policy();
-            if let Err(e) = g.call_init(&mut *store, settings, assets)? {
+            if let Init::EveryFrame { settings, assets } = init
+                && let Err(e) = g.call_init(&mut *store, settings, assets)?
+            {
                 return Ok(Err(FailureCause::InitFailed(e)));
             }
             Ok(g.call_decide(&mut *store, analysis)?

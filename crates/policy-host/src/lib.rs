@@ -4,7 +4,11 @@
 //! - A plugin is pinned by sha256 (mismatch refused), compiled once (with a
 //!   precompiled cache keyed by sha256 + engine settings), pre-instantiated,
 //!   and every frame runs in a fresh `Store` with a memory cap, a wall-clock
-//!   epoch deadline and a fuel budget. A plugin built with the SDK imports
+//!   epoch deadline and a fuel budget. `init` runs once per load: a pure plugin's
+//!   fresh instances start from the memory image it left ([`snapshot`],
+//!   copy-on-write), so nothing one frame does reaches the next and no frame pays
+//!   for `init` again; a WASI plugin runs `init` in every frame's instance.
+//!   A plugin built with the SDK imports
 //!   nothing; one with a language runtime (Python via componentize-py, JS via
 //!   jco) may import WASI 0.2 only, answered by a deny-all context ([`wasi`]):
 //!   no files, no network, no environment, a fixed clock, seeded randomness, and
@@ -36,6 +40,7 @@ mod host;
 mod inspect;
 pub mod scaffold;
 mod settings;
+pub mod snapshot;
 pub mod text;
 mod validate;
 pub mod wasi;
@@ -45,6 +50,7 @@ pub use error::{FailureCause, LoadError};
 pub use host::{HostOptions, Outcome, Plugin, PluginStats, PolicyHost, Sandbox};
 pub use inspect::{Inspection, inspect_file};
 pub use settings::SettingsProblem;
+pub use snapshot::{InitMode, SnapshotError};
 pub use text::MAX_CAUSE_BYTES;
 pub use validate::{MAX_NAME_BYTES, MAX_REASON_BYTES, ProfileCheckError};
 

@@ -6,7 +6,9 @@ mod common;
 
 use common::{dist, frame, workspace_root};
 use rgs_policy_host::cases::{CasesFile, run};
-use rgs_policy_host::{HostOptions, Level, LoadError, PluginConfig, PolicyHost, ProfileCheckError};
+use rgs_policy_host::{
+    HostOptions, InitMode, Level, LoadError, PluginConfig, PolicyHost, ProfileCheckError,
+};
 
 fn host() -> PolicyHost {
     PolicyHost::new(HostOptions::default()).expect("host")
@@ -88,6 +90,47 @@ fn bad_settings_and_missing_assets_are_refused_at_load() {
     cfg.assets = vec![("weights".to_string(), b"RGSW\x02\0\0\0".to_vec())];
     let e = host.load(&cfg).unwrap_err().to_string();
     assert!(e.contains("format version 2"), "{e}");
+}
+
+#[test]
+fn builtins_start_from_their_initialised_image_and_decide_as_with_init_per_frame() {
+    // The spatial CNN with its weights asset: `init` parses ~160 KB of weights once, and
+    // every frame's fresh instance decides exactly as one that ran `init` itself.
+    let (path, sha) = dist("spatial-aggregation");
+    let mut cfg = PluginConfig::new(&path, &sha);
+    cfg.assets = vec![(
+        "weights".to_string(),
+        std::fs::read(workspace_root().join("plugins/spatial-aggregation/ramp-weights.rgsw"))
+            .expect("ramp weights"),
+    )];
+    cfg.time_per_call = std::time::Duration::from_secs(2);
+    let once = host().load(&cfg).expect("loads");
+    assert_eq!(once.init_mode(), &InitMode::Once);
+    let per_frame_host = PolicyHost::new(HostOptions {
+        init_once: false,
+        ..HostOptions::default()
+    })
+    .expect("host");
+    let per_frame = per_frame_host.load(&cfg).expect("loads");
+    assert!(matches!(per_frame.init_mode(), InitMode::EveryFrame { .. }));
+    let (mut once, mut per_frame) = (once, per_frame);
+    for i in 0..30u64 {
+        let d = (i as usize * 5) % 29;
+        let f = frame(
+            i,
+            Some(0.3),
+            &[
+                ("port", d, (i as usize) % (29 - d)),
+                ("starboard", 28 - d, 0),
+            ],
+        );
+        let (a, b) = (once.decide(&f), per_frame.decide(&f));
+        assert!(!a.fail_safe && !b.fail_safe, "{:?} {:?}", a.cause, b.cause);
+        assert_eq!(a.decision, b.decision, "frame {i}");
+    }
+    let (path, sha) = dist("patch-threshold");
+    let p = host().load(&PluginConfig::new(&path, &sha)).expect("loads");
+    assert_eq!(p.init_mode(), &InitMode::Once);
 }
 
 #[test]

@@ -12,7 +12,9 @@ mod common;
 use common::skip::skip;
 use common::{frame, workspace_root};
 use rgs_policy_host::cases::{CasesFile, run};
-use rgs_policy_host::{HostOptions, Outcome, PluginConfig, PolicyHost, Sandbox, sha256_hex};
+use rgs_policy_host::{
+    HostOptions, InitMode, Outcome, PluginConfig, PolicyHost, Sandbox, sha256_hex,
+};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Duration;
@@ -97,6 +99,12 @@ fn python_example_loads_and_passes_its_cases() {
     let cfg = python_cfg(&path, &bytes);
     let mut p = host.load(&cfg).expect("the Python example loads");
     assert_eq!(p.sandbox(), Sandbox::DenyAllWasi);
+    // A WASI plugin is not snapshotted: its `init` runs in every frame's instance.
+    assert!(
+        matches!(p.init_mode(), InitMode::EveryFrame { why } if why.contains("WASI")),
+        "{:?}",
+        p.init_mode()
+    );
     assert_eq!(p.metadata().name, "coral-guard-py");
     assert_eq!(p.wit_version(), "1.0.0");
     assert!(p.metadata().needs_alpha);
