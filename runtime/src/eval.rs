@@ -4,7 +4,7 @@
 //!   from folders of patches per class, or a CSV of `image,row,col,label` grid cells;
 //! - decisions: deploy precision / recall / accuracy / F1 (Table III) from frames in
 //!   `Deploy/` and `No-Deploy/` folders (or a CSV `image,label`), and the same over a sweep
-//!   of α written as a PR curve (CSV and SVG);
+//!   of α written as a PR curve (CSV, SVG and PNG);
 //! - coverage: per frame, predicted coral coverage against the point-count coverage of
 //!   CoralNet-style point annotations, and the mean absolute error.
 //!
@@ -162,7 +162,7 @@ pub fn patches_from_folders(
         .filter(|p| p.is_dir())
         .collect();
     folders.sort();
-    let bar = crate::progress::Progress::new(progress, None, "patches");
+    let mut images = Vec::new();
     for f in folders {
         let label = f
             .file_name()
@@ -179,12 +179,16 @@ pub fn patches_from_folders(
                 classes: classes.join(", "),
             });
         };
-        for img in images_in(&f)? {
-            let a = engine.analyze(&img)?;
-            conf.add(truth, a.patches[0].argmax);
-            bar.inc(1);
-        }
+        images.extend(images_in(&f)?.into_iter().map(|img| (img, truth)));
     }
+    let bar = crate::progress::Progress::new(progress, Some(images.len() as u64), "patches");
+    let truths: Vec<usize> = images.iter().map(|(_, t)| *t).collect();
+    let paths = images.into_iter().map(|(img, _)| img).collect();
+    analyse_in_order(&mut engine, paths, |i, a| {
+        conf.add(truths[i], a.patches[0].argmax);
+        bar.inc(1);
+        Ok(())
+    })?;
     bar.finish();
     Ok(conf)
 }
@@ -242,10 +246,12 @@ pub fn patches_from_csv(
     }
     let mut conf = Confusion::new(classes);
     let bar = crate::progress::Progress::new(progress, Some(by_image.len() as u64), "images");
-    for (image, cells) in by_image {
-        let a = engine.analyze(&dir.join(&image))?;
+    let by_image: Vec<_> = by_image.into_iter().collect();
+    let paths = by_image.iter().map(|(image, _)| dir.join(image)).collect();
+    analyse_in_order(&mut engine, paths, |i, a| {
+        let (image, cells) = &by_image[i];
         bar.inc(1);
-        for (_, r, c, truth) in cells {
+        for &(_, r, c, truth) in cells {
             let k = (r * cols_n + c) as usize;
             let p = a.patches.get(k).ok_or_else(|| {
                 input_err(
@@ -255,7 +261,8 @@ pub fn patches_from_csv(
             })?;
             conf.add(truth, p.argmax);
         }
-    }
+        Ok(())
+    })?;
     bar.finish();
     Ok(conf)
 }
@@ -355,31 +362,46 @@ pub fn analyse_labelled_frames(
         .first()
         .map(|c| c.id.to_string())
         .unwrap_or_else(|| "camera".into());
-    let mut out = Vec::new();
-    let mut photo = FullFrame::default();
+    let mut analysed = Vec::with_capacity(frames.len());
     let bar = crate::progress::Progress::new(progress, Some(frames.len() as u64), "frames");
-    for (p, deploy, region) in frames {
-        bar.inc(1);
-        let (a, frame) = match region {
-            None => (engine.analyze(&p)?, p.display().to_string()),
-            Some((reg, line)) => {
-                let name = PathBuf::from(format!(
-                    "{}[top {}, left {}, {} x {}]",
-                    p.display(),
-                    reg.top,
-                    reg.left,
-                    reg.height,
-                    reg.width
-                ));
-                let (w, h, rgb) = photo
-                    .crop(&p, &reg, engine.config())
-                    .map_err(|e| input_err(source, format!("line {line}: {e}")))?;
-                (
-                    engine.analyze_rgb(&name, w, h, &rgb)?,
-                    name.display().to_string(),
-                )
-            }
-        };
+    if frames.iter().all(|(_, _, region)| region.is_none()) {
+        // Whole photos: decode workers run ahead of the model.
+        let paths = frames.iter().map(|(p, _, _)| p.clone()).collect();
+        analyse_in_order(&mut engine, paths, |i, a| {
+            bar.inc(1);
+            analysed.push((a, frames[i].0.display().to_string(), frames[i].1));
+            Ok(())
+        })?;
+    } else {
+        // Windows of photos: each photo decoded once for all its windows, in order.
+        let mut photo = FullFrame::default();
+        for (p, deploy, region) in frames {
+            bar.inc(1);
+            let (a, frame) = match region {
+                None => (engine.analyze(&p)?, p.display().to_string()),
+                Some((reg, line)) => {
+                    let name = PathBuf::from(format!(
+                        "{}[top {}, left {}, {} x {}]",
+                        p.display(),
+                        reg.top,
+                        reg.left,
+                        reg.height,
+                        reg.width
+                    ));
+                    let (w, h, rgb) = photo
+                        .crop(&p, &reg, engine.config())
+                        .map_err(|e| input_err(source, format!("line {line}: {e}")))?;
+                    (
+                        engine.analyze_rgb(&name, w, h, &rgb)?,
+                        name.display().to_string(),
+                    )
+                }
+            };
+            analysed.push((a, frame, deploy));
+        }
+    }
+    let mut out = Vec::with_capacity(analysed.len());
+    for (a, frame, deploy) in analysed {
         out.push(LabelledAnalysis {
             frame,
             deploy,
@@ -654,51 +676,31 @@ pub fn sweep_csv(sweep: &[SweepPoint]) -> String {
     s
 }
 
-/// The PR curve as an SVG plot (recall on x, precision on y, α labels).
-pub fn sweep_svg(sweep: &[SweepPoint], title: &str) -> String {
-    let (w, h, m) = (480.0, 400.0, 50.0);
-    let x = |r: f64| m + r * (w - 2.0 * m);
-    let y = |p: f64| h - m - p * (h - 2.0 * m);
-    let mut s = format!(
-        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\" viewBox=\"0 0 {w} {h}\">\
-<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\
-<text x=\"{}\" y=\"24\" text-anchor=\"middle\" font-family=\"sans-serif\" font-size=\"14\">{}</text>\
-<line x1=\"{m}\" y1=\"{}\" x2=\"{}\" y2=\"{}\" stroke=\"black\"/><line x1=\"{m}\" y1=\"{m}\" x2=\"{m}\" y2=\"{}\" stroke=\"black\"/>\
-<text x=\"{}\" y=\"{}\" text-anchor=\"middle\" font-family=\"sans-serif\" font-size=\"12\">deploy recall</text>\
-<text x=\"14\" y=\"{}\" font-family=\"sans-serif\" font-size=\"12\" transform=\"rotate(-90 14 {})\" text-anchor=\"middle\">deploy precision</text>",
-        w / 2.0,
-        title.replace('&', "&amp;").replace('<', "&lt;"),
-        h - m,
-        w - m,
-        h - m,
-        h - m,
-        w / 2.0,
-        h - 12.0,
-        h / 2.0,
-        h / 2.0
-    );
-    for t in [0.0, 0.25, 0.5, 0.75, 1.0] {
-        s.push_str(&format!(
-            "<text x=\"{:.1}\" y=\"{:.1}\" font-size=\"10\" font-family=\"sans-serif\" text-anchor=\"middle\">{t}</text><text x=\"{:.1}\" y=\"{:.1}\" font-size=\"10\" font-family=\"sans-serif\" text-anchor=\"end\">{t}</text>",
-            x(t), h - m + 14.0, m - 4.0, y(t) + 3.0
-        ));
-    }
-    let pts: Vec<String> = sweep
+fn pr_points(sweep: &[SweepPoint]) -> Vec<rgs_survey::report::plot::PrPoint> {
+    sweep
         .iter()
-        .map(|p| format!("{:.1},{:.1}", x(p.recall), y(p.precision)))
-        .collect();
-    s.push_str(&format!(
-        "<polyline fill=\"none\" stroke=\"#1f6feb\" stroke-width=\"2\" points=\"{}\"/>",
-        pts.join(" ")
-    ));
-    for p in sweep {
-        s.push_str(&format!(
-            "<circle cx=\"{:.1}\" cy=\"{:.1}\" r=\"3\" fill=\"#1f6feb\"><title>alpha {:.2}: precision {:.3}, recall {:.3}</title></circle>",
-            x(p.recall), y(p.precision), p.alpha, p.precision, p.recall
-        ));
-    }
-    s.push_str("</svg>\n");
-    s
+        .map(|p| rgs_survey::report::plot::PrPoint {
+            alpha: f64::from(p.alpha),
+            precision: p.precision,
+            recall: p.recall,
+        })
+        .collect()
+}
+
+/// The PR curve as an SVG plot (recall on x, precision on y, α labels), drawn by plotters.
+pub fn sweep_svg(
+    sweep: &[SweepPoint],
+    title: &str,
+) -> Result<String, rgs_survey::report::plot::PlotError> {
+    rgs_survey::report::plot::pr_curve_svg(&pr_points(sweep), title)
+}
+
+/// The same plot as [`sweep_svg`], as a PNG image.
+pub fn sweep_png(
+    sweep: &[SweepPoint],
+    title: &str,
+) -> Result<Vec<u8>, rgs_survey::report::plot::PlotError> {
+    rgs_survey::report::plot::pr_curve_png(&pr_points(sweep), title)
 }
 
 /// One frame's coverage.
@@ -769,13 +771,15 @@ pub fn coverage(
     let mut engine = rgs_infer::Engine::new(cfg).map_err(EvalError::Model)?;
     let mut out = Vec::new();
     let bar = crate::progress::Progress::new(progress, Some(truth.len() as u64), "images");
-    for (name, (pts, n)) in truth {
+    let present: Vec<(&String, &(f64, usize))> = truth
+        .iter()
+        .filter(|(name, _)| images.join(name).exists())
+        .collect();
+    bar.inc((truth.len() - present.len()) as u64);
+    let paths = present.iter().map(|(name, _)| images.join(name)).collect();
+    analyse_in_order(&mut engine, paths, |i, a| {
+        let (name, (pts, n)) = present[i];
         bar.inc(1);
-        let p = images.join(name);
-        if !p.exists() {
-            continue;
-        }
-        let a = engine.analyze(&p)?;
         let hits = a.patches.iter().filter(|x| Some(x.argmax) == coral).count();
         out.push(CoverageRow {
             frame: name.clone(),
@@ -783,7 +787,8 @@ pub fn coverage(
             points: *pts,
             n_points: *n,
         });
-    }
+        Ok(())
+    })?;
     bar.finish();
     Ok(out)
 }
@@ -797,4 +802,31 @@ pub fn coverage_mae(rows: &[CoverageRow]) -> f64 {
         .map(|r| (r.predicted - r.points).abs())
         .sum::<f64>()
         / rows.len() as f64
+}
+
+/// Analyses `paths` through the engine's decode pipeline (workers ahead of the model);
+/// `each` gets the index and analysis of every frame in order. The first error, a frame's or
+/// `each`'s, ends it.
+fn analyse_in_order(
+    engine: &mut rgs_infer::Engine,
+    paths: Vec<PathBuf>,
+    mut each: impl FnMut(usize, rgs_infer::FrameAnalysis) -> Result<(), EvalError>,
+) -> Result<(), EvalError> {
+    let options = rgs_infer::PipelineOptions::for_engine(engine);
+    let mut i = 0;
+    let mut failed = None;
+    engine.analyze_all(paths, options, |_, r| {
+        let r = r
+            .map_err(|e| EvalError::Infer(e.into_infer()))
+            .and_then(|a| each(i, a.analysis));
+        i += 1;
+        match r {
+            Ok(()) => std::ops::ControlFlow::Continue(()),
+            Err(e) => {
+                failed = Some(e);
+                std::ops::ControlFlow::Break(())
+            }
+        }
+    })?;
+    failed.map_or(Ok(()), Err)
 }

@@ -1,9 +1,14 @@
 //! The offline HTML report of a survey: one self-contained page (no network: the vessel has
 //! none) with the summary, deploy rate, coral coverage along the track, a track plot with
 //! deploy / no-deploy colours (the paper's Fig. 5) and thumbnails of the overlays.
+//!
+//! The page is a `maud` template (which escapes every value put in it); the plots are
+//! drawn by `plotters` ([`plot`]) and inlined as SVG.
+
+pub mod plot;
 
 use crate::record::DecisionRecord;
-use std::fmt::Write as _;
+use maud::{DOCTYPE, Markup, PreEscaped, html};
 
 /// What the report needs besides the records.
 #[derive(Debug, Clone, Default)]
@@ -18,19 +23,89 @@ pub struct ReportInfo {
     pub dropped_sets: u64,
 }
 
-fn esc(s: &str) -> String {
-    s.replace('&', "&amp;")
-        .replace('<', "&lt;")
-        .replace('>', "&gt;")
-        .replace('"', "&quot;")
-}
-
 fn median(mut v: Vec<f64>) -> Option<f64> {
     if v.is_empty() {
         return None;
     }
     v.sort_by(f64::total_cmp);
     Some(v[v.len() / 2])
+}
+
+const STYLE: &str = "body{font-family:system-ui,sans-serif;margin:1.5rem;color:#123;max-width:70rem}\
+h1{font-size:1.4rem} table{border-collapse:collapse} td,th{border:1px solid #ccd;padding:.2rem .5rem;text-align:left}\
+.kpi td:first-child{font-weight:600} .deploy{color:#16803c} .nodeploy{color:#b42318}\
+.thumbs img{width:180px;margin:.2rem;border:1px solid #ccd} svg{background:#f4f8fb;border:1px solid #ccd}\
+.plot-error{color:#b42318}";
+
+/// Fills the per-frame-set table from the embedded data (sortable by column).
+const SCRIPT: &str = r#"
+(function(){
+  var rows = JSON.parse(document.getElementById('rgs-data').textContent);
+  var tbody = document.querySelector('#records tbody');
+  function draw(){
+    tbody.textContent = '';
+    rows.forEach(function(r){
+      var tr = document.createElement('tr');
+      r.forEach(function(v, i){
+        var td = document.createElement('td');
+        if (i === 1) { td.className = v ? 'deploy' : 'nodeploy'; v = v ? 'yes' : 'no'; }
+        if ((i === 2 || i === 3) && typeof v === 'number') { v = v.toFixed(3); }
+        td.textContent = v === null ? '-' : String(v);
+        tr.appendChild(td);
+      });
+      tbody.appendChild(tr);
+    });
+  }
+  document.querySelectorAll('#records th').forEach(function(th, i){
+    th.style.cursor = 'pointer';
+    th.addEventListener('click', function(){
+      rows.sort(function(a, b){ return a[i] < b[i] ? -1 : a[i] > b[i] ? 1 : 0; });
+      draw();
+    });
+  });
+  draw();
+  document.body.setAttribute('data-rgs-rendered', String(rows.length));
+})();
+"#;
+
+/// A plot inlined in the page, in an element with the plot's id; a plot that could not
+/// be drawn says why instead.
+fn plot(id: &str, label: &str, svg: Result<String, plot::PlotError>) -> Markup {
+    html! {
+        div.plot id=(id) role="img" aria-label=(label) {
+            @match svg {
+                // plotters escapes the text it writes into the SVG.
+                Ok(svg) => (PreEscaped(svg)),
+                Err(e) => p.plot-error { (e) },
+            }
+        }
+    }
+}
+
+/// The records as the JSON the script reads, safe inside a `<script>` element: every `<`
+/// (only ever inside a string) written as `\u003c`.
+fn records_json(records: &[DecisionRecord]) -> String {
+    let rows: Vec<serde_json::Value> = records
+        .iter()
+        .map(|r| {
+            serde_json::json!([
+                r.seq,
+                r.decision.deploy,
+                r.decision.score,
+                r.coverage,
+                r.actuation
+                    .iter()
+                    .filter(|a| a.triggered)
+                    .map(|a| a.dispenser.clone())
+                    .collect::<Vec<_>>()
+                    .join(","),
+                r.decision.reason,
+            ])
+        })
+        .collect();
+    serde_json::to_string(&rows)
+        .unwrap_or_else(|_| "[]".into())
+        .replace('<', "\\u003c")
 }
 
 /// Renders the report.
@@ -59,171 +134,222 @@ pub fn render(records: &[DecisionRecord], info: &ReportInfo) -> String {
             100.0 * a as f64 / n as f64
         }
     };
+    let summary = [
+        ("Frame sets decided", n.to_string()),
+        (
+            "Deploy decisions",
+            format!("{deploys} ({:.1} %)", pct(deploys)),
+        ),
+        ("Devices dropped", drops.to_string()),
+        ("Fail-safe decisions", fail_safe.to_string()),
+        (
+            "Frame sets dropped under backpressure",
+            info.dropped_sets.to_string(),
+        ),
+        (
+            "Mean coral coverage",
+            mean_cov
+                .map(|c| format!("{:.1} %", c * 100.0))
+                .unwrap_or_else(|| "-".into()),
+        ),
+        (
+            "Median latency per frame set",
+            med_total
+                .map(|t| format!("{t:.1} ms"))
+                .unwrap_or_else(|| "-".into()),
+        ),
+    ];
 
-    let mut h = String::new();
-    let _ = write!(
-        h,
-        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">\
-<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">\
-<title>RGS survey report: {name}</title>\n<style>\
-body{{font-family:system-ui,sans-serif;margin:1.5rem;color:#123;max-width:70rem}}\
-h1{{font-size:1.4rem}} table{{border-collapse:collapse}} td,th{{border:1px solid #ccd;padding:.2rem .5rem;text-align:left}}\
-.kpi td:first-child{{font-weight:600}} .deploy{{color:#16803c}} .nodeploy{{color:#b42318}}\
-.thumbs img{{width:180px;margin:.2rem;border:1px solid #ccd}} svg{{background:#f4f8fb;border:1px solid #ccd}}\
-</style></head><body>\n<h1>Survey report: {name}</h1>\n<p>{desc}</p>\n",
-        name = esc(&info.profile_name),
-        desc = esc(&info.description)
-    );
-    let _ = write!(
-        h,
-        "<h2>Summary</h2>\n<table class=\"kpi\" id=\"summary\">\
-<tr><td>Frame sets decided</td><td>{n}</td></tr>\
-<tr><td>Deploy decisions</td><td>{deploys} ({:.1} %)</td></tr>\
-<tr><td>Devices dropped</td><td>{drops}</td></tr>\
-<tr><td>Fail-safe decisions</td><td>{fail_safe}</td></tr>\
-<tr><td>Frame sets dropped under backpressure</td><td>{}</td></tr>\
-<tr><td>Mean coral coverage</td><td>{}</td></tr>\
-<tr><td>Median latency per frame set</td><td>{}</td></tr></table>\n",
-        pct(deploys),
-        info.dropped_sets,
-        mean_cov
-            .map(|c| format!("{:.1} %", c * 100.0))
-            .unwrap_or_else(|| "-".into()),
-        med_total
-            .map(|t| format!("{t:.1} ms"))
-            .unwrap_or_else(|| "-".into()),
-    );
-
-    // Track plot: GPS when every record has it, else along-track order.
-    let (w, hgt, pad) = (640.0, 320.0, 20.0);
-    let with_gps: Vec<_> = records
-        .iter()
-        .filter_map(|r| r.gps.map(|g| (r, g)))
-        .collect();
-    let _ = write!(
-        h,
-        "<h2>Track</h2>\n<svg id=\"track\" width=\"{w}\" height=\"{hgt}\" viewBox=\"0 0 {w} {hgt}\" role=\"img\" aria-label=\"survey track\">"
-    );
-    if !with_gps.is_empty() && with_gps.len() == n {
-        let (mut la0, mut la1, mut lo0, mut lo1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
-        for (_, g) in &with_gps {
-            la0 = la0.min(g.lat);
-            la1 = la1.max(g.lat);
-            lo0 = lo0.min(g.lon);
-            lo1 = lo1.max(g.lon);
+    let page = html! {
+        (DOCTYPE)
+        html lang="en" {
+            head {
+                meta charset="utf-8";
+                meta name="viewport" content="width=device-width, initial-scale=1";
+                title { "RGS survey report: " (info.profile_name) }
+                style { (PreEscaped(STYLE)) }
+            }
+            body {
+                h1 { "Survey report: " (info.profile_name) }
+                p { (info.description) }
+                h2 { "Summary" }
+                table.kpi id="summary" {
+                    @for (what, value) in &summary {
+                        tr { td { (what) } td { (value) } }
+                    }
+                }
+                // GPS when every record has it, else along-track order.
+                h2 { "Track" }
+                (plot("track", "survey track", plot::track_svg(records)))
+                p {
+                    span.deploy { "\u{25cf} deploy" }
+                    " \u{a0} "
+                    span.nodeploy { "\u{25cf} no deploy" }
+                }
+                h2 { "Coral coverage along the track" }
+                (plot("coverage", "coverage", plot::coverage_svg(records)))
+                @if !info.overlays.is_empty() {
+                    h2 { "Overlays" }
+                    div.thumbs {
+                        @for (seq, p) in &info.overlays {
+                            a href=(p) { img src=(p) alt={ "frame set " (seq) } loading="lazy"; }
+                        }
+                    }
+                }
+                // Per-frame-set table, filled from the embedded data by the script.
+                h2 { "Frame sets" }
+                table id="records" {
+                    thead {
+                        tr {
+                            th { "seq" } th { "deploy" } th { "score" }
+                            th { "coverage" } th { "dropped" } th { "reason" }
+                        }
+                    }
+                    tbody {}
+                }
+                script id="rgs-data" type="application/json" { (PreEscaped(records_json(records))) }
+                script { (PreEscaped(SCRIPT)) }
+            }
         }
-        // Equirectangular around the track's middle: longitude shrinks with cos(latitude),
-        // and the track is centred so that a straight line along a parallel stays visible.
-        let k = ((la0 + la1) / 2.0).to_radians().cos().max(1e-6);
-        let (mx, my) = ((lo0 + lo1) / 2.0 * k, (la0 + la1) / 2.0);
-        let sx = (w - 2.0 * pad) / ((lo1 - lo0) * k).max(1e-9);
-        let sy = (hgt - 2.0 * pad) / (la1 - la0).max(1e-9);
-        let s = sx.min(sy);
-        for (r, g) in &with_gps {
-            let x = w / 2.0 + (g.lon * k - mx) * s;
-            let y = hgt / 2.0 - (g.lat - my) * s;
-            point(&mut h, x, y, r);
-        }
-    } else {
-        let step = (w - 2.0 * pad) / (n.max(2) - 1) as f64;
-        for (i, r) in records.iter().enumerate() {
-            point(&mut h, pad + i as f64 * step, hgt / 2.0, r);
-        }
-    }
-    h.push_str("</svg>\n<p><span class=\"deploy\">&#9679; deploy</span> &nbsp; <span class=\"nodeploy\">&#9679; no deploy</span></p>\n");
-
-    // Coverage along the track.
-    let _ = write!(
-        h,
-        "<h2>Coral coverage along the track</h2>\n<svg id=\"coverage\" width=\"{w}\" height=\"160\" viewBox=\"0 0 {w} 160\" role=\"img\" aria-label=\"coverage\"><polyline fill=\"none\" stroke=\"#d9480f\" stroke-width=\"2\" points=\""
-    );
-    let step = (w - 2.0 * pad) / (n.max(2) - 1) as f64;
-    for (i, r) in records.iter().enumerate() {
-        if let Some(c) = r.coverage {
-            let _ = write!(h, "{:.1},{:.1} ", pad + i as f64 * step, 150.0 - c * 140.0);
-        }
-    }
-    h.push_str("\"/></svg>\n");
-
-    if !info.overlays.is_empty() {
-        h.push_str("<h2>Overlays</h2>\n<div class=\"thumbs\">");
-        for (seq, p) in &info.overlays {
-            let _ = write!(
-                h,
-                "<a href=\"{p}\"><img src=\"{p}\" alt=\"frame set {seq}\" loading=\"lazy\"></a>",
-                p = esc(p)
-            );
-        }
-        h.push_str("</div>\n");
-    }
-
-    // Per-frame-set table, filled from the embedded data by the script (sortable by column).
-    h.push_str("<h2>Frame sets</h2>\n<table id=\"records\"><thead><tr><th>seq</th><th>deploy</th><th>score</th><th>coverage</th><th>dropped</th><th>reason</th></tr></thead><tbody></tbody></table>\n");
-    let rows: Vec<serde_json::Value> = records
-        .iter()
-        .map(|r| {
-            serde_json::json!([
-                r.seq,
-                r.decision.deploy,
-                r.decision.score,
-                r.coverage,
-                r.actuation
-                    .iter()
-                    .filter(|a| a.triggered)
-                    .map(|a| a.dispenser.clone())
-                    .collect::<Vec<_>>()
-                    .join(","),
-                r.decision.reason,
-            ])
-        })
-        .collect();
-    let data = serde_json::to_string(&rows)
-        .unwrap_or_else(|_| "[]".into())
-        .replace("</", "<\\/");
-    let _ = write!(
-        h,
-        "<script id=\"rgs-data\" type=\"application/json\">{data}</script>\n<script>\n\
-(function(){{\n\
-  var rows = JSON.parse(document.getElementById('rgs-data').textContent);\n\
-  var tbody = document.querySelector('#records tbody');\n\
-  function draw(){{\n\
-    tbody.textContent = '';\n\
-    rows.forEach(function(r){{\n\
-      var tr = document.createElement('tr');\n\
-      r.forEach(function(v, i){{\n\
-        var td = document.createElement('td');\n\
-        if (i === 1) {{ td.className = v ? 'deploy' : 'nodeploy'; v = v ? 'yes' : 'no'; }}\n\
-        if ((i === 2 || i === 3) && typeof v === 'number') {{ v = v.toFixed(3); }}\n\
-        td.textContent = v === null ? '-' : String(v);\n\
-        tr.appendChild(td);\n\
-      }});\n\
-      tbody.appendChild(tr);\n\
-    }});\n\
-  }}\n\
-  document.querySelectorAll('#records th').forEach(function(th, i){{\n\
-    th.style.cursor = 'pointer';\n\
-    th.addEventListener('click', function(){{\n\
-      rows.sort(function(a, b){{ return a[i] < b[i] ? -1 : a[i] > b[i] ? 1 : 0; }});\n\
-      draw();\n\
-    }});\n\
-  }});\n\
-  draw();\n\
-  document.body.setAttribute('data-rgs-rendered', String(rows.length));\n\
-}})();\n</script>\n</body></html>\n"
-    );
-    h
+    };
+    let mut out = page.into_string();
+    out.push('\n');
+    out
 }
 
-fn point(h: &mut String, x: f64, y: f64, r: &DecisionRecord) {
-    let color = if r.decision.deploy {
-        "#16803c"
-    } else {
-        "#b42318"
-    };
-    let _ = write!(
-        h,
-        "<circle cx=\"{x:.1}\" cy=\"{y:.1}\" r=\"5\" fill=\"{color}\"><title>frame set {}: {}</title></circle>",
-        r.seq,
-        esc(&r.decision.reason)
-    );
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn record(
+        seq: u64,
+        deploy: bool,
+        coverage: Option<f64>,
+        gps: bool,
+        reason: &str,
+    ) -> DecisionRecord {
+        let mut v = serde_json::json!({
+            "format": 1,
+            "seq": seq,
+            "written_at_ms": 0,
+            "frames": [],
+            "decision": { "policy": "primary", "deploy": deploy, "score": 0.5, "reason": reason },
+            "hashes": { "profile": "", "model": "", "plugin": "" },
+            "latency_ms": {
+                "read": 0.0, "decode": 0.0, "preprocess": 0.0, "inference": 0.0,
+                "decide": 0.0, "actuate": 0.0, "record": 0.0, "total": 10.0
+            },
+        });
+        if let Some(c) = coverage {
+            v["coverage"] = c.into();
+        }
+        if gps {
+            v["gps"] = serde_json::json!({ "lat": -16.5 + seq as f64 * 1e-4, "lon": 145.9 });
+        }
+        serde_json::from_value(v).expect("a record")
+    }
+
+    #[test]
+    fn hostile_text_is_escaped() {
+        let info = ReportInfo {
+            profile_name: "reef <b>\"bold\"</b> & co".into(),
+            description: "<script>alert('x')</script>".into(),
+            overlays: vec![(0, "overlays/a\"b<c>.jpg".into())],
+            dropped_sets: 0,
+        };
+        let recs = [record(
+            0,
+            true,
+            Some(0.5),
+            false,
+            "</script><script>alert(1)</script>",
+        )];
+        let html = render(&recs, &info);
+        assert!(!html.contains("<script>alert"), "{html}");
+        assert!(!html.contains("<b>"), "{html}");
+        assert!(
+            html.contains("&lt;script&gt;alert('x')&lt;/script&gt;"),
+            "{html}"
+        );
+        assert!(
+            html.contains("<title>RGS survey report: reef &lt;b&gt;&quot;bold&quot;&lt;/b&gt; &amp; co</title>"),
+            "{html}"
+        );
+        assert!(
+            html.contains("src=\"overlays/a&quot;b&lt;c&gt;.jpg\""),
+            "{html}"
+        );
+        // The reason reaches the script's data intact, without closing the element.
+        let data = html
+            .split("<script id=\"rgs-data\" type=\"application/json\">")
+            .nth(1)
+            .and_then(|s| s.split("</script>").next())
+            .expect("the data element");
+        let rows: serde_json::Value = serde_json::from_str(data).expect("the data is JSON");
+        assert_eq!(rows[0][5], "</script><script>alert(1)</script>");
+        assert_eq!(html.matches("<script").count(), 2);
+    }
+
+    #[test]
+    fn the_page_keeps_its_ids_and_summary() {
+        let recs: Vec<_> = (0..6)
+            .map(|i| record(i, i % 2 == 0, Some(i as f64 / 10.0), true, "ok"))
+            .collect();
+        let html = render(&recs, &ReportInfo::default());
+        assert!(html.starts_with("<!DOCTYPE html><html lang=\"en\">"));
+        for id in ["summary", "track", "coverage", "records", "rgs-data"] {
+            assert!(html.contains(&format!("id=\"{id}\"")), "id {id}");
+        }
+        assert_eq!(html.matches("<tr><td>").count(), 7, "seven summary rows");
+        assert!(html.contains("<tr><td>Deploy decisions</td><td>3 (50.0 %)</td></tr>"));
+        assert!(html.contains("<tr><td>Mean coral coverage</td><td>25.0 %</td></tr>"));
+        assert!(html.contains("<tr><td>Median latency per frame set</td><td>10.0 ms</td></tr>"));
+        assert!(html.contains("data-rgs-rendered"));
+        assert!(!html.contains("plot-error\">"), "both plots drawn");
+    }
+
+    #[test]
+    fn the_plots_are_svg_with_the_records() {
+        let recs: Vec<_> = (0..5)
+            .map(|i| record(i, i < 2, if i == 3 { None } else { Some(0.2) }, true, "ok"))
+            .collect();
+        for gps in [true, false] {
+            let recs: Vec<_> = recs
+                .iter()
+                .cloned()
+                .map(|mut r| {
+                    if !gps {
+                        r.gps = None;
+                    }
+                    r
+                })
+                .collect();
+            let track = plot::track_svg(&recs).expect("track");
+            let doc = roxmltree::Document::parse(&track).expect("the track SVG is XML");
+            let fills: Vec<_> = doc
+                .descendants()
+                .filter(|n| n.tag_name().name() == "circle")
+                .filter_map(|n| n.attribute("fill"))
+                .collect();
+            assert_eq!(
+                fills,
+                ["#16803C", "#16803C", "#B42318", "#B42318", "#B42318"],
+                "gps {gps}"
+            );
+        }
+        let cov = plot::coverage_svg(&recs).expect("coverage");
+        let doc = roxmltree::Document::parse(&cov).expect("the coverage SVG is XML");
+        let line = doc
+            .descendants()
+            .find(|n| n.tag_name().name() == "polyline" && n.attribute("stroke") == Some("#D9480F"))
+            .expect("the coverage line");
+        assert_eq!(
+            line.attribute("points")
+                .map(|p| p.split_whitespace().count()),
+            Some(4)
+        );
+        // No records: still a page, with empty plots.
+        let html = render(&[], &ReportInfo::default());
+        assert!(html.contains("id=\"track\"") && !html.contains("plot-error\">"));
+    }
 }

@@ -57,7 +57,7 @@ pub enum EvalCmd {
         /// Only the CSV rows whose `split` column is this (e.g. `test`).
         #[arg(long, conflicts_with = "log")]
         split: Option<String>,
-        /// Write `pr-curve.csv` and `pr-curve.svg` here.
+        /// Write `pr-curve.csv`, `pr-curve.svg` and `pr-curve.png` here.
         #[arg(long)]
         plots: Option<PathBuf>,
         /// Output format.
@@ -169,10 +169,9 @@ pub fn run(cmd: &EvalCmd) -> Result<ExitCode> {
                 std::fs::create_dir_all(dir)
                     .with_context(|| format!("creating {}", dir.display()))?;
                 std::fs::write(dir.join("pr-curve.csv"), eval::sweep_csv(&sweep))?;
-                std::fs::write(
-                    dir.join("pr-curve.svg"),
-                    eval::sweep_svg(&sweep, &format!("{}: deploy PR over alpha", prof.name)),
-                )?;
+                let title = format!("{}: deploy PR over alpha", prof.name);
+                std::fs::write(dir.join("pr-curve.svg"), eval::sweep_svg(&sweep, &title)?)?;
+                std::fs::write(dir.join("pr-curve.png"), eval::sweep_png(&sweep, &title)?)?;
             }
             let d = conf.class(1);
             match format {

@@ -1,0 +1,405 @@
+//! The plots, drawn with `plotters`: the PR curve over α (`rgs eval decisions --plots`, SVG
+//! and PNG) and the report's track and coverage plots (inline SVG).
+//!
+//! Text is measured (and, in PNGs, rasterised) with the DejaVu Sans Bold the crate bundles,
+//! registered with plotters as `sans-serif`: no system font is looked up, so the plots come
+//! out the same on a vessel's computer as in CI.
+
+use crate::record::DecisionRecord;
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
+use plotters::style::{FontStyle, register_font};
+use std::sync::OnceLock;
+
+// The bundled font, the overlays' own.
+use crate::overlay::FONT;
+
+/// Plot errors.
+#[derive(Debug, thiserror::Error)]
+pub enum PlotError {
+    /// The bundled font did not load.
+    #[error("plot: the bundled font does not load")]
+    Font,
+    /// Drawing failed.
+    #[error("plot: {0}")]
+    Draw(String),
+    /// Encoding the PNG failed.
+    #[error("plot: encoding the PNG: {0}")]
+    Png(String),
+}
+
+impl<E: std::error::Error + Send + Sync> From<DrawingAreaErrorKind<E>> for PlotError {
+    fn from(e: DrawingAreaErrorKind<E>) -> Self {
+        PlotError::Draw(e.to_string())
+    }
+}
+
+/// Registers the bundled font as plotters' `sans-serif` (once per process).
+fn fonts() -> Result<(), PlotError> {
+    static REGISTERED: OnceLock<bool> = OnceLock::new();
+    let ok =
+        *REGISTERED.get_or_init(|| register_font("sans-serif", FontStyle::Normal, FONT).is_ok());
+    if ok { Ok(()) } else { Err(PlotError::Font) }
+}
+
+/// Draws on an SVG backend and returns the document.
+fn svg(
+    size: (u32, u32),
+    draw: impl FnOnce(DrawingArea<SVGBackend<'_>, Shift>) -> Result<(), PlotError>,
+) -> Result<String, PlotError> {
+    fonts()?;
+    let mut out = String::new();
+    {
+        let root = SVGBackend::with_string(&mut out, size).into_drawing_area();
+        draw(root)?;
+    }
+    Ok(out)
+}
+
+/// Draws on an RGB bitmap and returns it encoded as PNG.
+fn png(
+    size: (u32, u32),
+    draw: impl FnOnce(DrawingArea<BitMapBackend<'_>, Shift>) -> Result<(), PlotError>,
+) -> Result<Vec<u8>, PlotError> {
+    fonts()?;
+    let mut rgb = vec![0u8; size.0 as usize * size.1 as usize * 3];
+    {
+        let root = BitMapBackend::with_buffer(&mut rgb, size).into_drawing_area();
+        draw(root)?;
+    }
+    let img = image::RgbImage::from_raw(size.0, size.1, rgb)
+        .ok_or_else(|| PlotError::Png("buffer size".into()))?;
+    let mut out = std::io::Cursor::new(Vec::new());
+    img.write_to(&mut out, image::ImageFormat::Png)
+        .map_err(|e| PlotError::Png(e.to_string()))?;
+    Ok(out.into_inner())
+}
+
+/// One point of the α sweep.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PrPoint {
+    /// The α the decisions were taken at.
+    pub alpha: f64,
+    /// Deploy precision.
+    pub precision: f64,
+    /// Deploy recall.
+    pub recall: f64,
+}
+
+/// The PR curve's size in pixels (SVG and PNG alike).
+pub const PR_CURVE_SIZE: (u32, u32) = (480, 400);
+
+const PR_BLUE: RGBColor = RGBColor(0x1f, 0x6f, 0xeb);
+
+/// The PR curve over α as an SVG document: recall on x, precision on y, a point per α and
+/// a few α labels.
+pub fn pr_curve_svg(points: &[PrPoint], title: &str) -> Result<String, PlotError> {
+    svg(PR_CURVE_SIZE, |root| draw_pr_curve(root, points, title))
+}
+
+/// The same plot as [`pr_curve_svg`], as a PNG image.
+pub fn pr_curve_png(points: &[PrPoint], title: &str) -> Result<Vec<u8>, PlotError> {
+    png(PR_CURVE_SIZE, |root| draw_pr_curve(root, points, title))
+}
+
+/// The α values labelled on the curve: every 0.25, unless a labelled point is already near.
+fn alpha_labels(points: &[PrPoint]) -> Vec<PrPoint> {
+    let mut out: Vec<PrPoint> = Vec::new();
+    for p in points {
+        let quarter = (p.alpha * 4.0 - (p.alpha * 4.0).round()).abs() < 1e-6;
+        let near = out.iter().any(|q| {
+            (q.recall - p.recall).abs() < 0.06 && (q.precision - p.precision).abs() < 0.04
+        });
+        if quarter && !near {
+            out.push(*p);
+        }
+    }
+    out
+}
+
+fn draw_pr_curve<DB: DrawingBackend>(
+    root: DrawingArea<DB, Shift>,
+    points: &[PrPoint],
+    title: &str,
+) -> Result<(), PlotError> {
+    root.fill(&WHITE)?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 16))
+        .margin(14)
+        .x_label_area_size(42)
+        .y_label_area_size(52)
+        .build_cartesian_2d(-0.02..1.02f64, -0.02..1.02f64)?;
+    chart
+        .configure_mesh()
+        .x_desc("deploy recall")
+        .y_desc("deploy precision")
+        .x_labels(6)
+        .y_labels(6)
+        .x_label_formatter(&|v| format!("{v:.1}"))
+        .y_label_formatter(&|v| format!("{v:.1}"))
+        .label_style(("sans-serif", 12))
+        .axis_desc_style(("sans-serif", 13))
+        .light_line_style(RGBColor(0xee, 0xf0, 0xf3))
+        .max_light_lines(2)
+        .draw()?;
+    let at = |p: &PrPoint| (p.recall, p.precision);
+    chart.draw_series(LineSeries::new(
+        points.iter().map(at),
+        PR_BLUE.stroke_width(2),
+    ))?;
+    chart.draw_series(
+        points
+            .iter()
+            .map(|p| Circle::new(at(p), 3, PR_BLUE.filled())),
+    )?;
+    // Labels above right of their point, or below left of it near the right edge (off
+    // the curve either way: precision falls as recall grows).
+    chart.draw_series(alpha_labels(points).into_iter().map(|p| {
+        let (pos, offset) = if p.recall > 0.8 {
+            (Pos::new(HPos::Right, VPos::Top), (-6, 6))
+        } else {
+            (Pos::new(HPos::Left, VPos::Bottom), (6, -4))
+        };
+        let font = ("sans-serif", 12).into_font().color(&BLACK).pos(pos);
+        EmptyElement::at(at(&p)) + Text::new(format!("α {:.2}", p.alpha), offset, font)
+    }))?;
+    root.present()?;
+    Ok(())
+}
+
+const DEPLOY: RGBColor = RGBColor(0x16, 0x80, 0x3c);
+const NO_DEPLOY: RGBColor = RGBColor(0xb4, 0x23, 0x18);
+const COVERAGE: RGBColor = RGBColor(0xd9, 0x48, 0x0f);
+const PAPER: RGBColor = RGBColor(0xf4, 0xf8, 0xfb);
+
+/// The report's track plot's size in pixels.
+pub const TRACK_SIZE: (u32, u32) = (640, 320);
+/// The report's coverage plot's size in pixels.
+pub const COVERAGE_SIZE: (u32, u32) = (640, 200);
+
+const MARGIN: u32 = 12;
+
+fn integer_label(v: &f64) -> String {
+    if (v - v.round()).abs() < 1e-9 {
+        format!("{v:.0}")
+    } else {
+        String::new()
+    }
+}
+
+/// The frame sets' x range along the track (by order).
+fn along_track(n: usize) -> std::ops::Range<f64> {
+    -0.5..(n.max(1) as f64 - 0.5)
+}
+
+fn colour(r: &DecisionRecord) -> RGBColor {
+    if r.decision.deploy { DEPLOY } else { NO_DEPLOY }
+}
+
+/// The track plot (the paper's Fig. 5), deploy green and no deploy red: on longitude and
+/// latitude (equirectangular, metres equal both ways) when every record has GPS, else the
+/// frame sets in along-track order.
+pub fn track_svg(records: &[DecisionRecord]) -> Result<String, PlotError> {
+    svg(TRACK_SIZE, |root| {
+        root.fill(&PAPER)?;
+        let gps: Vec<_> = records
+            .iter()
+            .filter_map(|r| r.gps.map(|g| (r, g)))
+            .collect();
+        if !gps.is_empty() && gps.len() == records.len() {
+            let (x_area, y_area) = (46, 100);
+            let (mut la0, mut la1, mut lo0, mut lo1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+            for (_, g) in &gps {
+                la0 = la0.min(g.lat);
+                la1 = la1.max(g.lat);
+                lo0 = lo0.min(g.lon);
+                lo1 = lo1.max(g.lon);
+            }
+            // Longitude shrinks with cos(latitude); one scale (pixels per degree of
+            // latitude) both ways, the track centred, 8 % spare around it.
+            let k = ((la0 + la1) / 2.0).to_radians().cos().max(1e-6);
+            let pw = f64::from(TRACK_SIZE.0 - 2 * MARGIN - y_area);
+            let ph = f64::from(TRACK_SIZE.1 - 2 * MARGIN - x_area);
+            let span = |d: f64| d.max(1e-5);
+            let s = 0.92 * (pw / span((lo1 - lo0) * k)).min(ph / span(la1 - la0));
+            let (mlo, mla) = ((lo0 + lo1) / 2.0, (la0 + la1) / 2.0);
+            let (hx, hy) = (pw / 2.0 / s / k, ph / 2.0 / s);
+            let mut chart = ChartBuilder::on(&root)
+                .margin(MARGIN)
+                .x_label_area_size(x_area)
+                .y_label_area_size(y_area)
+                .build_cartesian_2d(mlo - hx..mlo + hx, mla - hy..mla + hy)?;
+            chart
+                .configure_mesh()
+                .x_desc("longitude (°)")
+                .y_desc("latitude (°)")
+                .x_labels(5)
+                .y_labels(5)
+                .x_label_formatter(&|v| format!("{v:.5}"))
+                .y_label_formatter(&|v| format!("{v:.5}"))
+                .label_style(("sans-serif", 13))
+                .axis_desc_style(("sans-serif", 14))
+                .max_light_lines(2)
+                .light_line_style(WHITE)
+                .draw()?;
+            chart.draw_series(
+                gps.iter()
+                    .map(|(r, g)| Circle::new((g.lon, g.lat), 5, colour(r).filled())),
+            )?;
+        } else {
+            let mut chart = ChartBuilder::on(&root)
+                .margin(MARGIN)
+                .x_label_area_size(46)
+                .y_label_area_size(MARGIN)
+                .build_cartesian_2d(along_track(records.len()), -1.0..1.0f64)?;
+            chart
+                .configure_mesh()
+                .disable_y_mesh()
+                .disable_y_axis()
+                .x_desc("frame set (along-track order, no GPS)")
+                .x_label_formatter(&integer_label)
+                .label_style(("sans-serif", 13))
+                .axis_desc_style(("sans-serif", 14))
+                .max_light_lines(2)
+                .light_line_style(WHITE)
+                .draw()?;
+            chart.draw_series(
+                records
+                    .iter()
+                    .enumerate()
+                    .map(|(i, r)| Circle::new((i as f64, 0.0), 5, colour(r).filled())),
+            )?;
+        }
+        root.present()?;
+        Ok(())
+    })
+}
+
+/// Coral coverage along the track: one point per frame set that has it, in order.
+pub fn coverage_svg(records: &[DecisionRecord]) -> Result<String, PlotError> {
+    svg(COVERAGE_SIZE, |root| {
+        root.fill(&PAPER)?;
+        let mut chart = ChartBuilder::on(&root)
+            .margin(MARGIN)
+            .x_label_area_size(46)
+            .y_label_area_size(66)
+            .build_cartesian_2d(along_track(records.len()), 0.0..1.0f64)?;
+        chart
+            .configure_mesh()
+            .x_desc("frame set (along-track order)")
+            .y_desc("coral coverage")
+            .y_labels(5)
+            .x_label_formatter(&integer_label)
+            .y_label_formatter(&|v| format!("{:.0} %", v * 100.0))
+            .label_style(("sans-serif", 13))
+            .axis_desc_style(("sans-serif", 14))
+            .max_light_lines(2)
+            .light_line_style(WHITE)
+            .draw()?;
+        chart.draw_series(LineSeries::new(
+            records
+                .iter()
+                .enumerate()
+                .filter_map(|(i, r)| r.coverage.map(|c| (i as f64, c.clamp(0.0, 1.0)))),
+            COVERAGE.stroke_width(2),
+        ))?;
+        root.present()?;
+        Ok(())
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sweep() -> Vec<PrPoint> {
+        (0..=20)
+            .map(|k| {
+                let alpha = f64::from(k) * 0.05;
+                PrPoint {
+                    alpha,
+                    precision: 0.5 + alpha / 2.0,
+                    recall: 1.0 - alpha * alpha,
+                }
+            })
+            .collect()
+    }
+
+    fn count_elements(doc: &roxmltree::Document<'_>, name: &str) -> usize {
+        doc.descendants()
+            .filter(|n| n.tag_name().name() == name)
+            .count()
+    }
+
+    #[test]
+    fn pr_curve_svg_is_xml_with_the_series() {
+        let svg = pr_curve_svg(&sweep(), "reef <A&B>: deploy PR over alpha").expect("svg");
+        let doc = roxmltree::Document::parse(&svg).expect("the SVG parses as XML");
+        let root = doc.root_element();
+        assert_eq!(root.tag_name().name(), "svg");
+        assert_eq!(root.attribute("width"), Some("480"));
+        assert_eq!(root.attribute("height"), Some("400"));
+        // The curve, a point per α, and the title (escaped by the SVG backend).
+        assert!(
+            doc.descendants().any(|n| n.tag_name().name() == "polyline"
+                && n.attribute("stroke") == Some("#1F6FEB")
+                && n.attribute("points")
+                    .is_some_and(|p| p.split_whitespace().count() == 21)),
+            "{svg}"
+        );
+        assert_eq!(count_elements(&doc, "circle"), 21);
+        let texts: Vec<String> = doc
+            .descendants()
+            .filter(|n| n.tag_name().name() == "text")
+            .filter_map(|n| n.text().map(|t| t.trim().to_string()))
+            .collect();
+        for want in [
+            "reef <A&B>: deploy PR over alpha",
+            "deploy recall",
+            "deploy precision",
+            "α 0.00",
+        ] {
+            assert!(texts.iter().any(|t| t == want), "{want:?} not in {texts:?}");
+        }
+    }
+
+    #[test]
+    fn an_empty_sweep_still_draws_the_axes() {
+        let svg = pr_curve_svg(&[], "no sweep").expect("svg");
+        let doc = roxmltree::Document::parse(&svg).expect("xml");
+        assert_eq!(count_elements(&doc, "circle"), 0);
+        assert!(svg.contains("deploy recall"));
+        let png = pr_curve_png(&[], "no sweep").expect("png");
+        assert!(image::load_from_memory(&png).is_ok());
+    }
+
+    #[test]
+    fn pr_curve_png_decodes_with_the_curve_drawn() {
+        let png = pr_curve_png(&sweep(), "reef: deploy PR over alpha").expect("png");
+        let img = image::load_from_memory_with_format(&png, image::ImageFormat::Png)
+            .expect("the PNG decodes")
+            .to_rgb8();
+        assert_eq!(img.dimensions(), PR_CURVE_SIZE);
+        let background = img.pixels().filter(|p| p.0 == [255, 255, 255]).count();
+        let ink = img.pixels().count() - background;
+        assert!(
+            background > ink,
+            "mostly white: {background} white, {ink} not"
+        );
+        // The curve's blue, and dark text (the title, axes and labels, drawn with the bundled font).
+        let blue = img
+            .pixels()
+            .filter(|p| p.0[2] > 200 && p.0[0] < 80 && p.0[1] < 150)
+            .count();
+        assert!(blue > 200, "{blue} blue pixels");
+        let dark = img.pixels().filter(|p| p.0.iter().all(|&c| c < 90)).count();
+        assert!(dark > 500, "{dark} dark pixels");
+        // Text sits in the title band (no system font needed).
+        let title_ink = (0..PR_CURVE_SIZE.0)
+            .flat_map(|x| (0..28).map(move |y| (x, y)))
+            .filter(|&(x, y)| img.get_pixel(x, y).0 != [255, 255, 255])
+            .count();
+        assert!(title_ink > 100, "{title_ink} pixels of title");
+    }
+}
