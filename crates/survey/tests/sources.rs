@@ -2,11 +2,12 @@
 //! watched folders with what they refuse (symbolic links, FIFOs, directories, files over
 //! the size limit) and skip (other extensions).
 
+use rgs_survey::frames::files::WatchBackend;
 use rgs_survey::frames::{self, FolderOptions, Frame, Payload, Refusal, Symlinks, Watch};
 use std::collections::BTreeMap;
 use std::io::Write;
 use std::path::Path;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 const MAX: u64 = 128 << 20;
 
@@ -324,4 +325,344 @@ fn watched_folder_takes_complete_frames_and_stops_when_idle() {
     writer.join().expect("writer");
     assert_eq!(got.len(), 3, "{got:?}");
     assert!(got[0].ends_with("f0.jpg"));
+}
+
+/// Writes a bag of one CompressedImage topic, `/cam`, whose messages are written in the order
+/// given, with `(log time ms, marker byte)` each, and a `/other` topic between them.
+fn bag_out_of_order(path: &Path, opts: mcap::WriteOptions, messages: &[(u64, u8)]) {
+    let f = std::io::BufWriter::new(std::fs::File::create(path).expect("create"));
+    let mut w = mcap::Writer::with_options(f, opts).expect("writer");
+    let s = w
+        .add_schema("sensor_msgs/msg/CompressedImage", "ros2msg", b"")
+        .expect("schema");
+    let o = w
+        .add_schema("std_msgs/msg/String", "ros2msg", b"")
+        .expect("schema");
+    let cam = w
+        .add_channel(s, "/cam", "cdr", &BTreeMap::new())
+        .expect("channel");
+    let other = w
+        .add_channel(o, "/other", "cdr", &BTreeMap::new())
+        .expect("channel");
+    for (i, (t, marker)) in messages.iter().enumerate() {
+        // header stamp 0: the frame time is the log time
+        let data = frames::encode_compressed_image(0, "cam", "jpeg", &[0xff, 0xd8, *marker]);
+        let header = |channel_id, log_time| mcap::records::MessageHeader {
+            channel_id,
+            sequence: i as u32,
+            log_time,
+            publish_time: log_time,
+        };
+        w.write_to_known_channel(&header(cam, t * 1_000_000), &data)
+            .expect("write");
+        // not CDR at all: it must never be decoded
+        w.write_to_known_channel(&header(other, (t + 1) * 1_000_000), b"\x07junk")
+            .expect("write");
+    }
+    w.finish().expect("finish");
+}
+
+#[test]
+fn mcap_frames_come_in_log_time_order_whatever_the_write_order() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    // written out of log-time order, with two ties (30: markers 3 then 4; 10: 1 then 2)
+    let messages = [(30, 3), (10, 1), (50, 6), (30, 4), (10, 2), (40, 5)];
+    let layouts = [
+        ("chunked", mcap::WriteOptions::new()),
+        (
+            "a chunk per message",
+            mcap::WriteOptions::new().chunk_size(Some(16)),
+        ),
+        ("unchunked", mcap::WriteOptions::new().use_chunks(false)),
+        (
+            "no summary",
+            mcap::WriteOptions::new()
+                .emit_summary_records(false)
+                .emit_statistics(false)
+                .emit_chunk_indexes(false)
+                .emit_message_indexes(false)
+                .emit_summary_offsets(false),
+        ),
+    ];
+    for (name, opts) in layouts {
+        let bag = dir.path().join(format!("{}.mcap", name.replace(' ', "-")));
+        bag_out_of_order(&bag, opts, &messages);
+        let fr = frames::mcap("cam", &bag, "/cam").unwrap_or_else(|e| panic!("{name}: {e}"));
+        let got: Vec<(Option<i64>, u8)> = fr
+            .iter()
+            .map(|f| match &f.payload {
+                Payload::Encoded { bytes, .. } => (f.timestamp_ms, bytes[2]),
+                p => panic!("{name}: {p:?}"),
+            })
+            .collect();
+        assert_eq!(
+            got,
+            vec![
+                (Some(10), 1),
+                (Some(10), 2),
+                (Some(30), 3),
+                (Some(30), 4),
+                (Some(40), 5),
+                (Some(50), 6)
+            ],
+            "{name}"
+        );
+        assert!(
+            fr[3].source.ends_with("#/cam@3"),
+            "{name}: {}",
+            fr[3].source
+        );
+        let err = frames::mcap("cam", &bag, "/bow").expect_err("no such topic");
+        assert!(
+            err.to_string()
+                .ends_with("no topic `/bow` (topics: /cam, /other)"),
+            "{name}: {err}"
+        );
+        // the other topic is there, but is no image topic
+        let err = frames::mcap("cam", &bag, "/other").expect_err("not images");
+        assert!(
+            matches!(&err, frames::FrameError::Message { index: 0, message, .. } if message.contains("std_msgs/msg/String")),
+            "{name}: {err}"
+        );
+    }
+}
+
+#[test]
+fn a_big_bag_gives_only_its_topic_and_a_bad_message_by_its_log_time_index() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let bag = dir.path().join("big.mcap");
+    {
+        let f = std::io::BufWriter::new(std::fs::File::create(&bag).expect("create"));
+        let opts = mcap::WriteOptions::new().compression(None);
+        let mut w = mcap::Writer::with_options(f, opts).expect("writer");
+        let s = w
+            .add_schema("sensor_msgs/msg/CompressedImage", "ros2msg", b"")
+            .expect("schema");
+        let o = w
+            .add_schema("sensor_msgs/msg/PointCloud2", "ros2msg", b"")
+            .expect("schema");
+        let cam = w
+            .add_channel(s, "/cam", "cdr", &BTreeMap::new())
+            .expect("channel");
+        let lidar = w
+            .add_channel(o, "/lidar", "cdr", &BTreeMap::new())
+            .expect("channel");
+        let cloud = vec![0x5a; 1 << 20];
+        for i in 0..40u64 {
+            let header = |channel_id, log_time| mcap::records::MessageHeader {
+                channel_id,
+                sequence: i as u32,
+                log_time,
+                publish_time: log_time,
+            };
+            w.write_to_known_channel(&header(lidar, i * 1_000_000), &cloud)
+                .expect("write");
+            if i % 10 == 5 {
+                // The camera's messages: at 5, 15, 39 (written at i = 25) and 25 (written
+                // last, truncated): the truncated one is the third in log-time order.
+                let (at, cut) = match i {
+                    25 => (39, false),
+                    35 => (25, true),
+                    _ => (i, false),
+                };
+                let mut data = frames::encode_compressed_image(0, "cam", "jpeg", &[1, 2, 3]);
+                if cut {
+                    data.truncate(data.len() - 2);
+                }
+                w.write_to_known_channel(&header(cam, at * 1_000_000), &data)
+                    .expect("write");
+            }
+        }
+        w.finish().expect("finish");
+    }
+    assert!(std::fs::metadata(&bag).expect("bag").len() > 40 << 20);
+    let err = frames::mcap("cam", &bag, "/cam").expect_err("a truncated message");
+    assert!(
+        matches!(&err, frames::FrameError::Message { index: 2, topic, .. } if topic == "/cam"),
+        "{err}"
+    );
+    assert!(err.to_string().contains("topic /cam message 2:"), "{err}");
+    let fr = frames::mcap("lidar", &bag, "/cam").map(|f| f.len());
+    assert!(fr.is_err());
+}
+
+#[test]
+fn a_frame_written_in_pieces_is_taken_once_complete() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let d = dir.path().to_path_buf();
+    let pieces: Vec<Vec<u8>> = vec![
+        vec![0xFF, 0xD8],
+        vec![7; 5000],
+        vec![8; 3000],
+        vec![0xFF, 0xD9],
+    ];
+    let whole: Vec<u8> = pieces.concat();
+    // (the idle time counts from the last frame, not from the last write)
+    let mut w = Watch::new(
+        "down",
+        dir.path(),
+        Duration::from_secs(3),
+        FolderOptions::new(MAX),
+    );
+    let writer = std::thread::spawn(move || {
+        let mut f = std::fs::File::create(d.join("slow.jpg")).expect("create");
+        for p in pieces {
+            f.write_all(&p).expect("write");
+            f.flush().expect("flush");
+            // longer than the settle times: only the close says it is complete
+            std::thread::sleep(Duration::from_millis(400));
+        }
+        drop(f);
+        Instant::now()
+    });
+    let mut got = Vec::new();
+    while let Some(f) = w.next_frame().expect("watch") {
+        got.push((f, Instant::now()));
+    }
+    let closed = writer.join().expect("writer");
+    assert_eq!(w.backend(), Some(WatchBackend::Events));
+    assert_eq!(got.len(), 1, "taken once: {got:?}");
+    let (f, at) = &got[0];
+    assert!(*at >= closed, "taken before the writer closed it");
+    let Payload::File(p) = &f.payload else {
+        panic!("{f:?}")
+    };
+    let mut buf = Vec::new();
+    frames::read_frame(p, MAX, &mut buf).expect("read");
+    assert_eq!(buf, whole, "complete");
+}
+
+#[test]
+fn a_frame_moved_into_the_folder_is_taken_and_a_stop_file_ends_the_watch() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let elsewhere = tempfile::tempdir().expect("tempdir");
+    let d = dir.path().to_path_buf();
+    let e = elsewhere.path().to_path_buf();
+    let writer = std::thread::spawn(move || {
+        std::thread::sleep(Duration::from_millis(100));
+        std::fs::write(e.join("m.jpg"), [0xFF, 0xD8, 0xFF, 0xD9]).expect("write");
+        std::fs::rename(e.join("m.jpg"), d.join("m.jpg")).expect("rename");
+        // written under another name, then renamed within the folder
+        std::fs::write(d.join("n.part"), [0xFF, 0xD8, 0xFF, 0xD9]).expect("write");
+        std::fs::rename(d.join("n.part"), d.join("n.jpg")).expect("rename");
+        std::thread::sleep(Duration::from_millis(600));
+        std::fs::write(d.join("STOP"), b"").expect("STOP");
+    });
+    let start = Instant::now();
+    let mut w = Watch::new(
+        "down",
+        dir.path(),
+        Duration::from_secs(20),
+        FolderOptions::new(MAX),
+    );
+    let mut got = Vec::new();
+    while let Some(f) = w.next_frame().expect("watch") {
+        got.push(f.source);
+    }
+    writer.join().expect("writer");
+    assert!(start.elapsed() < Duration::from_secs(10), "STOP ended it");
+    assert_eq!(got.len(), 2, "{got:?}");
+    assert!(
+        got[0].ends_with("m.jpg") && got[1].ends_with("n.jpg"),
+        "{got:?}"
+    );
+}
+
+#[test]
+fn the_polling_watch_takes_the_same_frames_and_refuses_the_same_entries() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    hostile_folder(dir.path());
+    let d = dir.path().to_path_buf();
+    let writer = std::thread::spawn(move || {
+        std::thread::sleep(Duration::from_millis(300));
+        for i in 0..3 {
+            let mut f = std::fs::File::create(d.join(format!("f{i}.jpg"))).expect("create");
+            // in pieces, faster than the polls
+            for _ in 0..4 {
+                f.write_all(&[1u8; 50]).expect("write");
+                std::thread::sleep(Duration::from_millis(10));
+            }
+            drop(f);
+            std::thread::sleep(Duration::from_millis(300));
+        }
+    });
+    let mut w = Watch::new(
+        "down",
+        dir.path(),
+        Duration::from_millis(1200),
+        FolderOptions::new(MAX),
+    )
+    .polling();
+    let mut got = Vec::new();
+    while let Some(f) = w.next_frame().expect("watch") {
+        got.push(f);
+    }
+    writer.join().expect("writer");
+    assert_eq!(w.backend(), Some(WatchBackend::Polling));
+    assert_eq!(got.len(), 10, "{got:?}");
+    assert_eq!(refusal(&got, "x.jpg"), Some(Refusal::Symlink));
+    assert_eq!(
+        refusal(&got, "y.jpg"),
+        Some(Refusal::NotRegular { kind: "FIFO" })
+    );
+    assert_eq!(
+        refusal(&got, "z.jpg"),
+        Some(Refusal::NotRegular { kind: "directory" })
+    );
+    assert!(matches!(
+        refusal(&got, "big.tif"),
+        Some(Refusal::TooLarge { .. })
+    ));
+    let new: Vec<&Frame> = got
+        .iter()
+        .filter(|f| {
+            Path::new(&f.source)
+                .file_name()
+                .is_some_and(|n| n.to_string_lossy().starts_with('f'))
+        })
+        .collect();
+    assert_eq!(new.len(), 3, "{got:?}");
+    for f in new {
+        let Payload::File(p) = &f.payload else {
+            panic!("{f:?}")
+        };
+        assert_eq!(std::fs::metadata(p).expect("frame").len(), 200, "complete");
+    }
+}
+
+#[test]
+fn a_watch_ends_after_idle_without_a_new_frame() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    for poll in [false, true] {
+        let start = Instant::now();
+        let mut w = Watch::new(
+            "down",
+            dir.path(),
+            Duration::from_millis(400),
+            FolderOptions::new(MAX),
+        );
+        if poll {
+            w = w.polling();
+        }
+        assert_eq!(w.next_frame().expect("watch"), None);
+        let took = start.elapsed();
+        assert!(
+            took >= Duration::from_millis(400) && took < Duration::from_secs(3),
+            "poll {poll}: {took:?}"
+        );
+        // an empty file is not a frame, and keeps nothing waiting
+        std::fs::write(dir.path().join(format!("empty-{poll}.jpg")), b"").expect("write");
+        let start = Instant::now();
+        assert_eq!(w.next_frame().expect("watch"), None, "poll {poll}");
+        assert!(start.elapsed() < Duration::from_millis(300), "already idle");
+    }
+    let missing = dir.path().join("none");
+    let mut w = Watch::new(
+        "down",
+        &missing,
+        Duration::from_millis(100),
+        FolderOptions::new(MAX),
+    );
+    let err = w.next_frame().expect_err("no folder");
+    assert!(err.to_string().contains("No such file"), "{err}");
 }

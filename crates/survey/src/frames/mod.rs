@@ -10,7 +10,9 @@ mod bag;
 pub mod files;
 
 pub use bag::{encode_compressed_image, encode_image, mcap};
-pub use files::{FolderOptions, Refusal, Symlinks, Watch, folder, list, read_frame};
+pub use files::{
+    FolderOptions, Refusal, Symlinks, WATCH_POLL_ENV, Watch, WatchBackend, folder, list, read_frame,
+};
 
 use std::path::PathBuf;
 
