@@ -1,4 +1,4 @@
-//! Progress on stderr for `rgs run`, `rgs replay` and `rgs eval` (indicatif): a bar with
+//! Progress on stderr for `rgs run`, `rgs replay`, `rgs eval` and `rgs bench` (indicatif): a bar with
 //! the rate and ETA when the total is known, a count with the rate when not. `auto` shows it
 //! only when stderr is a terminal; `always` draws it even into a file; `never` hides it.
 
@@ -39,6 +39,16 @@ impl Progress {
             bar.set_style(style.progress_chars("#>."));
         }
         Progress(bar)
+    }
+
+    /// A display of work that is not counted: `what` and the time it has taken so far.
+    pub fn working(mode: Mode, what: &str) -> Progress {
+        let p = Progress::new(mode, None, "");
+        if let Ok(style) = ProgressStyle::with_template(&format!("{what}... {{elapsed}}")) {
+            p.0.set_style(style);
+        }
+        p.0.enable_steady_tick(std::time::Duration::from_millis(250));
+        p
     }
 
     /// A display that shows nothing.

@@ -39,6 +39,20 @@ impl Default for BenchOptions {
     }
 }
 
+/// What the benchmark is doing, for a progress display.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BenchStep {
+    /// A stage begins: `units` of `name` to go (0: not counted).
+    Stage {
+        /// What is measured (`frames, sequential`, ...).
+        name: &'static str,
+        /// How many units it counts.
+        units: u64,
+    },
+    /// One unit of the current stage done.
+    Done,
+}
+
 /// Median and 95th percentile in milliseconds.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
 pub struct Stat {
@@ -268,13 +282,20 @@ fn sequential(
     engine: &mut Engine,
     frames: &[PathBuf],
     passes: usize,
+    observe: &mut dyn FnMut(BenchStep),
+    name: &'static str,
 ) -> Result<SequentialRun, InferError> {
     let mut t = Vec::new();
     let mut scale = 1;
     let mut size = (0, 0);
+    observe(BenchStep::Stage {
+        name,
+        units: ((passes + 1) * frames.len()) as u64,
+    });
     for pass in 0..=passes {
         for f in frames {
             let a = engine.analyze(f)?;
+            observe(BenchStep::Done);
             if pass > 0 {
                 t.push(a.timings);
             }
@@ -291,9 +312,25 @@ pub fn run(
     frames_dir: &Path,
     opts: &BenchOptions,
 ) -> Result<BenchReport, InferError> {
+    run_observed(cfg, frames_dir, opts, &mut |_| {})
+}
+
+/// Runs the benchmark, telling `observe` each stage and unit done (for a progress display).
+pub fn run_observed(
+    cfg: &InferenceConfig,
+    frames_dir: &Path,
+    opts: &BenchOptions,
+    observe: &mut dyn FnMut(BenchStep),
+) -> Result<BenchReport, InferError> {
     let frames = list_frames(frames_dir)?;
     let mut engine = Engine::new(cfg.clone())?;
-    let (timings, decode_scale, frame_size) = sequential(&mut engine, &frames, opts.passes.max(1))?;
+    let (timings, decode_scale, frame_size) = sequential(
+        &mut engine,
+        &frames,
+        opts.passes.max(1),
+        observe,
+        "frames, sequential",
+    )?;
     let stages = StageStats::of(&timings);
     // pipelined: wall clock over all passes
     let mut options = PipelineOptions::for_engine(&engine);
@@ -311,8 +348,13 @@ pub fn run(
     let work: Vec<PathBuf> = (0..opts.passes.max(1))
         .flat_map(|_| frames.iter().cloned())
         .collect();
+    observe(BenchStep::Stage {
+        name: "frames, pipelined",
+        units: work.len() as u64,
+    });
     engine.analyze_all(work, options, |_, r| {
         n += 1;
+        observe(BenchStep::Done);
         match r {
             Ok(a) => latency.push(a.analysis.timings.total_ms),
             Err(e) => {
@@ -325,21 +367,39 @@ pub fn run(
         return Err(e);
     }
     let pipelined_ms = t.elapsed().as_secs_f64() * 1e3 / n.max(1) as f64;
+    observe(BenchStep::Stage {
+        name: "model runs, model alone",
+        units: 0,
+    });
     let model_only = Stat::of(&engine.time_model_only(10 * opts.passes.max(1))?);
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    observe(BenchStep::Stage {
+        name: "frames, decode limit on every core",
+        units: 0,
+    });
     let decode_limit = engine.preparation_frames_per_s(&frames, cores, opts.passes.max(1))?;
     let model_limit = 1000.0 / model_only.median_ms;
     let other_decode = if opts.compare_dct {
         let mut other = cfg.clone();
         other.dct_scaling = !cfg.dct_scaling;
         let mut e2 = Engine::new(other)?;
-        let (t2, _, _) = sequential(&mut e2, &frames, opts.passes.max(1))?;
+        let (t2, _, _) = sequential(
+            &mut e2,
+            &frames,
+            opts.passes.max(1),
+            observe,
+            "frames, the other decode choice",
+        )?;
         let s2 = StageStats::of(&t2);
         Some((!cfg.dct_scaling, s2.decode, s2.total))
     } else {
         None
     };
     let python = if opts.python {
+        observe(BenchStep::Stage {
+            name: "frames, Python research path",
+            units: 0,
+        });
         Some(python_stats(cfg, &frames, opts.passes.max(1))?)
     } else {
         None

@@ -4,8 +4,9 @@
 
 use super::analyze::ModelFlags;
 use anyhow::Result;
+use rgs::progress::Progress;
 use rgs_infer::InferenceConfig;
-use rgs_infer::bench::BenchOptions;
+use rgs_infer::bench::{BenchOptions, BenchStep};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -35,6 +36,9 @@ pub struct BenchArgs {
     /// Frames in flight in the pipeline (default: workers + 1).
     #[arg(long)]
     pub depth: Option<usize>,
+    /// Progress on stderr, a display per stage.
+    #[arg(long, value_enum, default_value_t = rgs::progress::Mode::Auto)]
+    pub progress: rgs::progress::Mode,
 }
 
 /// Runs `rgs bench`.
@@ -53,7 +57,29 @@ pub fn run(args: &BenchArgs, cfg_from_profile: Option<InferenceConfig>) -> Resul
         workers: args.workers,
         depth: args.depth,
     };
-    match rgs_infer::bench::run(&cfg, &args.frames_dir, &opts) {
+    let mut bar: Option<Progress> = None;
+    let mut observe = |step: BenchStep| match step {
+        BenchStep::Stage { name, units } => {
+            if let Some(b) = bar.take() {
+                b.finish();
+            }
+            bar = Some(if units > 0 {
+                Progress::new(args.progress, Some(units), name)
+            } else {
+                Progress::working(args.progress, name)
+            });
+        }
+        BenchStep::Done => {
+            if let Some(b) = &bar {
+                b.inc(1);
+            }
+        }
+    };
+    let result = rgs_infer::bench::run_observed(&cfg, &args.frames_dir, &opts, &mut observe);
+    if let Some(b) = bar.take() {
+        b.finish();
+    }
+    match result {
         Ok(report) => {
             if args.json {
                 println!("{}", serde_json::to_string_pretty(&report)?);
