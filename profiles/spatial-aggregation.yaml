@@ -33,7 +33,7 @@ cameras:
 decision:
   policy:
     path: ../plugins/dist/spatial-aggregation.wasm
-    sha256: "411359e1dd22628858df4444f5baeafc42cb2ecf2e483d6d034b87e4c32f04a4"
+    sha256: "8d69dd094e9113500b913b8eeb1f70e37122d3f8a59eadce2e9c8c8c6c5535e2"
   alpha: 0.3
   assets:
     weights:
