@@ -11,6 +11,10 @@ use rgs_policy_sdk::Policy;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
+#[path = "../tests/common/sdk.rs"]
+mod sdk;
+use sdk::to_sdk;
+
 fn frame(i: u64) -> FrameAnalysis {
     let mut probs = Vec::with_capacity(84);
     for p in 0..28u64 {
@@ -132,15 +136,7 @@ fn main() {
 
         let mut native =
             rgs_policy_patch_threshold::PatchThreshold::init("{}", vec![]).expect("init");
-        let sdk_frames: Vec<rgs_policy_sdk::FrameAnalysis> = frames.iter().map(to_sdk).collect();
-        let mut tn = Vec::with_capacity(n);
-        for i in 0..n {
-            let s = Instant::now();
-            let d = native.decide(std::hint::black_box(&sdk_frames[i % sdk_frames.len()]));
-            tn.push(s.elapsed());
-            std::hint::black_box(d).ok();
-        }
-        let (nmed, np99) = stats(tn);
+        let (nmed, np99) = time_native(&mut native, &frames, n);
         println!(
             "  {name:<18} host (wasm component): median {:>8.2} us  p99 {:>8.2} us  (target <= 20 us median; {n} frames)",
             us(med),
@@ -166,7 +162,6 @@ fn main() {
         );
     }
     {
-        use rgs_policy_sdk::Policy;
         let (name, file) = ("spatial CNN", "spatial-aggregation.wasm");
         let mut cfg = PluginConfig::new(dist.join(file), pin(&sums, file));
         let weights = std::fs::read(root.join("plugins/spatial-aggregation/ramp-weights.rgsw"))
@@ -185,15 +180,7 @@ fn main() {
             }],
         )
         .expect("init");
-        let sdk_frames: Vec<rgs_policy_sdk::FrameAnalysis> = frames.iter().map(to_sdk).collect();
-        let mut tn = Vec::with_capacity(n);
-        for i in 0..n {
-            let s = Instant::now();
-            let d = native.decide(std::hint::black_box(&sdk_frames[i % sdk_frames.len()]));
-            tn.push(s.elapsed());
-            std::hint::black_box(d).ok();
-        }
-        let (nmed, np99) = stats(tn);
+        let (nmed, np99) = time_native(&mut native, &frames, n);
         println!(
             "  {name:<18} host (wasm component): median {:>8.2} us  p99 {:>8.2} us  (target <= 500 us median; {n} frames)",
             us(med),
@@ -214,23 +201,19 @@ fn main() {
     }
 }
 
-fn to_sdk(f: &FrameAnalysis) -> rgs_policy_sdk::FrameAnalysis {
-    rgs_policy_sdk::FrameAnalysis {
-        frame_index: f.frame_index,
-        timestamp_ns: f.timestamp_ns,
-        level: rgs_policy_sdk::Level::Patch,
-        classes: f.classes.clone(),
-        alpha: f.alpha,
-        cameras: f
-            .cameras
-            .iter()
-            .map(|c| rgs_policy_sdk::Camera {
-                id: c.id.clone(),
-                side: c.side.clone(),
-                rows: c.rows,
-                cols: c.cols,
-                probs: c.probs.clone(),
-            })
-            .collect(),
+/// The same logic compiled natively: median and p99 of `decide` over `n` frames.
+fn time_native<P: Policy>(
+    native: &mut P,
+    frames: &[FrameAnalysis],
+    n: usize,
+) -> (Duration, Duration) {
+    let sdk_frames: Vec<rgs_policy_sdk::FrameAnalysis> = frames.iter().map(to_sdk).collect();
+    let mut tn = Vec::with_capacity(n);
+    for i in 0..n {
+        let s = Instant::now();
+        let d = native.decide(std::hint::black_box(&sdk_frames[i % sdk_frames.len()]));
+        tn.push(s.elapsed());
+        std::hint::black_box(d).ok();
     }
+    stats(tn)
 }

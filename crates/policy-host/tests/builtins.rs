@@ -4,6 +4,8 @@
 
 mod common;
 
+use common::sdk::to_sdk;
+
 use common::{dist, frame, workspace_root};
 use rgs_policy_host::cases::{CasesFile, run};
 use rgs_policy_host::{
@@ -161,30 +163,6 @@ fn component_decides_like_native_code() {
         assert_eq!(out.decision.score, n.score, "frame {i}");
         assert_eq!(out.decision.reason, n.reason, "frame {i}");
         assert_eq!(out.decision.sides.len(), n.sides.len());
-    }
-}
-
-fn to_sdk(f: &rgs_policy_host::FrameAnalysis) -> rgs_policy_sdk::FrameAnalysis {
-    rgs_policy_sdk::FrameAnalysis {
-        frame_index: f.frame_index,
-        timestamp_ns: f.timestamp_ns,
-        level: match f.level {
-            Level::Patch => rgs_policy_sdk::Level::Patch,
-            Level::Image => rgs_policy_sdk::Level::Image,
-        },
-        classes: f.classes.clone(),
-        alpha: f.alpha,
-        cameras: f
-            .cameras
-            .iter()
-            .map(|c| rgs_policy_sdk::Camera {
-                id: c.id.clone(),
-                side: c.side.clone(),
-                rows: c.rows,
-                cols: c.cols,
-                probs: c.probs.clone(),
-            })
-            .collect(),
     }
 }
 

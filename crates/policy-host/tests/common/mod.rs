@@ -8,6 +8,7 @@ use std::path::PathBuf;
 #[path = "../../../../tests/common/skip.rs"]
 pub mod skip;
 
+pub mod sdk;
 pub mod wat_plugins;
 
 #[allow(unused_imports)]
