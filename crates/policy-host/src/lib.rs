@@ -38,6 +38,7 @@ mod config;
 mod error;
 mod host;
 mod inspect;
+mod plugin;
 pub mod scaffold;
 mod settings;
 pub mod snapshot;
@@ -47,8 +48,9 @@ pub mod wasi;
 
 pub use config::{FailSafe, PluginConfig};
 pub use error::{FailureCause, LoadError};
-pub use host::{HostOptions, Outcome, Plugin, PluginStats, PolicyHost, Sandbox};
+pub use host::{HostOptions, PolicyHost, Sandbox};
 pub use inspect::{Inspection, inspect_file};
+pub use plugin::{Outcome, Plugin, PluginStats};
 pub use settings::SettingsProblem;
 pub use snapshot::{InitMode, SnapshotError};
 pub use text::MAX_CAUSE_BYTES;

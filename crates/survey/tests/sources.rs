@@ -2,7 +2,7 @@
 //! watched folders with what they refuse (symbolic links, FIFOs, directories, files over
 //! the size limit) and skip (other extensions).
 
-use rgs_survey::frames::files::WatchBackend;
+use rgs_survey::frames::WatchBackend;
 use rgs_survey::frames::{self, FolderOptions, Frame, Payload, Refusal, Symlinks, Watch};
 use std::collections::BTreeMap;
 use std::io::Write;

@@ -8,11 +8,11 @@
 
 mod bag;
 pub mod files;
+pub mod watch;
 
 pub use bag::{encode_compressed_image, encode_image, mcap};
-pub use files::{
-    FolderOptions, Refusal, Symlinks, WATCH_POLL_ENV, Watch, WatchBackend, folder, list, read_frame,
-};
+pub use files::{FolderOptions, Refusal, Symlinks, folder, list, read_frame};
+pub use watch::{WATCH_POLL_ENV, Watch, WatchBackend};
 
 use std::path::PathBuf;
 
