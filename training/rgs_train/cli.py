@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 from .dataset import data_root_default
+from .label_cli import add_label_parser, add_onnx_patch_args, run_label, run_patch_onnx
 
 
 def _common(p):
@@ -45,6 +46,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--freeze-features", action="store_true",
                    help="keep the (pretrained) backbone frozen and train the head on its features")
     p.add_argument("--views", type=int, default=1, help="augmented copies per patch for --freeze-features")
+    add_onnx_patch_args(p)  # --backbone-onnx: the torch-free path (label_cli.py)
 
     p = sub.add_parser("spatial", help="train the spatial-aggregation CNN on a patch model's outputs")
     _common(p)
@@ -91,6 +93,7 @@ def parser() -> argparse.ArgumentParser:
     p = sub.add_parser("requantize", help="rewrite a committed model's int8 variant and re-measure both variants")
     p.add_argument("json", help="models/<name>.json of the run")
     p.add_argument("--data", help="shared/data folder (default: the run's)")
+    add_label_parser(sub)  # `label clip|vlm` (label_cli.py)
     return ap
 
 
@@ -108,6 +111,12 @@ def main(argv=None) -> int:
             n = write_test_split_csv(Path(a.test_csv), s.samples["test"])
             print(f"wrote {n} test grid cells to {a.test_csv}")
         return 0
+    if a.cmd == "label":
+        return run_label(a, log=lambda m: print(m, flush=True))
+    if a.cmd == "patch" and a.backbone_onnx:
+        return run_patch_onnx(a, log=lambda m: print(m, flush=True))
+    if a.cmd == "patch" and not a.backbone:
+        parser().error("patch: one of --backbone or --backbone-onnx is required")
     if a.cmd == "patch":
         from .pipeline import run_patch
 
