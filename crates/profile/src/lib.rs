@@ -8,6 +8,7 @@
 
 pub mod checked;
 pub mod diagnostic;
+pub mod gps;
 pub mod load;
 pub mod model;
 pub mod newtypes;
@@ -19,10 +20,12 @@ pub use checked::{
     Checked, LoadError, Loaded, ProfileInput, Unloadable, check as check_profile, load, load_source,
 };
 pub use diagnostic::{Diagnostic, Pass, Position, Severity};
+pub use gps::{Gps, GpsInput, NmeaSerial};
 pub use load::{ParsedProfile, ReadError, SourceText, parse, read_file, read_stream};
 pub use model::*;
 pub use newtypes::{
-    CORAL_CLASS, ClassList, DEPLOY_CLASS, Id, Label, NonNegative, PROFILE_VERSION, Positive,
-    RelPath, Sha256, UnitInterval, Version,
+    BaudRate, CORAL_CLASS, ClassList, DEPLOY_CLASS, DevicePath, FixAgeMs, HostPort, Id, Label,
+    NonNegative, PROFILE_VERSION, Positive, RelPath, STANDARD_BAUD_RATES, Sha256, UnitInterval,
+    Version,
 };
 pub use semantic::{MAX_PINNED_BYTES, Pinned, SemanticOptions, SemanticReport, check, sha256_file};

@@ -1,6 +1,7 @@
 //! The operational profile: one vessel, one programme, every choice on the path from camera
 //! frame to drop decision. `version: 1`. Unknown keys are refused everywhere.
 
+use crate::gps::Gps;
 use crate::newtypes::{
     ClassList, Id, Label, NonNegative, Positive, RelPath, Sha256, UnitInterval, Version,
 };
@@ -42,6 +43,12 @@ pub struct Profile {
     pub dispenser: Dispenser,
     /// Where the run writes what it did.
     pub outputs: Outputs,
+    /// The boat's GPS (NMEA 0183 over UDP or a serial port), a live position for frames
+    /// that carry none: `gps: {nmea_udp: "0.0.0.0:10110", max_fix_age_ms: 2000}` or
+    /// `gps: {nmea_serial: {device: /dev/ttyUSB0, baud: 4800}}`. `max_fix_age_ms`
+    /// (default 2000): a frame whose nearest fix is further away in time gets no position.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gps: Option<Gps>,
 }
 
 /// A list that must have at least one item.

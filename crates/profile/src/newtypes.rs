@@ -405,6 +405,216 @@ schema_impl!(Label, "Label", {
     "type": "string", "minLength": 1, "maxLength": 200, "pattern": "^[^\\r\\n]*\\S[^\\r\\n]*$"
 });
 
+/// A `host:port` network address: a host name or IPv4 address (`0.0.0.0`, `gps.local`) or
+/// a bracketed IPv6 address (`[::]`), then a port from 1 to 65535. Whether the host
+/// resolves is found out when the runtime binds or connects, not here.
+#[derive(Debug, Clone, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(try_from = "String", into = "String")]
+pub struct HostPort(String);
+
+impl HostPort {
+    /// The address as written.
+    pub fn as_str(&self) -> &str {
+        &self.0
+    }
+    /// The port.
+    pub fn port(&self) -> u16 {
+        self.0
+            .rsplit_once(':')
+            .and_then(|(_, p)| p.parse().ok())
+            .unwrap_or(0)
+    }
+}
+
+/// Why `s` is not `host:port` (the rules of [`HostPort`]'s schema pattern), if it is not.
+fn host_port_problem(s: &str) -> Option<&'static str> {
+    let Some((host, port)) = s.rsplit_once(':') else {
+        return Some("there is no `:port`");
+    };
+    if host.is_empty() {
+        return Some("the host is empty");
+    }
+    let host_ok = match host.strip_prefix('[').and_then(|h| h.strip_suffix(']')) {
+        Some(v6) => {
+            !v6.is_empty()
+                && v6
+                    .bytes()
+                    .all(|c| c.is_ascii_hexdigit() || c == b':' || c == b'.')
+        }
+        None => host
+            .bytes()
+            .all(|c| c.is_ascii_alphanumeric() || c == b'.' || c == b'-'),
+    };
+    if !host_ok {
+        return Some(
+            "the host is not a name or address (an IPv6 address goes in brackets: `[::]:10110`)",
+        );
+    }
+    let digits = !port.is_empty() && port.len() <= 5 && port.bytes().all(|c| c.is_ascii_digit());
+    match port.parse::<u32>() {
+        Ok(p) if digits && !port.starts_with('0') && p <= 65535 => None,
+        _ => Some("the port is not a number from 1 to 65535"),
+    }
+}
+
+impl TryFrom<String> for HostPort {
+    type Error = String;
+    fn try_from(v: String) -> Result<Self, String> {
+        match host_port_problem(&v) {
+            None => Ok(HostPort(v)),
+            Some(why) => Err(format!(
+                "`{}` is not host:port (like `0.0.0.0:10110`): {why}",
+                v.escape_debug()
+            )),
+        }
+    }
+}
+impl From<HostPort> for String {
+    fn from(v: HostPort) -> String {
+        v.0
+    }
+}
+impl fmt::Display for HostPort {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+schema_impl!(HostPort, "HostPort", {
+    "description": "`host:port`: a host name or IPv4 address, or an IPv6 address in brackets, and a port from 1 to 65535.",
+    "type": "string",
+    "pattern": "^(\\[[0-9A-Fa-f:.]+\\]|[A-Za-z0-9.-]+):([1-9][0-9]{0,3}|[1-5][0-9]{4}|6[0-4][0-9]{3}|65[0-4][0-9]{2}|655[0-2][0-9]|6553[0-5])$"
+});
+
+/// A device file, by absolute path (`/dev/ttyUSB0`, `/dev/serial/by-id/...`).
+#[derive(Debug, Clone, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(try_from = "String", into = "String")]
+pub struct DevicePath(String);
+
+impl DevicePath {
+    /// The path.
+    pub fn as_str(&self) -> &str {
+        &self.0
+    }
+    /// The path as a [`Path`].
+    pub fn as_path(&self) -> &Path {
+        Path::new(&self.0)
+    }
+}
+impl TryFrom<String> for DevicePath {
+    type Error = String;
+    fn try_from(v: String) -> Result<Self, String> {
+        if !v.starts_with('/') {
+            Err(format!(
+                "`{}` is not an absolute device path (like `/dev/ttyUSB0`)",
+                v.escape_debug()
+            ))
+        } else if v.contains('\0') {
+            Err("device path contains a NUL character".to_string())
+        } else {
+            Ok(DevicePath(v))
+        }
+    }
+}
+impl From<DevicePath> for String {
+    fn from(v: DevicePath) -> String {
+        v.0
+    }
+}
+impl fmt::Display for DevicePath {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+schema_impl!(DevicePath, "DevicePath", {
+    "description": "A device file by absolute path, like `/dev/ttyUSB0`.",
+    "type": "string", "pattern": "^/"
+});
+
+/// The serial line speeds a GPS may be set to (NMEA 0183 is 4800 baud, NMEA 0183-HS 38400).
+pub const STANDARD_BAUD_RATES: [u32; 11] = [
+    1200, 2400, 4800, 9600, 19200, 38400, 57600, 115200, 230400, 460800, 921600,
+];
+
+/// A serial line speed, one of [`STANDARD_BAUD_RATES`]; the default is NMEA 0183's 4800.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(try_from = "u64", into = "u64")]
+pub struct BaudRate(u32);
+
+impl BaudRate {
+    /// NMEA 0183's standard rate.
+    pub const NMEA_0183: BaudRate = BaudRate(4800);
+    /// The rate in baud.
+    pub fn get(self) -> u32 {
+        self.0
+    }
+}
+impl Default for BaudRate {
+    fn default() -> Self {
+        BaudRate::NMEA_0183
+    }
+}
+impl TryFrom<u64> for BaudRate {
+    type Error = String;
+    fn try_from(v: u64) -> Result<Self, String> {
+        match STANDARD_BAUD_RATES.iter().find(|r| u64::from(**r) == v) {
+            Some(r) => Ok(BaudRate(*r)),
+            None => Err(format!(
+                "{v} is not a standard baud rate: use one of {}",
+                STANDARD_BAUD_RATES.map(|r| r.to_string()).join(", ")
+            )),
+        }
+    }
+}
+impl From<BaudRate> for u64 {
+    fn from(v: BaudRate) -> u64 {
+        u64::from(v.0)
+    }
+}
+schema_impl!(BaudRate, "BaudRate", {
+    "description": "Serial line speed in baud (NMEA 0183: 4800; NMEA 0183-HS: 38400).",
+    "type": "integer",
+    "enum": [1200, 2400, 4800, 9600, 19200, 38400, 57600, 115200, 230400, 460800, 921600]
+});
+
+/// The longest a GPS fix may be from a frame's time and still place it, in ms: 1 to 60000.
+/// (At survey speed a fix a minute away is tens of metres off.)
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[serde(try_from = "u64", into = "u64")]
+pub struct FixAgeMs(u32);
+
+impl FixAgeMs {
+    /// The largest accepted value.
+    pub const MAX: u32 = 60_000;
+    /// The default, 2000 ms (two seconds: ten fixes of a 5 Hz receiver, two of a 1 Hz one).
+    pub const DEFAULT: FixAgeMs = FixAgeMs(2000);
+    /// The value in ms.
+    pub fn get(self) -> u32 {
+        self.0
+    }
+}
+impl Default for FixAgeMs {
+    fn default() -> Self {
+        FixAgeMs::DEFAULT
+    }
+}
+impl TryFrom<u64> for FixAgeMs {
+    type Error = String;
+    fn try_from(v: u64) -> Result<Self, String> {
+        match u32::try_from(v) {
+            Ok(ms) if (1..=FixAgeMs::MAX).contains(&ms) => Ok(FixAgeMs(ms)),
+            _ => Err(format!("must be from 1 to {} ms, got {v}", FixAgeMs::MAX)),
+        }
+    }
+}
+impl From<FixAgeMs> for u64 {
+    fn from(v: FixAgeMs) -> u64 {
+        u64::from(v.0)
+    }
+}
+schema_impl!(FixAgeMs, "FixAgeMs", {
+    "type": "integer", "minimum": 1, "maximum": 60000
+});
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -434,5 +644,45 @@ mod tests {
         assert!(Id::try_from("-x".to_string()).is_err());
         assert!(Sha256::try_from("a".repeat(64)).is_ok());
         assert!(Sha256::try_from("A".repeat(64)).is_err());
+    }
+
+    #[test]
+    fn host_ports() {
+        for ok in [
+            "0.0.0.0:10110",
+            "gps.local:1",
+            "[::]:65535",
+            "[fe80::1]:10110",
+        ] {
+            assert!(HostPort::try_from(ok.to_string()).is_ok(), "{ok}");
+        }
+        for bad in [
+            "10110",
+            ":10110",
+            "0.0.0.0:",
+            "0.0.0.0:0",
+            "0.0.0.0:65536",
+            "0.0.0.0:010110",
+            "::1:10110",
+            "a b:1",
+            "[]:1",
+            "host:+1",
+        ] {
+            assert!(HostPort::try_from(bad.to_string()).is_err(), "{bad}");
+        }
+        assert_eq!(
+            HostPort::try_from("[::]:10110".to_string()).map(|h| h.port()),
+            Ok(10110)
+        );
+    }
+
+    #[test]
+    fn gps_numbers() {
+        assert!(BaudRate::try_from(4800).is_ok());
+        assert!(BaudRate::try_from(4801).is_err());
+        assert!(FixAgeMs::try_from(0).is_err());
+        assert!(FixAgeMs::try_from(60_000).is_ok());
+        assert!(FixAgeMs::try_from(60_001).is_err());
+        assert!(DevicePath::try_from("ttyUSB0".to_string()).is_err());
     }
 }

@@ -1,0 +1,232 @@
+//! From received lines to fixes on the track, counting what was refused and why.
+
+use crate::sentence::{DAY_MS, Sentence, SentenceError, parse_sentence};
+use crate::track::{Fix, SharedTrack};
+use std::sync::{Arc, Mutex, PoisonError};
+
+/// The last fix a source added.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LastFix {
+    /// The fix time, ms since the Unix epoch (UTC), as the receiver says.
+    pub time_ms: i64,
+    /// Latitude, degrees north.
+    pub lat: f64,
+    /// Longitude, degrees east.
+    pub lon: f64,
+    /// When it arrived, ms since the Unix epoch by this machine's clock.
+    pub received_ms: i64,
+}
+
+/// A snapshot of a source's counters, for a live console.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct GpsStatus {
+    /// Sentences whose checksum verified and that parsed (`GGA`, `RMC` and other kinds,
+    /// which are not used).
+    pub sentences_ok: u64,
+    /// `GGA` and `RMC` sentences that gave a fix.
+    pub fixes: u64,
+    /// `GGA` and `RMC` sentences that parsed but say there is no fix (`GGA` quality 0,
+    /// `RMC` status `V`, no position, or no time to place it).
+    pub no_fix: u64,
+    /// Sentences refused for a missing or wrong checksum.
+    pub bad_checksum: u64,
+    /// Lines refused for another reason (not NMEA, too long, fields that do not parse).
+    pub rejected: u64,
+    /// The last fix added.
+    pub last_fix: Option<LastFix>,
+    /// The last thing that went wrong (a refused sentence, or the source's I/O error).
+    pub last_error: Option<String>,
+    /// The source's `max_fix_age_ms`.
+    pub max_fix_age_ms: u64,
+}
+
+impl GpsStatus {
+    /// Whether the GPS counts as lost at `now_ms` (this machine's clock, ms since the Unix
+    /// epoch): no fix received for more than `max_fix_age_ms`, or none ever.
+    pub fn lost(&self, now_ms: i64) -> bool {
+        self.last_fix.is_none_or(|f| {
+            now_ms.saturating_sub(f.received_ms)
+                > i64::try_from(self.max_fix_age_ms).unwrap_or(i64::MAX)
+        })
+    }
+}
+
+/// How long the date of an `RMC` is used for `GGA` sentences without one: one hour of this
+/// machine's clock after it arrived. After that (or before any `RMC`) the wall clock gives
+/// the date.
+const RMC_DATE_FOR_MS: i64 = 3_600_000;
+
+/// Turns sentences into fixes. `GGA` has the time of day only: its date is that of the
+/// latest `RMC` (or, failing one, of the receive time), whichever of the day before, that
+/// day and the day after puts it nearest the latest `RMC`'s time carried forward by the
+/// wall clock (or the receive time): a `GGA` at 00:00:00.2 after an `RMC` at 23:59:59.9
+/// is on the next day.
+#[derive(Debug, Clone, Default)]
+pub struct Decoder {
+    /// The latest valid `RMC` with a date: (fix time, received time).
+    last_rmc: Option<(i64, i64)>,
+}
+
+impl Decoder {
+    /// A decoder that has seen no `RMC`.
+    pub fn new() -> Decoder {
+        Decoder::default()
+    }
+
+    /// The fix a sentence gives, received at `received_ms` (wall clock, ms since the Unix
+    /// epoch); `None` when it gives none.
+    pub fn fix(&mut self, sentence: &Sentence, received_ms: i64) -> Option<Fix> {
+        let (time_ms, (lat, lon)) = match sentence {
+            Sentence::Rmc(r) if r.valid => {
+                let pos = r.position?;
+                match r.time_ms() {
+                    Some(t) => {
+                        self.last_rmc = Some((t, received_ms));
+                        (t, pos)
+                    }
+                    None => (self.date_time_of_day(r.time_of_day_ms?, received_ms), pos),
+                }
+            }
+            Sentence::Gga(g) if g.valid => (
+                self.date_time_of_day(g.time_of_day_ms?, received_ms),
+                g.position?,
+            ),
+            _ => return None,
+        };
+        let valid = lat.is_finite()
+            && lon.is_finite()
+            && (-90.0..=90.0).contains(&lat)
+            && (-180.0..=180.0).contains(&lon);
+        valid.then_some(Fix {
+            time_ms,
+            lat,
+            lon,
+            received_ms,
+        })
+    }
+
+    /// A time of day on the day that puts it nearest the reference instant.
+    fn date_time_of_day(&self, time_of_day_ms: i64, received_ms: i64) -> i64 {
+        let reference = match self.last_rmc {
+            Some((fix, got)) if (0..=RMC_DATE_FOR_MS).contains(&(received_ms - got)) => {
+                fix + (received_ms - got)
+            }
+            _ => received_ms,
+        };
+        let day = reference.div_euclid(DAY_MS);
+        [day - 1, day, day + 1]
+            .map(|d| d * DAY_MS + time_of_day_ms)
+            .into_iter()
+            .min_by_key(|t| (t - reference).abs())
+            .unwrap_or(day * DAY_MS + time_of_day_ms)
+    }
+}
+
+/// Lines in, fixes onto a [`SharedTrack`], counts into a [`GpsStatus`]: what a source
+/// thread runs, and what a test or a replay of a log can drive by hand.
+#[derive(Debug)]
+pub struct NmeaFeed {
+    decoder: Decoder,
+    track: SharedTrack,
+    status: Arc<Mutex<GpsStatus>>,
+}
+
+impl NmeaFeed {
+    /// A feed onto an empty track with this limit.
+    pub fn new(max_fix_age_ms: u32) -> NmeaFeed {
+        NmeaFeed {
+            decoder: Decoder::new(),
+            track: SharedTrack::new(max_fix_age_ms),
+            status: Arc::new(Mutex::new(GpsStatus {
+                max_fix_age_ms: u64::from(max_fix_age_ms),
+                ..GpsStatus::default()
+            })),
+        }
+    }
+
+    /// The track it feeds.
+    pub fn track(&self) -> &SharedTrack {
+        &self.track
+    }
+
+    /// A snapshot of its counters.
+    pub fn status(&self) -> GpsStatus {
+        self.lock_status().clone()
+    }
+
+    pub(crate) fn status_handle(&self) -> Arc<Mutex<GpsStatus>> {
+        Arc::clone(&self.status)
+    }
+
+    fn lock_status(&self) -> std::sync::MutexGuard<'_, GpsStatus> {
+        self.status.lock().unwrap_or_else(PoisonError::into_inner)
+    }
+
+    /// One line (one sentence), received at `received_ms`. Returns the fix it added, if
+    /// any; a refused sentence is counted and its error returned.
+    pub fn line(&mut self, line: &str, received_ms: i64) -> Result<Option<Fix>, SentenceError> {
+        let parsed = parse_sentence(line);
+        let fix = match &parsed {
+            Ok(s) => self.decoder.fix(s, received_ms),
+            Err(_) => None,
+        };
+        if let Some(f) = fix {
+            self.track.push(f);
+        }
+        let mut st = self.lock_status();
+        match &parsed {
+            Ok(s) => {
+                st.sentences_ok += 1;
+                if let Some(f) = fix {
+                    st.fixes += 1;
+                    st.last_fix = Some(LastFix {
+                        time_ms: f.time_ms,
+                        lat: f.lat,
+                        lon: f.lon,
+                        received_ms,
+                    });
+                } else if matches!(s, Sentence::Gga(_) | Sentence::Rmc(_)) {
+                    st.no_fix += 1;
+                }
+            }
+            Err(e) => {
+                if e.is_checksum() {
+                    st.bad_checksum += 1;
+                } else {
+                    st.rejected += 1;
+                }
+                st.last_error = Some(e.to_string());
+            }
+        }
+        drop(st);
+        parsed.map(|_| fix)
+    }
+
+    /// The lines of a chunk of text (a datagram: one or more sentences), each as
+    /// [`NmeaFeed::line`]; blank lines are skipped. Refused sentences are logged at debug
+    /// level.
+    pub fn text(&mut self, text: &str, received_ms: i64) {
+        for line in text.split(['\n', '\r']) {
+            if line.trim().is_empty() {
+                continue;
+            }
+            if let Err(e) = self.line(line, received_ms) {
+                tracing::debug!(error = %e, "NMEA sentence refused");
+            }
+        }
+    }
+
+    /// Counts a line dropped for being longer than `max` bytes.
+    pub(crate) fn overlong(&mut self, max: usize) {
+        let mut st = self.lock_status();
+        st.rejected += 1;
+        st.last_error = Some(format!(
+            "a line longer than {max} bytes, not NMEA 0183: dropped"
+        ));
+    }
+
+    /// Records a source's I/O error for the status.
+    pub(crate) fn source_error(&self, message: String) {
+        self.lock_status().last_error = Some(message);
+    }
+}

@@ -1,0 +1,48 @@
+//! RGS live position source: the boat's GPS, speaking NMEA 0183.
+//!
+//! Cameras on a vessel rarely geotag their frames; the boat's GPS receiver sends `GGA` and
+//! `RMC` sentences over a serial port or, through a multiplexer or chart plotter, as UDP
+//! datagrams. A [`GpsSource`] reads them on its own thread into a [`SharedTrack`] of the
+//! recent fixes (the last 10 minutes, at most 4096 fixes), which the survey loop asks for
+//! the position at a frame's time without ever waiting on I/O:
+//!
+//! ```no_run
+//! # fn demo(profile: &rgs_profile::Profile, frame_time_ms: i64) -> Result<(), rgs_gps::GpsError> {
+//! if let Some(gps) = &profile.gps {
+//!     let source = rgs_gps::GpsSource::start(gps)?;
+//!     match source.track().at(frame_time_ms) {
+//!         Ok(p) => println!("{} {} ({} ms from a fix)", p.lat, p.lon, p.age_ms),
+//!         Err(why) => println!("no GPS position: {why}"),
+//!     }
+//!     let status = source.status();
+//!     if status.lost(rgs_gps::now_ms()) {
+//!         println!("GPS lost; {} bad checksums", status.bad_checksum);
+//!     }
+//! }
+//! # Ok(()) }
+//! ```
+//!
+//! - Every sentence's checksum is verified; one without a checksum or with a wrong one is
+//!   counted ([`GpsStatus::bad_checksum`]) and never used. Fields are read by the `nmea`
+//!   crate. Any talker id (`GP`, `GN`, `GL`, `GA`, `BD`, ...).
+//! - A `GGA` of quality 0 (or 6-8: dead reckoning, manual, simulation) and an `RMC` of
+//!   status `V` are no positions ([`GpsStatus::no_fix`]).
+//! - Fix times are UTC, ms since the Unix epoch: `RMC` gives date and time; `GGA` gives the
+//!   time of day, dated by the latest `RMC` (else by this machine's clock), across
+//!   midnight to the nearer day ([`Decoder`]).
+//! - [`FixTrack::at`] interpolates between the two fixes around a time and refuses
+//!   ([`NoFix::TooOld`]) when the nearest fix is more than `max_fix_age_ms` away.
+//! - A source thread that fails (the socket, a serial adapter unplugged) logs the error
+//!   with `tracing` and tries again, with a back-off up to 5 s; it stops when its
+//!   [`GpsSource`] is dropped.
+
+mod feed;
+mod sentence;
+mod source;
+mod track;
+mod tty;
+
+pub use feed::{Decoder, GpsStatus, LastFix, NmeaFeed};
+pub use sentence::{Gga, MAX_SENTENCE_LEN, Rmc, Sentence, SentenceError, checksum, parse_sentence};
+pub use source::{GpsError, GpsSource, now_ms};
+pub use track::{Fix, FixTrack, Located, NoFix, SharedTrack};

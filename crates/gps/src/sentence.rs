@@ -1,0 +1,244 @@
+//! One NMEA 0183 sentence: framing and checksum are checked here (every sentence, whatever
+//! its kind), the fields of `GGA` and `RMC` are read by the `nmea` crate.
+
+use chrono::{Datelike, NaiveDate, NaiveTime, Timelike};
+use nmea::ParseResult;
+use nmea::sentences::rmc::RmcStatusOfFix;
+use thiserror::Error;
+
+/// The longest sentence read, in characters without the line end. NMEA 0183 allows 82 with
+/// `\r\n`; some receivers send longer ones (the `nmea` crate's limit, after gpsd's).
+pub const MAX_SENTENCE_LEN: usize = nmea::SENTENCE_MAX_LEN;
+
+/// Milliseconds in a day.
+pub(crate) const DAY_MS: i64 = 86_400_000;
+/// Days from 0001-01-01 (chrono's day 1 of the common era) to 1970-01-01.
+const UNIX_EPOCH_DAYS_FROM_CE: i64 = 719_163;
+
+/// A checked sentence.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Sentence {
+    /// `GGA`: fix data, time of day only.
+    Gga(Gga),
+    /// `RMC`: recommended minimum data, date and time.
+    Rmc(Rmc),
+    /// A well-formed sentence of another kind (`GSV`, `VTG`, proprietary `P...`), not used.
+    Other {
+        /// Its address field (`GPGSV`, `PUBX`).
+        address: String,
+    },
+}
+
+/// What a `GGA` sentence says.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Gga {
+    /// UTC time of day of the fix, ms since midnight.
+    pub time_of_day_ms: Option<i64>,
+    /// Latitude and longitude, degrees (north and east positive).
+    pub position: Option<(f64, f64)>,
+    /// The fix quality says the position is a real fix (1 GPS, 2 DGPS, 3 PPS, 4 RTK,
+    /// 5 float RTK); 0 (no fix), 6 (dead reckoning), 7 (manual) and 8 (simulation) are not.
+    pub valid: bool,
+}
+
+/// What an `RMC` sentence says.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Rmc {
+    /// UTC time of day of the fix, ms since midnight.
+    pub time_of_day_ms: Option<i64>,
+    /// The UTC date, days since 1970-01-01.
+    pub date_days: Option<i64>,
+    /// Latitude and longitude, degrees (north and east positive).
+    pub position: Option<(f64, f64)>,
+    /// Status `A` (valid); `V` is a warning: no fix.
+    pub valid: bool,
+}
+
+impl Rmc {
+    /// The fix time, ms since the Unix epoch (UTC), when both date and time are given.
+    pub fn time_ms(&self) -> Option<i64> {
+        Some(self.date_days? * DAY_MS + self.time_of_day_ms?)
+    }
+}
+
+/// Why a line is not a usable sentence. Each names the sentence (as received, shortened
+/// to [`MAX_SENTENCE_LEN`] characters) and the reason.
+#[derive(Debug, Clone, PartialEq, Eq, Error)]
+pub enum SentenceError {
+    /// No `*hh` checksum at the end.
+    #[error("`{sentence}`: no checksum (an NMEA sentence ends in `*hh`), not used")]
+    NoChecksum {
+        /// The sentence.
+        sentence: String,
+    },
+    /// The checksum does not match the content: corrupted on the way.
+    #[error(
+        "`{sentence}`: checksum {found:02X} does not match {computed:02X}, computed from its content; not used"
+    )]
+    BadChecksum {
+        /// The sentence.
+        sentence: String,
+        /// The checksum it carries.
+        found: u8,
+        /// The XOR of its content.
+        computed: u8,
+    },
+    /// Not an NMEA 0183 sentence at all.
+    #[error("`{sentence}`: not an NMEA 0183 sentence: {why}")]
+    Malformed {
+        /// The line.
+        sentence: String,
+        /// What is wrong.
+        why: &'static str,
+    },
+    /// A `GGA` or `RMC` whose fields do not parse.
+    #[error("`{sentence}`: the fields of this {kind} sentence do not parse: {why}")]
+    Fields {
+        /// The sentence.
+        sentence: String,
+        /// `GGA` or `RMC`.
+        kind: &'static str,
+        /// The parser's reason.
+        why: String,
+    },
+}
+
+impl SentenceError {
+    /// Whether the sentence was refused for its checksum (missing or wrong).
+    pub fn is_checksum(&self) -> bool {
+        matches!(
+            self,
+            SentenceError::NoChecksum { .. } | SentenceError::BadChecksum { .. }
+        )
+    }
+}
+
+/// The line, shortened for a message.
+fn shown(line: &str) -> String {
+    let mut s: String = line.chars().take(MAX_SENTENCE_LEN).collect();
+    if s.len() < line.len() {
+        s.push_str("...");
+    }
+    s.escape_debug().to_string()
+}
+
+/// The checksum of a sentence's content (between `$` and `*`).
+pub fn checksum(content: &str) -> u8 {
+    content.bytes().fold(0, |c, b| c ^ b)
+}
+
+/// Checks one sentence (a line; surrounding white space and `\r\n` are ignored) and reads
+/// `GGA` and `RMC` fields. Talker ids (`GP`, `GN`, `GL`, `GA`, `BD`, ...) are all accepted.
+pub fn parse_sentence(line: &str) -> Result<Sentence, SentenceError> {
+    let line = line.trim();
+    let malformed = |why| SentenceError::Malformed {
+        sentence: shown(line),
+        why,
+    };
+    if line.len() > MAX_SENTENCE_LEN {
+        return Err(malformed("longer than a sentence can be"));
+    }
+    if !line.is_ascii() {
+        return Err(malformed("it holds characters that are not ASCII"));
+    }
+    let Some(body) = line.strip_prefix('$').or_else(|| line.strip_prefix('!')) else {
+        return Err(malformed("it does not start with `$`"));
+    };
+    let Some((content, sum)) = body.rsplit_once('*') else {
+        return Err(SentenceError::NoChecksum {
+            sentence: shown(line),
+        });
+    };
+    let found = match u8::from_str_radix(sum, 16) {
+        Ok(v) if sum.len() == 2 => v,
+        _ => {
+            return Err(SentenceError::NoChecksum {
+                sentence: shown(line),
+            });
+        }
+    };
+    let computed = checksum(content);
+    if found != computed {
+        return Err(SentenceError::BadChecksum {
+            sentence: shown(line),
+            found,
+            computed,
+        });
+    }
+    let address = content.split(',').next().unwrap_or_default();
+    if address.is_empty() || !address.bytes().all(|b| b.is_ascii_alphanumeric()) {
+        return Err(malformed("its address field is not letters and digits"));
+    }
+    let kind = if address.len() == 5 && !address.starts_with('P') {
+        &address[2..]
+    } else {
+        ""
+    };
+    let fields = |why: String, kind| SentenceError::Fields {
+        sentence: shown(line),
+        kind,
+        why,
+    };
+    match kind {
+        "GGA" => match nmea::parse_str(line) {
+            Ok(ParseResult::GGA(g)) => Ok(Sentence::Gga(Gga {
+                time_of_day_ms: g.fix_time.map(ms_of_day),
+                position: g.latitude.zip(g.longitude),
+                valid: g.fix_type.is_some_and(|f| f.is_valid()),
+            })),
+            Ok(_) => Err(fields("not read as GGA".to_string(), "GGA")),
+            Err(e) => Err(fields(e.to_string(), "GGA")),
+        },
+        "RMC" => match nmea::parse_str(line) {
+            Ok(ParseResult::RMC(r)) => Ok(Sentence::Rmc(Rmc {
+                time_of_day_ms: r.fix_time.map(ms_of_day),
+                date_days: r.fix_date.map(days_since_epoch),
+                position: r.lat.zip(r.lon),
+                valid: r.status_of_fix != RmcStatusOfFix::Invalid,
+            })),
+            Ok(_) => Err(fields("not read as RMC".to_string(), "RMC")),
+            Err(e) => Err(fields(e.to_string(), "RMC")),
+        },
+        _ => Ok(Sentence::Other {
+            address: address.to_string(),
+        }),
+    }
+}
+
+fn ms_of_day(t: NaiveTime) -> i64 {
+    i64::from(t.num_seconds_from_midnight()) * 1000
+        + (i64::from(t.nanosecond()) + 500_000) / 1_000_000
+}
+
+fn days_since_epoch(d: NaiveDate) -> i64 {
+    i64::from(d.num_days_from_ce()) - UNIX_EPOCH_DAYS_FROM_CE
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn epoch_day() {
+        let d = NaiveDate::from_ymd_opt(1970, 1, 2).expect("date");
+        assert_eq!(days_since_epoch(d), 1);
+    }
+
+    #[test]
+    fn other_kinds_and_framing() {
+        let content = "GPGSV,1,1,00";
+        let line = format!("${content}*{:02X}", checksum(content));
+        assert_eq!(
+            parse_sentence(&line),
+            Ok(Sentence::Other {
+                address: "GPGSV".into()
+            })
+        );
+        assert!(matches!(
+            parse_sentence("GPGGA,1*00"),
+            Err(SentenceError::Malformed { .. })
+        ));
+        assert!(parse_sentence("$GPGGA,1").is_err_and(|e| e.is_checksum()));
+        assert!(parse_sentence("$GPGGA,1*4").is_err_and(|e| e.is_checksum()));
+    }
+}
