@@ -8,6 +8,7 @@ from pathlib import Path
 
 from .dataset import data_root_default
 from .label_cli import add_label_parser, add_onnx_patch_args, run_label, run_patch_onnx
+from .finetune import BACKBONE_CHOICES, add_patch_args
 
 
 def _common(p):
@@ -30,7 +31,7 @@ def parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("patch", help="train, export (fp32 + int8), evaluate and write the model card")
     _common(p)
-    p.add_argument("--backbone", choices=["mnv3s", "effnet-lite0"], required=True)
+    p.add_argument("--backbone", choices=list(BACKBONE_CHOICES), required=True)
     p.add_argument("--name", required=True, help="file stem under --out, e.g. mnv3s-human-patch")
     p.add_argument("--out", default="models")
     p.add_argument("--cache", default="out/rgs-train", help="cache of decoded patches (not committed)")
@@ -45,7 +46,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--scratch", action="store_true", help="no pretrained weights even where available")
     p.add_argument("--freeze-features", action="store_true",
                    help="keep the (pretrained) backbone frozen and train the head on its features")
-    p.add_argument("--views", type=int, default=1, help="augmented copies per patch for --freeze-features")
+    p.add_argument("--views", type=int, default=1,
+                   help="augmented copies per patch for --freeze-features / --finetune-blocks")
+    add_patch_args(p)
     add_onnx_patch_args(p)  # --backbone-onnx: the torch-free path (label_cli.py)
 
     p = sub.add_parser("spatial", help="train the spatial-aggregation CNN on a patch model's outputs")
@@ -135,7 +138,8 @@ def main(argv=None) -> int:
     if a.cmd == "card":
         import json
 
-        from .card import write_image_card, write_patch_card
+        from .card import write_image_card
+        from .finetune import write_card as write_patch_card
 
         src = Path(a.json)
         run = json.loads(src.read_text())

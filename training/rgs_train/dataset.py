@@ -9,7 +9,10 @@ Moorea MCR LTER quadrats carry point labels. Two kinds of patch come from them:
   as many points say coral); cells without points are dropped;
 * point-centred crops: a window of the grid cell's size (floor(H/4) x floor(W/7)) centred on
   each labelled point, shifted to stay inside the photo, labelled by that point. Same scale and
-  aspect as the grid cells, so training and inference see the same geometry.
+  aspect as the grid cells, so training and inference see the same geometry. Training may
+  add crops of the same aspect at other scales around each point (`point_scales`, e.g. 0.5x
+  and 2x of a cell's size: source `moorea-point-0.5x` / `moorea-point-2x`); evaluation keeps the
+  cell-sized ones.
 
 Splits are grouped by photo: no photo gives patches to two splits.
 CoralNet D3 patches come with their own train/val/test folders.
@@ -145,9 +148,12 @@ def grid_cells(
     return out
 
 
-def point_box(p: Point, height: int, width: int, rows: int = GRID_ROWS, cols: int = GRID_COLS):
-    """A cell-sized window centred on the point, shifted to stay inside the photo."""
+def point_box(p: Point, height: int, width: int, rows: int = GRID_ROWS, cols: int = GRID_COLS,
+              scale: float = 1.0):
+    """A cell-sized window (times `scale`) centred on the point, shifted to stay inside the photo."""
     ch, cw = cell_size(height, width, rows, cols)
+    if scale != 1.0:
+        ch, cw = min(height, max(8, round(ch * scale))), min(width, max(8, round(cw * scale)))
     top = min(max(p.row - ch // 2, 0), height - ch)
     left = min(max(p.col - cw // 2, 0), width - cw)
     return (left, top, left + cw, top + ch)
@@ -178,7 +184,12 @@ def split_images(names: list[str], n_val: int, n_test: int, seed: int) -> dict[s
     }
 
 
-def moorea_samples(images: list[MooreaImage], names: list[str], kinds=("cell", "point")) -> list[Sample]:
+def point_source(scale: float) -> str:
+    return "moorea-point" if scale == 1.0 else f"moorea-point-{scale:g}x"
+
+
+def moorea_samples(images: list[MooreaImage], names: list[str], kinds=("cell", "point"),
+                   point_scales=(1.0,)) -> list[Sample]:
     by_name = {im.name: im for im in images}
     out: list[Sample] = []
     for name in names:
@@ -188,8 +199,10 @@ def moorea_samples(images: list[MooreaImage], names: list[str], kinds=("cell", "
             for r, c, lab, _ in grid_cells(im.points, h, w):
                 out.append(Sample("moorea-cell", im.path, cell_box(r, c, h, w), lab, name, r, c))
         if "point" in kinds:
-            for p in im.points:
-                out.append(Sample("moorea-point", im.path, point_box(p, h, w), p.label, name, p.row, p.col))
+            for scale in point_scales:
+                for p in im.points:
+                    out.append(Sample(point_source(scale), im.path, point_box(p, h, w, scale=scale), p.label,
+                                      name, p.row, p.col))
     return out
 
 
@@ -232,14 +245,18 @@ def build_splits(
     n_test: int = 4,
     coralnet: bool = True,
     coralnet_max_per_class: int | None = None,
+    train_point_scales=(1.0,),
 ) -> Splits:
     """Moorea cells + point crops per photo-grouped split, plus CoralNet D3 patches (their
-    own splits; train and val capped at coralnet_max_per_class per class, test kept whole)."""
+    own splits; train and val capped at coralnet_max_per_class per class, test kept whole).
+    `train_point_scales`: point-centred crop sizes (times a cell's) of the training split;
+    validation and test keep the cell-sized crops."""
     images = load_moorea(data_root)
     names = split_images([im.name for im in images], n_val, n_test, seed)
     samples = {}
     for split in ("train", "val", "test"):
-        s = moorea_samples(images, names[split])
+        s = moorea_samples(images, names[split],
+                           point_scales=tuple(train_point_scales) if split == "train" else (1.0,))
         if coralnet:
             cn = coralnet_samples(data_root, split)
             if coralnet_max_per_class is not None and split != "test":

@@ -84,7 +84,8 @@ def machine() -> str:
                 break
     except OSError:
         pass
-    return f"{cpu}, {os.cpu_count()} logical CPUs (shared with other jobs, training under nice -n 10), {platform.system()}"
+    nice = os.nice(0)
+    return f"{cpu}, {os.cpu_count()} logical CPUs (shared with other jobs, training under nice -n {nice or 10}), {platform.system()}"
 
 
 def run_patch(args, log=print) -> dict:
@@ -93,17 +94,24 @@ def run_patch(args, log=print) -> dict:
     from . import models
     from .export import export_onnx, max_abs_diff_vs_torch, quantize_int8
     from .onnx_meta import rgs_metadata
+    from .finetune import fit_tail, parse_scales
     from .train import fit, fit_frozen
 
     torch.set_num_threads(args.threads)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    scales = parse_scales(getattr(args, "point_scales", "1"))
+    ft_blocks = getattr(args, "finetune_blocks", 0) or 0
+    tail_lr = getattr(args, "tail_lr", None) or args.lr / 3
     splits = build_splits(Path(args.data), seed=args.seed, n_val=args.val_images, n_test=args.test_images,
-                          coralnet=not args.no_coralnet, coralnet_max_per_class=args.coralnet_max_per_class)
+                          coralnet=not args.no_coralnet, coralnet_max_per_class=args.coralnet_max_per_class,
+                          train_point_scales=scales)
     counts = format_counts(splits)
     log("photo-grouped splits:\n" + json.dumps(splits.images, indent=1))
     log("class counts:\n" + counts)
     key = f"s{args.seed}-v{args.val_images}-t{args.test_images}-cn{0 if args.no_coralnet else args.coralnet_max_per_class}"
+    if scales != (1.0,):
+        key += "-ps" + "_".join(f"{v:g}" for v in scales)
     cache = Path(args.cache)
     xtr, ytr = cache_arrays(splits, "train", cache, key, log)
     xva, yva = cache_arrays(splits, "val", cache, key, log)
@@ -116,14 +124,20 @@ def run_patch(args, log=print) -> dict:
     n_params = sum(p.numel() for p in model.parameters())
     log(f"{args.backbone}: {n_params} parameters, training at {args.train_size}x{args.train_size}")
     t0 = time.time()
-    if args.freeze_features:
+    if ft_blocks:
+        hist = fit_tail(model, args.backbone, ft_blocks, xtr, ytr, xva[vm], yva[vm], views=args.views,
+                        epochs=args.epochs, epoch_size=args.epoch_size, batch_size=args.batch_size, lr=args.lr,
+                        tail_lr=tail_lr, weight_decay=args.weight_decay, seed=args.seed,
+                        cache_file=cache / f"ft-{key}-{args.backbone}-n{ft_blocks}-v{args.views}-{args.train_size}.npy",
+                        log=log)
+    elif args.freeze_features:
         hist = fit_frozen(model, xtr, ytr, xva[vm], yva[vm], views=args.views, epochs=args.epochs,
                           epoch_size=args.epoch_size, batch_size=args.batch_size, lr=args.lr,
                           weight_decay=args.weight_decay, seed=args.seed, log=log)
     else:
         hist = fit(model, xtr, ytr, xva[vm], yva[vm], epochs=args.epochs, epoch_size=args.epoch_size,
                    batch_size=args.batch_size, lr=args.lr, weight_decay=args.weight_decay, seed=args.seed, log=log)
-    train_s = time.time() - t0
+    train_s = hist["seconds"] if ft_blocks else time.time() - t0  # fine-tuning: incl. the cached features' time
 
     name = args.name
     fp32 = out / f"{name}.onnx"
@@ -158,9 +172,14 @@ def run_patch(args, log=print) -> dict:
         "int8": "qdq-s8-reduced-range",
         "tiling": TILING,
     }
-    from .card import write_patch_card
+    if ft_blocks or scales != (1.0,):
+        run.update({"finetune_blocks": ft_blocks, "tail_lr": tail_lr, "views": args.views,
+                    "point_scales": list(scales)})
+    if getattr(args, "role", None):
+        run["role"] = args.role
+    from .finetune import write_card
 
     (out / f"{name}.json").write_text(json.dumps(run, indent=1) + "\n")
-    write_patch_card(out / f"{name}.md", run)
+    write_card(out / f"{name}.md", run)
     log(f"wrote {out / (name + '.md')}")
     return run
