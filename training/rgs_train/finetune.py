@@ -40,7 +40,8 @@ def add_patch_args(p) -> None:
     p.add_argument("--point-scales", default="1",
                    help="sizes (x a grid cell) of the point-centred training crops, comma separated, e.g. 0.5,1,2; "
                         "validation and test keep the cell-sized crops")
-    p.add_argument("--role", choices=sorted(TARGETS), help="which issue-13 target the card reports against")
+    p.add_argument("--role", choices=sorted(TARGETS), action="append",
+                   help="which issue-13 target the card reports against (repeatable)")
 
 
 def parse_scales(s) -> tuple[float, ...]:
@@ -230,6 +231,7 @@ INIT_MNV2 = ("ImageNet weights of MobileNetV2 (width 1.0) as the feature extract
              "architecture `embedder/mobilenetv2_bottle.py`, 1280-d features; loaded strictly)")
 
 TARGETS = {"best": 0.60, "light": 0.55}
+ROLE_TEXT = {"best": "the best patch model", "light": "the light patch model"}
 
 
 def _pct(x):
@@ -237,28 +239,39 @@ def _pct(x):
 
 
 def _targets(run: dict) -> list[str]:
-    role = run.get("role")
-    if role not in TARGETS:
+    """The issue-13 target section: `run["role"]` is `best`, `light` or a list of them;
+    `run["role_note"]` an optional sentence on what came of it (e.g. which model ships)."""
+    roles = run.get("role")
+    roles = [roles] if isinstance(roles, str) else list(roles or [])
+    roles = [r for r in roles if r in TARGETS]
+    if not roles:
         return []
     fp = run["results"]["fp32"]["test"]
     cell, point = fp["moorea-cell"], fp["moorea-point"]
-    goal = TARGETS[role]
     got = cell["macro_f1"]
     lines = ["## Target (issue 13)", "",
-             f"- Role: the {'best patch model' if role == 'best' else 'light patch model'}; target: grid-cell macro F1 "
-             f">= {100 * goal:.0f} % on the photo-grouped test split (over all three classes).",
+             "- Role: " + " and ".join(f"{ROLE_TEXT[r]} (target: grid-cell macro F1 >= {100 * TARGETS[r]:.0f} %)"
+                                        for r in roles)
+             + " on the photo-grouped test split, macro F1 over all three classes."
+             + (f" {run['role_note']}" if run.get("role_note") else ""),
              f"- Got: grid-cell macro F1 **{_pct(got)} %** (accuracy {_pct(cell['accuracy'])} %); point-level "
              f"(a cell-sized crop centred on each of the {int(np.sum(point['confusion']))} held-out expert points) accuracy "
              f"**{_pct(point['accuracy'])} %**, macro F1 **{_pct(point['macro_f1'])} %**."]
-    if got >= goal:
-        lines.append(f"- Met, by {100 * (got - goal):.2f} points.")
-    else:
+    for r in roles:
+        goal = TARGETS[r]
+        if got >= goal:
+            lines.append(f"- {ROLE_TEXT[r].capitalize()}: met, by {100 * (got - goal):.2f} points.")
+        else:
+            lines.append(f"- {ROLE_TEXT[r].capitalize()}: **missed, by {100 * (goal - got):.2f} points** "
+                         f"({_pct(got)} % against {100 * goal:.0f} %).")
+    if any(got < TARGETS[r] for r in roles):
         lines.append(
-            f"- **Missed, by {100 * (goal - got):.2f} points.** What limits it: the data (13 labelled photos to learn "
-            "from, 11 for training and 2 for model selection; the grid-cell test set is 111 cells of 4 photos, with "
-            f"only {int(np.sum(cell['confusion'][0]))} `no_deploy` cells, so one cell moves that "
-            "class's F1 by several points) and CPU time (2 shared cores: the network sees 128 x 128, only the last "
-            "blocks train, on a fixed set of cached augmented views instead of fresh augmentation every epoch).")
+            "- What limits it: the data (13 labelled photos to learn from, 11 for training and 2 for model "
+            "selection; the grid-cell test set is 111 cells of 4 photos, with only "
+            f"{int(np.sum(cell['confusion'][0]))} `no_deploy` cells, so one cell moves that class's F1 by several "
+            "points; the validation macro F1 that picks the epoch is itself noisy) and CPU time (2 shared cores: "
+            "the network sees 128 x 128, only the last blocks train, for a few epochs, on one cached augmented "
+            "view per patch instead of fresh augmentation every step).")
     lines.append("")
     return lines
 

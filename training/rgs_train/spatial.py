@@ -254,11 +254,13 @@ def run_spatial(args, log=print) -> dict:
     import torch
 
     from .export import session
+    from .retile import TILING
     from .train import seed_everything
 
     torch.set_num_threads(args.threads)
     seed_everything(args.seed)
     out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
     splits = build_splits(Path(args.data), args.seed, args.val_images, args.test_images, coralnet=False)
     images = {im.name: im for im in load_moorea(Path(args.data))}
     sess = session(Path(args.patch_model), args.threads)
@@ -346,7 +348,6 @@ def run_spatial(args, log=print) -> dict:
            "rgsw": str(rgsw) if rgsw else None, "command": "rgs-train " + " ".join(sys.argv[1:]), "tiling": TILING}
     from .card import write_spatial_card
     from .pipeline import machine
-    from .retile import TILING
 
     run["machine"] = machine()
     (out / f"{args.name}.json").write_text(json.dumps(run, indent=1) + "\n")
