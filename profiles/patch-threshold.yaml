@@ -1,10 +1,11 @@
 # yaml-language-server: $schema=../schemas/profile.schema.json
 # The paper's patch-level pipeline with "thresholding with patches" at its operating
-# point alpha = 0.4: MobileNetV3-small on a 4 x 7 grid, human patch labels.
+# point alpha = 0.4: the light patch model, MobileNetV2 from ImageNet weights (the last blocks
+# fine-tuned, models/mnv2-human-patch.md), on a 4 x 7 grid, human patch labels.
 version: 1
 name: patch-threshold-a0.4
 description: >-
-  Patch-level MobileNetV3-small classifier (human patch labels), 4 x 7 grid, deploy when the
+  Patch-level MobileNetV2 classifier (ImageNet-initialised, human patch labels), 4 x 7 grid, deploy when the
   ratio of deploy patches to no_deploy + coral patches exceeds alpha = 0.4 (paper, Table III).
 vessel:
   name: RV Demo
@@ -13,10 +14,10 @@ vessel:
 labeling_scheme: human-patch
 classifier:
   level: patch
-  backbone: mobilenet-v3-small
+  backbone: { other: mobilenet-v2 }
   model:
-    path: ../models/mnv3s-human-patch.onnx
-    sha256: "7d3239a555cc9eb30155a836c0c90e4a345582459f1ed6734d5a6cf4208294a9"
+    path: ../models/mnv2-human-patch.onnx
+    sha256: "1a39928671dc62ece524075effc80271cd0c06902f927c9335f9b1601d2783d4"
   classes: [no_deploy, coral, deploy]
   input: { width: 256, height: 256 }
   normalization:

@@ -1,12 +1,13 @@
 # yaml-language-server: $schema=../schemas/profile.schema.json
 # The paper's best pipeline: a patch-level classifier and the spatial patch aggregation
-# CNN at alpha = 0.3. The committed CNN was trained on the EfficientNet-Lite0 patch model's
-# outputs (models/spatial-aggregation.md), so this profile pairs the two; thresholding at alpha = 0.4 runs beside it as a shadow
+# CNN at alpha = 0.3. The committed CNN was trained on the outputs of the best patch model,
+# MobileNetV2 from ImageNet weights with its last blocks fine-tuned (models/mnv2-human-patch.md,
+# models/spatial-aggregation.md), so this profile pairs the two; thresholding at alpha = 0.4 runs beside it as a shadow
 # policy (logged, never actuating) so both can be compared on the same survey.
 version: 1
 name: spatial-aggregation-a0.3
 description: >-
-  Patch-level EfficientNet-Lite0 (human patch labels), 4 x 7 grid, spatial aggregation CNN
+  Patch-level MobileNetV2 (ImageNet-initialised, human patch labels), 4 x 7 grid, spatial aggregation CNN
   over the probability grid, deploy when its probability exceeds alpha = 0.3 (paper, Table III).
 vessel:
   name: RV Demo
@@ -15,10 +16,10 @@ vessel:
 labeling_scheme: human-patch
 classifier:
   level: patch
-  backbone: { other: efficientnet-lite0 }
+  backbone: { other: mobilenet-v2 }
   model:
-    path: ../models/effnet-lite0-human-patch.onnx
-    sha256: "456a6c6fbf70203b355c67e1e54737a13d3623b89045877cf35d4321dd2d5054"
+    path: ../models/mnv2-human-patch.onnx
+    sha256: "1a39928671dc62ece524075effc80271cd0c06902f927c9335f9b1601d2783d4"
   classes: [no_deploy, coral, deploy]
   output: logits
   grid: { rows: 4, cols: 7 }
@@ -38,7 +39,7 @@ decision:
   assets:
     weights:
       path: ../models/spatial-aggregation.rgsw
-      sha256: "784ff19c3203ecf3a12b752c67cd72be906f8b5fee6ae3dcd6e2d05fd5755473"
+      sha256: "cc93bd64c9140f552b2b45f73b766bc724533641bc21f23952f5700ea503c987"
   limits: { memory_mib: 16, time_per_call_ms: 20, fuel: 50000000 }
   shadow:
     - name: threshold-a0-4

@@ -4,7 +4,7 @@
 version: 1
 name: two-camera-per-side
 description: >-
-  Port and starboard cameras, patch-level MobileNetV3-small, per-side fusion: each side's
+  Port and starboard cameras, patch-level MobileNetV2 (ImageNet-initialised), per-side fusion: each side's
   dispenser drops on its own camera's analysis, thresholding with patches at alpha = 0.4.
 vessel:
   name: RV Demo Twin
@@ -13,10 +13,10 @@ vessel:
 labeling_scheme: human-patch
 classifier:
   level: patch
-  backbone: mobilenet-v3-small
+  backbone: { other: mobilenet-v2 }
   model:
-    path: ../models/mnv3s-human-patch.onnx
-    sha256: "7d3239a555cc9eb30155a836c0c90e4a345582459f1ed6734d5a6cf4208294a9"
+    path: ../models/mnv2-human-patch.onnx
+    sha256: "1a39928671dc62ece524075effc80271cd0c06902f927c9335f9b1601d2783d4"
   classes: [no_deploy, coral, deploy]
   output: logits
   grid: { rows: 4, cols: 7 }
