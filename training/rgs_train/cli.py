@@ -65,7 +65,7 @@ def parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("image", help="train the image-level classifier on whole frames and sub-windows")
     _common(p)
-    p.add_argument("--backbone", choices=["mnv3s", "effnet-lite0"], default="effnet-lite0")
+    p.add_argument("--backbone", choices=["mnv3s", "effnet-lite0", "mnv2"], default="effnet-lite0")
     p.add_argument("--name", required=True, help="file stem under --out, e.g. effnet-lite0-human-image")
     p.add_argument("--out", default="models")
     p.add_argument("--windows", type=int, default=48, help="random sub-windows per photo")
@@ -138,8 +138,8 @@ def main(argv=None) -> int:
     if a.cmd == "card":
         import json
 
-        from .card import write_image_card
         from .finetune import write_card as write_patch_card
+        from .finetune import write_image_card
 
         src = Path(a.json)
         run = json.loads(src.read_text())

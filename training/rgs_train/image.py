@@ -214,7 +214,7 @@ def run_image(args, log=print) -> dict:
         "command": "rgs-train " + " ".join(shlex.quote(a) for a in sys.argv[1:]), "torch": torch.__version__,
         "int8": "qdq-s8-reduced-range",
     }
-    from .card import write_image_card
+    from .finetune import write_image_card
 
     (out / f"{name}.json").write_text(json.dumps(run, indent=1) + "\n")
     write_image_card(out / f"{name}.md", run)
