@@ -1,11 +1,11 @@
 # yaml-language-server: $schema=../schemas/profile.schema.json
 # The paper's image-level pipeline: one class for the whole frame; deploy iff the predicted
-# class is deploy. No alpha, no grid. The model (models/effnet-lite0-human-image.md) learnt
+# class is deploy. No alpha, no grid. The model (models/mnv2-human-image.md) learnt
 # frame classes derived from the Moorea expert points, not an ecologist's per-frame call.
 version: 1
 name: image-level
 description: >-
-  Image-level EfficientNet-Lite0 classifier (ImageNet features, head trained on Moorea frames
+  Image-level MobileNetV2 classifier (ImageNet features, head trained on Moorea frames
   labelled from the expert points); deploy iff the frame's argmax class is deploy (paper,
   Table III).
 vessel:
@@ -15,10 +15,10 @@ vessel:
 labeling_scheme: human-image
 classifier:
   level: image
-  backbone: { other: efficientnet-lite0 }
+  backbone: { other: mobilenet-v2 }
   model:
-    path: ../models/effnet-lite0-human-image.onnx
-    sha256: "34469a4612ce360da182a9f92b7820915faf4d81b421e3aa52df7442a8c417d6"
+    path: ../models/mnv2-human-image.onnx
+    sha256: "fc70b71030e251af02d4d9a3e61d2882b581b43a542019ae6699703c4f93c62e"
   classes: [no_deploy, coral, deploy]
   output: logits
   execution_providers:
