@@ -1,5 +1,10 @@
 //! Classification metrics the way the paper reports them: per-class precision, recall and
 //! F1, macro F1, accuracy and the confusion matrix (Tables III and IV).
+//!
+//! One definition, shared with the training toolkit (`training/rgs_train/metrics.py`):
+//! precision, recall and F1 are 0 where undefined, and the macro F1 is the mean F1 over
+//! every class of the profile, a class absent from both the truth and the predictions
+//! counting 0 (the table and the JSON name such classes).
 
 use serde::Serialize;
 
@@ -75,17 +80,25 @@ impl Confusion {
         }
     }
 
-    /// Mean F1 over the classes that occur.
+    /// Mean F1 over every class, as `training/rgs_train/metrics.py`: a class that never
+    /// occurs, in the truth or the predictions, counts 0 ([`Confusion::absent`] names them).
     pub fn macro_f1(&self) -> f64 {
-        let present: Vec<f64> = (0..self.classes.len())
-            .filter(|k| self.class(*k).support > 0)
-            .map(|k| self.class(k).f1)
-            .collect();
-        if present.is_empty() {
-            0.0
-        } else {
-            present.iter().sum::<f64>() / present.len() as f64
+        let n = self.classes.len();
+        if n == 0 {
+            return 0.0;
         }
+        (0..n).map(|k| self.class(k).f1).sum::<f64>() / n as f64
+    }
+
+    /// The classes absent from both the truth and the predictions (F1 0 in the macro F1).
+    pub fn absent(&self) -> Vec<&str> {
+        (0..self.classes.len())
+            .filter(|&k| {
+                self.counts[k].iter().sum::<u64>() == 0
+                    && self.counts.iter().map(|r| r[k]).sum::<u64>() == 0
+            })
+            .map(|k| self.classes[k].as_str())
+            .collect()
     }
 
     /// Fraction of samples on the diagonal.
@@ -128,6 +141,16 @@ impl Confusion {
             );
         }
         let _ = writeln!(s, "{:w$}  {:>31.2}%", "macro F1", self.macro_f1() * 100.0);
+        let absent = self.absent();
+        if !absent.is_empty() {
+            let _ = writeln!(
+                s,
+                "(macro F1 over all {} classes; {} never occur{} in truth or predictions: F1 0)",
+                self.classes.len(),
+                absent.join(", "),
+                if absent.len() == 1 { "s" } else { "" }
+            );
+        }
         let _ = writeln!(s, "{:w$}  {:>31.2}%", "accuracy", self.accuracy() * 100.0);
         let _ = writeln!(s, "\nconfusion (rows: truth, columns: predicted)");
         let _ = write!(s, "{:w$}", "");
@@ -154,6 +177,7 @@ impl Confusion {
                 serde_json::json!({"class": self.classes[k], "precision": x.precision, "recall": x.recall, "f1": x.f1, "support": x.support})
             }).collect::<Vec<_>>(),
             "macro_f1": self.macro_f1(),
+            "absent": self.absent(),
             "accuracy": self.accuracy(),
             "confusion": self.counts,
             "samples": self.total(),
@@ -181,5 +205,31 @@ mod tests {
         assert!((c.accuracy() - 0.7).abs() < 1e-12);
         let b = c.class(1);
         assert!((c.macro_f1() - (a.f1 + b.f1) / 2.0).abs() < 1e-12);
+        assert!(c.absent().is_empty());
+    }
+
+    #[test]
+    fn macro_f1_counts_every_class_as_the_training_toolkit() {
+        // The image-level card's test frames: no `no_deploy` frame, none predicted.
+        let mut c = Confusion::new(vec!["no_deploy".into(), "coral".into(), "deploy".into()]);
+        for (t, p, n) in [(1, 1, 38), (1, 2, 42), (2, 1, 29), (2, 2, 87)] {
+            for _ in 0..n {
+                c.add(t, p);
+            }
+        }
+        let (coral, deploy) = (c.class(1).f1, c.class(2).f1);
+        assert_eq!(c.class(0).f1, 0.0);
+        assert!((c.macro_f1() - (coral + deploy) / 3.0).abs() < 1e-12);
+        assert!((c.macro_f1() - 0.40907029478458057).abs() < 1e-12);
+        assert_eq!(c.absent(), ["no_deploy"]);
+        assert!(
+            c.table()
+                .contains("no_deploy never occurs in truth or predictions: F1 0")
+        );
+        assert_eq!(c.json()["absent"], serde_json::json!(["no_deploy"]));
+        // A class that is predicted but never true is not absent: F1 0 all the same.
+        c.add(1, 0);
+        assert!(c.absent().is_empty());
+        assert_eq!(c.class(0).f1, 0.0);
     }
 }

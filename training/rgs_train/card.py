@@ -6,6 +6,10 @@ from pathlib import Path
 
 from .metrics import format_report
 
+MACRO_F1 = ("Macro F1 is the mean F1 over all three classes, a class absent from both the truth and the "
+            "predictions counting 0: one definition in `rgs_train/metrics.py` and in `rgs eval` "
+            "(`runtime/src/metrics.rs`).")
+
 LIMITS = """\
 - **Not the paper's data.** Moorea (French Polynesia) fringing-reef quadrats from 2008 and
   NOAA CoralNet D3 patches, not the Great Barrier Reef field imagery of the paper; figures
@@ -197,7 +201,7 @@ def write_patch_card(path: Path, run: dict) -> None:
     for split in ("train", "val", "test"):
         lines.append(f"- {split}: " + ", ".join(f"`{n}`" for n in run["splits"][split]))
     lines += ["", "Class counts of every split:", "", "```", run["counts"], "```", ""]
-    lines += ["## Test-split metrics (ONNX Runtime, fp32)", ""]
+    lines += ["## Test-split metrics (ONNX Runtime, fp32)", "", MACRO_F1, ""]
     titles = {
         "moorea-cell": "Moorea grid cells of the 4 held-out photos (what the runtime classifies)",
         "moorea-point": "Moorea point-centred crops of the 4 held-out photos",
@@ -397,7 +401,7 @@ def write_image_card(path: Path, run: dict) -> None:
     note = ([f"No test frame is {', '.join(f'`{c}`' for c in absent)} (support 0): the macro F1 above counts "
              f"{'that class' if len(absent) == 1 else 'those classes'} as 0; over the classes present it is "
              f"{_pct(sum(present) / len(present))} %.", ""] if absent and present else [])
-    lines += ["", "## Three-class metrics on the test frames (fp32)", "", format_report(rep), "", *note,
+    lines += ["", "## Three-class metrics on the test frames (fp32)", "", MACRO_F1, "", format_report(rep), "", *note,
               "int8 variant: accuracy cost on the test frames: macro F1 "
               f"{_pct(fp['test']['classes']['macro_f1'])} % (fp32) -> {_pct(q['test']['classes']['macro_f1'])} % "
               f"(int8), deploy F1 {_pct(fp['test']['decisions']['f1'])} % -> {_pct(q['test']['decisions']['f1'])} %.",

@@ -1,5 +1,10 @@
 """Patch-classification metrics as the paper's Table IV: per-class precision, recall, F1,
-macro F1 and the confusion matrix (rows = true class, columns = predicted class)."""
+macro F1 and the confusion matrix (rows = true class, columns = predicted class).
+
+One definition, shared with the runtime (`rgs eval`, `runtime/src/metrics.rs`): precision,
+recall and F1 are 0 where undefined, and the macro F1 is the mean F1 over every class of the
+model, a class absent from both the truth and the predictions counting 0 (the image-level
+card names such a class and gives the mean over the classes present beside it)."""
 
 from __future__ import annotations
 
@@ -22,7 +27,8 @@ def confusion(y_true, y_pred, n: int = len(CLASSES)) -> np.ndarray:
 
 
 def report(y_true, y_pred, classes=CLASSES) -> dict:
-    """Per-class precision/recall/F1 (0 where undefined), macro F1, accuracy, confusion."""
+    """Per-class precision/recall/F1 (0 where undefined), macro F1 (the mean over every class
+    of `classes`, present or not), accuracy, confusion."""
     m = confusion(y_true, y_pred, len(classes))
     per = {}
     f1s = []

@@ -64,3 +64,15 @@ def test_metrics_absent_class_is_zero_not_nan():
     assert r["per_class"]["deploy"] == {"precision": 0.0, "recall": 0.0, "f1": 0.0, "support": 0}
     with pytest.raises(ValueError):
         confusion([0, 3], [0, 0])
+
+
+def test_macro_f1_averages_every_class_as_the_runtime():
+    # The image-level card's test frames: no `no_deploy` frame, none predicted. The runtime's
+    # `Confusion::macro_f1` (runtime/src/metrics.rs) has the same case and the same figure.
+    y = [1] * 80 + [2] * 116
+    p = [1] * 38 + [2] * 42 + [1] * 29 + [2] * 87
+    r = report(y, p)
+    coral, deploy = r["per_class"]["coral"]["f1"], r["per_class"]["deploy"]["f1"]
+    assert r["per_class"]["no_deploy"]["f1"] == 0.0
+    assert r["macro_f1"] == pytest.approx((coral + deploy) / 3, abs=1e-15)
+    assert r["macro_f1"] == pytest.approx(0.40907029478458057, abs=1e-15)

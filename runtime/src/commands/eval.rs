@@ -39,7 +39,8 @@ pub enum EvalCmd {
         #[arg(long, value_enum, default_value_t = rgs::progress::Mode::Auto)]
         progress: rgs::progress::Mode,
     },
-    /// Deployment decisions (Table III) and the α sweep (PR curve).
+    /// Deployment decisions (Table III), the α sweep and the PR curve over the decision score
+    /// threshold; an image-level model's class metrics when the CSV has a `class` column.
     Decisions {
         /// The profile (model and policy).
         #[arg(long, short)]
@@ -57,7 +58,8 @@ pub enum EvalCmd {
         /// Only the CSV rows whose `split` column is this (e.g. `test`).
         #[arg(long, conflicts_with = "log")]
         split: Option<String>,
-        /// Write `pr-curve.csv`, `pr-curve.svg` and `pr-curve.png` here.
+        /// Write the PR curve over the score threshold (`pr-curve.csv`, `.svg`, `.png`) and,
+        /// for a policy that uses α, the α sweep (`alpha-sweep.csv`, `.svg`, `.png`) here.
         #[arg(long)]
         plots: Option<PathBuf>,
         /// Output format.
@@ -102,6 +104,35 @@ fn label_map(pairs: &[String]) -> Result<LabelMap> {
         m.explicit.insert(l.to_string(), c.to_string());
     }
     Ok(m)
+}
+
+/// `--plots DIR`: the PR curve over the score threshold, and the α sweep when there is one.
+fn write_plots(dir: &std::path::Path, name: &str, e: &eval::DecisionEval) -> Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let write = |file: &str, bytes: &[u8]| {
+        std::fs::write(dir.join(file), bytes)
+            .with_context(|| format!("writing {}", dir.join(file).display()))
+    };
+    let title = format!("{name}: deploy PR over the score threshold");
+    write("pr-curve.csv", eval::pr_curve_csv(&e.pr_curve).as_bytes())?;
+    write(
+        "pr-curve.svg",
+        eval::pr_curve_svg(&e.pr_curve, &title)?.as_bytes(),
+    )?;
+    write("pr-curve.png", &eval::pr_curve_png(&e.pr_curve, &title)?)?;
+    if !e.alpha_sweep.is_empty() {
+        let title = format!("{name}: deploy PR over alpha");
+        write(
+            "alpha-sweep.csv",
+            eval::sweep_csv(&e.alpha_sweep).as_bytes(),
+        )?;
+        write(
+            "alpha-sweep.svg",
+            eval::sweep_svg(&e.alpha_sweep, &title)?.as_bytes(),
+        )?;
+        write("alpha-sweep.png", &eval::sweep_png(&e.alpha_sweep, &title)?)?;
+    }
+    Ok(())
 }
 
 /// Runs `rgs eval`.
@@ -164,14 +195,10 @@ pub fn run(cmd: &EvalCmd) -> Result<ExitCode> {
             if frames.is_empty() {
                 bail!("no labelled frame found in {}", input.display());
             }
-            let (conf, sweep) = eval::decisions(&plan, &frames)?;
+            let e = eval::evaluate_decisions(&plan, &frames)?;
+            let (conf, sweep) = (&e.confusion, &e.alpha_sweep);
             if let Some(dir) = plots {
-                std::fs::create_dir_all(dir)
-                    .with_context(|| format!("creating {}", dir.display()))?;
-                std::fs::write(dir.join("pr-curve.csv"), eval::sweep_csv(&sweep))?;
-                let title = format!("{}: deploy PR over alpha", prof.name);
-                std::fs::write(dir.join("pr-curve.svg"), eval::sweep_svg(&sweep, &title)?)?;
-                std::fs::write(dir.join("pr-curve.png"), eval::sweep_png(&sweep, &title)?)?;
+                write_plots(dir, &prof.name.to_string(), &e)?;
             }
             let d = conf.class(1);
             match format {
@@ -189,9 +216,14 @@ pub fn run(cmd: &EvalCmd) -> Result<ExitCode> {
                         d.f1 * 100.0
                     );
                     print!("{}", conf.table());
+                    if let Some(c) = &e.classes {
+                        println!("\nframe classes (image level), {} frames", c.total());
+                        print!("{}", c.table());
+                    }
                     if !sweep.is_empty() {
-                        println!("\nalpha  precision  recall  accuracy  F1");
-                        for p in &sweep {
+                        println!("\nalpha sweep");
+                        println!("alpha  precision  recall  accuracy  F1");
+                        for p in sweep {
                             println!(
                                 "{:.2}   {:>8.2}%  {:>6.2}%  {:>7.2}%  {:>5.2}%",
                                 p.alpha,
@@ -208,7 +240,8 @@ pub fn run(cmd: &EvalCmd) -> Result<ExitCode> {
                     serde_json::to_string_pretty(&serde_json::json!({
                         "kind": "decisions", "input": input, "alpha": prof.decision.alpha.map(|a| a.get()),
                         "metrics": conf.json(), "deploy": {"precision": d.precision, "recall": d.recall, "f1": d.f1},
-                        "sweep": sweep,
+                        "classes": e.classes.as_ref().map(|c| c.json()),
+                        "sweep": sweep, "pr_curve": e.pr_curve, "frames": e.frames,
                     }))?
                 ),
             }

@@ -3,23 +3,28 @@
 //! - patches: per-class precision, recall, F1, macro F1 and the confusion matrix (Table IV)
 //!   from folders of patches per class, or a CSV of `image,row,col,label` grid cells;
 //! - decisions: deploy precision / recall / accuracy / F1 (Table III) from frames in
-//!   `Deploy/` and `No-Deploy/` folders (or a CSV `image,label`), and the same over a sweep
-//!   of α written as a PR curve (CSV, SVG and PNG);
+//!   `Deploy/` and `No-Deploy/` folders (or a CSV `image,label`), the same over a sweep of α
+//!   (the α sweep) and the PR curve over the decision score threshold (each as CSV, SVG and
+//!   PNG), and an image-level model's class metrics when the CSV has a `class` column;
 //! - coverage: per frame, predicted coral coverage against the point-count coverage of
 //!   CoralNet-style point annotations, and the mean absolute error.
 //!
 //! Decisions and coverage also work from a recorded decision log (no model needed).
 
-use crate::decide::{self, Policies, PolicyLoadError};
+use crate::decide::PolicyLoadError;
 use crate::metrics::Confusion;
 use crate::plan::RunPlan;
-use rgs_policy_host::Plugin;
 use rgs_survey::{Analysis, CameraAnalysis};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 mod coverage;
+mod decisions;
 pub use coverage::{CoverageRow, coverage, coverage_mae, point_coverage};
+pub use decisions::{
+    DecisionEval, FrameDecision, SweepPoint, ThresholdPoint, decisions, evaluate_decisions,
+    pr_curve, pr_curve_csv, pr_curve_png, pr_curve_svg, sweep_csv, sweep_png, sweep_svg,
+};
 
 /// Evaluation errors.
 #[derive(Debug, thiserror::Error)]
@@ -277,6 +282,8 @@ pub struct LabelledAnalysis {
     pub frame: String,
     /// Expert label: deploy or not.
     pub deploy: bool,
+    /// The frame's class (index into the profile's classes), from a CSV `class` column.
+    pub class: Option<usize>,
     /// What the classifier saw.
     pub analysis: Analysis,
 }
@@ -290,12 +297,17 @@ pub fn analyse_labelled_frames(
     source: &Path,
     sel: &CsvSelection<'_>,
 ) -> Result<Vec<LabelledAnalysis>, EvalError> {
-    let mut frames: Vec<(PathBuf, bool, Option<Window>)> = Vec::new();
+    let classes = plan.inference.classes.clone();
+    let mut frames: Vec<(PathBuf, Truth, Option<Window>)> = Vec::new();
     if source.is_dir() {
         for (folder, deploy) in [("Deploy", true), ("No-Deploy", false)] {
             let d = source.join(folder);
             if d.is_dir() {
-                frames.extend(images_in(&d)?.into_iter().map(|p| (p, deploy, None)));
+                frames.extend(
+                    images_in(&d)?
+                        .into_iter()
+                        .map(|p| (p, (deploy, None), None)),
+                );
             }
         }
         if frames.is_empty() {
@@ -316,6 +328,7 @@ pub fn analyse_labelled_frames(
             Some(_) => Some(column(source, &header, &["split"])?),
             None => None,
         };
+        let class_col = header.iter().position(|h| h.eq_ignore_ascii_case("class"));
         for (i, r) in rows.iter().enumerate() {
             if let (Some(want), Some(c)) = (sel.split, split_col)
                 && r.get(c).map(|v| v.trim()) != Some(want)
@@ -343,16 +356,25 @@ pub fn analyse_labelled_frames(
                     ));
                 }
             };
+            let class = match class_col.and_then(|c| r.get(c)) {
+                Some(label) => Some(LabelMap::default().class_of(label, &classes).ok_or_else(
+                    || EvalError::Label {
+                        path: source.display().to_string(),
+                        line: i + 2,
+                        label: label.clone(),
+                        classes: classes.join(", "),
+                    },
+                )?),
+                None => None,
+            };
             frames.push((
                 dir.join(r.get(ci).map(String::as_str).unwrap_or("")),
-                deploy,
+                (deploy, class),
                 region,
             ));
         }
     }
-    let cfg = plan.inference.clone();
-    let classes = cfg.classes.clone();
-    let mut engine = rgs_infer::Engine::new(cfg).map_err(EvalError::Model)?;
+    let mut engine = rgs_infer::Engine::new(plan.inference.clone()).map_err(EvalError::Model)?;
     let side = plan
         .profile
         .cameras
@@ -378,7 +400,7 @@ pub fn analyse_labelled_frames(
     } else {
         // Windows of photos: each photo decoded once for all its windows, in order.
         let mut photo = FullFrame::default();
-        for (p, deploy, region) in frames {
+        for (p, truth, region) in frames {
             bar.inc(1);
             let (a, frame) = match region {
                 None => (engine.analyze(&p)?, p.display().to_string()),
@@ -400,14 +422,15 @@ pub fn analyse_labelled_frames(
                     )
                 }
             };
-            analysed.push((a, frame, deploy));
+            analysed.push((a, frame, truth));
         }
     }
     let mut out = Vec::with_capacity(analysed.len());
-    for (a, frame, deploy) in analysed {
+    for (a, frame, (deploy, class)) in analysed {
         out.push(LabelledAnalysis {
             frame,
             deploy,
+            class,
             analysis: Analysis {
                 level: plan.profile.classifier.level,
                 classes: classes.clone(),
@@ -431,6 +454,9 @@ pub fn analyse_labelled_frames(
 
 /// A window of a photo with the CSV line that asked for it.
 type Window = (Region, usize);
+
+/// A frame's labels: deploy or not, and its class when the CSV gives one.
+type Truth = (bool, Option<usize>);
 
 /// Which rows of a frame CSV are read, and where their images are.
 #[derive(Debug, Clone, Copy, Default)]
@@ -608,102 +634,12 @@ pub fn labelled_from_log(log: &Path, labels: &Path) -> Result<Vec<LabelledAnalys
             out.push(LabelledAnalysis {
                 frame: f.source.clone(),
                 deploy: *deploy,
+                class: None,
                 analysis: a,
             });
         }
     }
     Ok(out)
-}
-
-/// One point of the α sweep.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
-pub struct SweepPoint {
-    /// α.
-    pub alpha: f32,
-    /// Deploy precision.
-    pub precision: f64,
-    /// Deploy recall.
-    pub recall: f64,
-    /// Accuracy.
-    pub accuracy: f64,
-    /// Deploy F1.
-    pub f1: f64,
-}
-
-fn decide_all(plugin: &mut Plugin, frames: &[LabelledAnalysis], alpha: Option<f32>) -> Confusion {
-    let mut c = Confusion::new(vec!["no_deploy".into(), "deploy".into()]);
-    for (i, f) in frames.iter().enumerate() {
-        let fa = decide::wit_analysis(i as u64, None, &f.analysis, alpha);
-        let d = decide::decide(plugin, "primary", &fa);
-        c.add(usize::from(f.deploy), usize::from(d.deploy));
-    }
-    c
-}
-
-/// Deployment decisions at the profile's α, and the α sweep (0 to 1 by 0.05).
-pub fn decisions(
-    plan: &RunPlan,
-    frames: &[LabelledAnalysis],
-) -> Result<(Confusion, Vec<SweepPoint>), EvalError> {
-    let mut policies = Policies::load(plan)?;
-    let primary = policies.primary();
-    let (alpha, plugin) = (primary.spec.alpha, &mut primary.plugin);
-    let at_profile = decide_all(plugin, frames, alpha);
-    let mut sweep = Vec::new();
-    if plugin.metadata().needs_alpha {
-        for k in 0..=20 {
-            let alpha = k as f32 * 0.05;
-            let c = decide_all(plugin, frames, Some(alpha));
-            let d = c.class(1);
-            sweep.push(SweepPoint {
-                alpha,
-                precision: d.precision,
-                recall: d.recall,
-                accuracy: c.accuracy(),
-                f1: d.f1,
-            });
-        }
-    }
-    Ok((at_profile, sweep))
-}
-
-/// The sweep as CSV.
-pub fn sweep_csv(sweep: &[SweepPoint]) -> String {
-    let mut s = String::from("alpha,precision,recall,accuracy,f1\n");
-    for p in sweep {
-        s.push_str(&format!(
-            "{:.2},{:.6},{:.6},{:.6},{:.6}\n",
-            p.alpha, p.precision, p.recall, p.accuracy, p.f1
-        ));
-    }
-    s
-}
-
-fn pr_points(sweep: &[SweepPoint]) -> Vec<rgs_survey::report::plot::PrPoint> {
-    sweep
-        .iter()
-        .map(|p| rgs_survey::report::plot::PrPoint {
-            alpha: f64::from(p.alpha),
-            precision: p.precision,
-            recall: p.recall,
-        })
-        .collect()
-}
-
-/// The PR curve as an SVG plot (recall on x, precision on y, α labels), drawn by plotters.
-pub fn sweep_svg(
-    sweep: &[SweepPoint],
-    title: &str,
-) -> Result<String, rgs_survey::report::plot::PlotError> {
-    rgs_survey::report::plot::pr_curve_svg(&pr_points(sweep), title)
-}
-
-/// The same plot as [`sweep_svg`], as a PNG image.
-pub fn sweep_png(
-    sweep: &[SweepPoint],
-    title: &str,
-) -> Result<Vec<u8>, rgs_survey::report::plot::PlotError> {
-    rgs_survey::report::plot::pr_curve_png(&pr_points(sweep), title)
 }
 
 /// Analyses `paths` through the engine's decode pipeline (workers ahead of the model);

@@ -1,5 +1,6 @@
-//! The plots, drawn with `plotters`: the PR curve over α (`rgs eval decisions --plots`, SVG
-//! and PNG) and the report's track and coverage plots (inline SVG).
+//! The plots, drawn with `plotters`: the α sweep and the PR curve over the decision score
+//! threshold (`rgs eval decisions --plots`, SVG and PNG) and the report's track and coverage
+//! plots (inline SVG).
 //!
 //! Text is measured (and, in PNGs, rasterised) with the DejaVu Sans Bold the crate bundles,
 //! registered with plotters as `sans-serif`: no system font is looked up, so the plots come
@@ -95,24 +96,65 @@ const PR_BLUE: RGBColor = RGBColor(0x1f, 0x6f, 0xeb);
 /// The PR curve over α as an SVG document: recall on x, precision on y, a point per α and
 /// a few α labels.
 pub fn pr_curve_svg(points: &[PrPoint], title: &str) -> Result<String, PlotError> {
-    svg(PR_CURVE_SIZE, |root| draw_pr_curve(root, points, title))
+    svg(PR_CURVE_SIZE, |root| {
+        draw_pr_curve(root, points, title, &alpha_labels(points))
+    })
 }
 
 /// The same plot as [`pr_curve_svg`], as a PNG image.
 pub fn pr_curve_png(points: &[PrPoint], title: &str) -> Result<Vec<u8>, PlotError> {
-    png(PR_CURVE_SIZE, |root| draw_pr_curve(root, points, title))
+    png(PR_CURVE_SIZE, |root| {
+        draw_pr_curve(root, points, title, &alpha_labels(points))
+    })
+}
+
+/// The PR curve over the decision score threshold as an SVG document: the same drawing as
+/// [`pr_curve_svg`], each point's `alpha` read as the threshold `t` (deploy iff score >= t),
+/// labelled `t` near 0.25, 0.5 and 0.75.
+pub fn threshold_pr_curve_svg(points: &[PrPoint], title: &str) -> Result<String, PlotError> {
+    svg(PR_CURVE_SIZE, |root| {
+        draw_pr_curve(root, points, title, &threshold_labels(points))
+    })
+}
+
+/// The same plot as [`threshold_pr_curve_svg`], as a PNG image.
+pub fn threshold_pr_curve_png(points: &[PrPoint], title: &str) -> Result<Vec<u8>, PlotError> {
+    png(PR_CURVE_SIZE, |root| {
+        draw_pr_curve(root, points, title, &threshold_labels(points))
+    })
+}
+
+/// For 0.25, 0.5 and 0.75, the point whose threshold is nearest (within 0.1), unless a
+/// labelled point is already near it.
+fn threshold_labels(points: &[PrPoint]) -> Vec<(PrPoint, String)> {
+    let mut out: Vec<(PrPoint, String)> = Vec::new();
+    for q in [0.25, 0.5, 0.75] {
+        let best = points
+            .iter()
+            .filter(|p| (p.alpha - q).abs() <= 0.1)
+            .min_by(|a, b| (a.alpha - q).abs().total_cmp(&(b.alpha - q).abs()));
+        if let Some(p) = best {
+            let near = out.iter().any(|(o, _)| {
+                (o.recall - p.recall).abs() < 0.06 && (o.precision - p.precision).abs() < 0.04
+            });
+            if !near {
+                out.push((*p, format!("t {:.2}", p.alpha)));
+            }
+        }
+    }
+    out
 }
 
 /// The α values labelled on the curve: every 0.25, unless a labelled point is already near.
-fn alpha_labels(points: &[PrPoint]) -> Vec<PrPoint> {
-    let mut out: Vec<PrPoint> = Vec::new();
+fn alpha_labels(points: &[PrPoint]) -> Vec<(PrPoint, String)> {
+    let mut out: Vec<(PrPoint, String)> = Vec::new();
     for p in points {
         let quarter = (p.alpha * 4.0 - (p.alpha * 4.0).round()).abs() < 1e-6;
-        let near = out.iter().any(|q| {
+        let near = out.iter().any(|(q, _)| {
             (q.recall - p.recall).abs() < 0.06 && (q.precision - p.precision).abs() < 0.04
         });
         if quarter && !near {
-            out.push(*p);
+            out.push((*p, format!("α {:.2}", p.alpha)));
         }
     }
     out
@@ -122,6 +164,7 @@ fn draw_pr_curve<DB: DrawingBackend>(
     root: DrawingArea<DB, Shift>,
     points: &[PrPoint],
     title: &str,
+    labels: &[(PrPoint, String)],
 ) -> Result<(), PlotError> {
     root.fill(&WHITE)?;
     let mut chart = ChartBuilder::on(&root)
@@ -155,14 +198,14 @@ fn draw_pr_curve<DB: DrawingBackend>(
     )?;
     // Labels above right of their point, or below left of it near the right edge (off
     // the curve either way: precision falls as recall grows).
-    chart.draw_series(alpha_labels(points).into_iter().map(|p| {
+    chart.draw_series(labels.iter().map(|(p, label)| {
         let (pos, offset) = if p.recall > 0.8 {
             (Pos::new(HPos::Right, VPos::Top), (-6, 6))
         } else {
             (Pos::new(HPos::Left, VPos::Bottom), (6, -4))
         };
         let font = ("sans-serif", 12).into_font().color(&BLACK).pos(pos);
-        EmptyElement::at(at(&p)) + Text::new(format!("α {:.2}", p.alpha), offset, font)
+        EmptyElement::at(at(p)) + Text::new(label.clone(), offset, font)
     }))?;
     root.present()?;
     Ok(())
@@ -362,6 +405,34 @@ mod tests {
         ] {
             assert!(texts.iter().any(|t| t == want), "{want:?} not in {texts:?}");
         }
+    }
+
+    #[test]
+    fn the_threshold_pr_curve_labels_thresholds_not_alphas() {
+        let points: Vec<PrPoint> = [0.93, 0.71, 0.52, 0.49, 0.24, 0.05]
+            .iter()
+            .enumerate()
+            .map(|(k, &t)| PrPoint {
+                alpha: t,
+                precision: 1.0 - k as f64 * 0.1,
+                recall: k as f64 * 0.2,
+            })
+            .collect();
+        let svg = threshold_pr_curve_svg(&points, "reef: deploy PR over the score threshold")
+            .expect("svg");
+        let doc = roxmltree::Document::parse(&svg).expect("xml");
+        assert_eq!(count_elements(&doc, "circle"), points.len());
+        let texts: Vec<&str> = doc
+            .descendants()
+            .filter(|n| n.tag_name().name() == "text")
+            .filter_map(|n| n.text().map(str::trim))
+            .collect();
+        for want in ["t 0.24", "t 0.49", "t 0.71"] {
+            assert!(texts.contains(&want), "{want:?} not in {texts:?}");
+        }
+        assert!(!texts.iter().any(|t| t.starts_with('α')), "{texts:?}");
+        let png = threshold_pr_curve_png(&points, "reef").expect("png");
+        assert!(image::load_from_memory(&png).is_ok());
     }
 
     #[test]
