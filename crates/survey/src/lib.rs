@@ -2,6 +2,7 @@
 //! durable decision log ([`log`], [`record`]), the dispensers ([`dispenser`]) and their
 //! trigger sinks ([`sink`]), and what people look at afterwards ([`geo`], [`report`]).
 
+pub mod control;
 pub mod dispenser;
 pub mod frames;
 pub mod geo;
@@ -11,5 +12,6 @@ pub mod record;
 pub mod report;
 pub mod sink;
 
-pub use log::{DecisionLog, LogContents, LogError, LogReader, Resumed, read_log};
+pub use control::{ControlAction, ControlRecord, PAUSED_OUTCOME};
+pub use log::{DecisionLog, LogContents, LogError, LogLine, LogReader, Resumed, read_log};
 pub use record::*;

@@ -5,6 +5,7 @@
 //! lines are all valid. A torn last line (the write that was cut) is detected when the log
 //! is reopened and dropped; `--resume` continues after the last complete record.
 
+use crate::control::{ControlRecord, paused_after};
 use crate::record::{DecisionRecord, LOG_FORMAT};
 use std::fs::{File, OpenOptions};
 use std::io::{Read, Seek, SeekFrom, Write};
@@ -60,12 +61,51 @@ pub enum LogError {
 /// What was found in an existing log.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LogContents {
-    /// Every complete, valid record, in order.
+    /// Every complete, valid frame-set record, in order.
     pub records: Vec<DecisionRecord>,
+    /// Every crew control line (pause, resume), in order.
+    pub controls: Vec<ControlRecord>,
     /// Byte length of the complete lines (where a torn tail starts).
     pub complete_len: u64,
     /// Bytes of a torn last line, if the last write was cut.
     pub torn_tail_bytes: u64,
+}
+
+/// One line of the log: a frame set's record, or a crew control.
+#[derive(Debug, Clone, PartialEq)]
+pub enum LogLine {
+    /// A frame set's record.
+    Decision(Box<DecisionRecord>),
+    /// A crew control (pause, resume).
+    Control(ControlRecord),
+}
+
+/// Parses one complete line (without its newline); the error says why it is not a record.
+pub fn parse_line(line: &[u8]) -> Result<LogLine, String> {
+    let decision_err = match serde_json::from_slice::<DecisionRecord>(line) {
+        Ok(rec) => return check_format(rec.format).map(|()| LogLine::Decision(Box::new(rec))),
+        Err(e) => e,
+    };
+    // Control lines are written `{"format":N,"control":...`: that prefix says which
+    // message is the useful one when neither shape fits.
+    let looks_like_control = line
+        .get(..line.len().min(40))
+        .is_some_and(|head| head.windows(10).any(|w| w == b"\"control\":"));
+    match serde_json::from_slice::<ControlRecord>(line) {
+        Ok(c) => check_format(c.format).map(|()| LogLine::Control(c)),
+        Err(e) if looks_like_control => Err(e.to_string()),
+        Err(_) => Err(decision_err.to_string()),
+    }
+}
+
+fn check_format(format: u32) -> Result<(), String> {
+    if format == LOG_FORMAT {
+        Ok(())
+    } else {
+        Err(format!(
+            "log format {format} (this runtime reads {LOG_FORMAT})"
+        ))
+    }
 }
 
 /// Reads a log, tolerating only a torn last line.
@@ -88,29 +128,23 @@ fn parse_log(path: &Path, bytes: &[u8]) -> Result<LogContents, LogError> {
         .map(|i| i + 1)
         .unwrap_or(0);
     let mut records = Vec::new();
+    let mut controls = Vec::new();
     for (i, line) in bytes[..complete_len].split(|b| *b == b'\n').enumerate() {
         if line.is_empty() {
             continue;
         }
-        let rec: DecisionRecord = serde_json::from_slice(line).map_err(|e| LogError::Corrupt {
+        match parse_line(line).map_err(|message| LogError::Corrupt {
             path: path.to_path_buf(),
             line: i + 1,
-            message: e.to_string(),
-        })?;
-        if rec.format != LOG_FORMAT {
-            return Err(LogError::Corrupt {
-                path: path.to_path_buf(),
-                line: i + 1,
-                message: format!(
-                    "log format {} (this runtime reads {LOG_FORMAT})",
-                    rec.format
-                ),
-            });
+            message,
+        })? {
+            LogLine::Decision(rec) => records.push(*rec),
+            LogLine::Control(c) => controls.push(c),
         }
-        records.push(rec);
     }
     Ok(LogContents {
         records,
+        controls,
         complete_len: complete_len as u64,
         torn_tail_bytes: (bytes.len() - complete_len) as u64,
     })
@@ -142,10 +176,9 @@ impl LogReader {
     }
 }
 
-impl Iterator for LogReader {
-    type Item = Result<DecisionRecord, LogError>;
-
-    fn next(&mut self) -> Option<Self::Item> {
+impl LogReader {
+    /// The next complete line, frame-set record or crew control.
+    pub fn next_line(&mut self) -> Option<Result<LogLine, LogError>> {
         use std::io::BufRead;
         loop {
             self.buf.clear();
@@ -165,14 +198,30 @@ impl Iterator for LogReader {
                 Ok(1) => continue,
                 Ok(_) => {
                     return Some(
-                        serde_json::from_slice::<DecisionRecord>(&self.buf[..self.buf.len() - 1])
-                            .map_err(|e| LogError::Corrupt {
+                        parse_line(&self.buf[..self.buf.len() - 1]).map_err(|message| {
+                            LogError::Corrupt {
                                 path: self.path.clone(),
                                 line: self.line,
-                                message: e.to_string(),
-                            }),
+                                message,
+                            }
+                        }),
                     );
                 }
+            }
+        }
+    }
+}
+
+/// The frame-set records (crew controls are skipped: [`LogReader::next_line`] gives them).
+impl Iterator for LogReader {
+    type Item = Result<DecisionRecord, LogError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        loop {
+            match self.next_line()? {
+                Ok(LogLine::Decision(rec)) => return Some(Ok(*rec)),
+                Ok(LogLine::Control(_)) => continue,
+                Err(e) => return Some(Err(e)),
             }
         }
     }
@@ -194,6 +243,9 @@ pub struct Resumed {
     pub records: u64,
     /// Bytes of a torn last line that were dropped.
     pub dropped_torn_bytes: u64,
+    /// The crew's pause still in force (the log's last control was a pause): a resumed run
+    /// keeps holding the drops until the crew resumes.
+    pub paused: Option<ControlRecord>,
 }
 
 impl DecisionLog {
@@ -218,7 +270,11 @@ impl DecisionLog {
         let mut bytes = Vec::new();
         file.read_to_end(&mut bytes).map_err(io)?;
         let contents = parse_log(path, &bytes)?;
-        if !resume && (!contents.records.is_empty() || contents.torn_tail_bytes > 0) {
+        if !resume
+            && (!contents.records.is_empty()
+                || !contents.controls.is_empty()
+                || contents.torn_tail_bytes > 0)
+        {
             return Err(LogError::Exists {
                 path: path.to_path_buf(),
                 records: contents.records.len(),
@@ -238,9 +294,10 @@ impl DecisionLog {
             sync_parent(path).map_err(io)?;
         }
         let next_seq = contents.records.last().map(|r| r.seq + 1).unwrap_or(0);
-        let resumed = resume.then_some(Resumed {
+        let resumed = resume.then(|| Resumed {
             records: contents.records.len() as u64,
             dropped_torn_bytes: contents.torn_tail_bytes,
+            paused: paused_after(&contents.controls).cloned(),
         });
         Ok((
             DecisionLog {
@@ -280,6 +337,39 @@ impl DecisionLog {
         self.file.sync_data().map_err(io)?;
         self.next_seq = rec.seq + 1;
         Ok(())
+    }
+}
+
+impl DecisionLog {
+    /// Appends a crew control as one line, applying from the next frame set's seq, and makes
+    /// it durable before returning. Returns the line as written.
+    pub fn append_control(
+        &mut self,
+        control: crate::control::ControlAction,
+        client: &str,
+        at_ms: u64,
+    ) -> Result<ControlRecord, LogError> {
+        let rec = ControlRecord {
+            format: LOG_FORMAT,
+            control,
+            at_ms,
+            client: client.to_string(),
+            from_seq: self.next_seq,
+        };
+        self.line.clear();
+        serde_json::to_writer(&mut self.line, &rec).map_err(|e| LogError::Serialize {
+            path: self.path.clone(),
+            seq: self.next_seq,
+            message: e.to_string(),
+        })?;
+        self.line.push(b'\n');
+        let io = |source| LogError::Io {
+            path: self.path.clone(),
+            source,
+        };
+        self.file.write_all(&self.line).map_err(io)?;
+        self.file.sync_data().map_err(io)?;
+        Ok(rec)
     }
 }
 

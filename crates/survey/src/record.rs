@@ -26,9 +26,13 @@ pub struct DecisionRecord {
     /// Frame-set time (ms since the Unix epoch, from the frames), when known.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub timestamp_ms: Option<i64>,
-    /// Position of the frame set, when a frame carried GPS.
+    /// Position of the frame set: from the profile's `gps` source (the boat's NMEA fix
+    /// nearest the set's time), or else from the first frame's EXIF.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub gps: Option<Gps>,
+    /// Where `gps` came from and how old the fix was, when a position source or EXIF gave one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gps_fix: Option<GpsFix>,
     /// The frames of the set, one per camera that delivered one.
     pub frames: Vec<FrameRef>,
     /// Cameras that had no frame in this set.
@@ -88,6 +92,30 @@ impl From<rgs_exif::Gps> for Gps {
             lon: g.longitude,
         }
     }
+}
+
+/// Where a record's position came from.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct GpsFix {
+    /// `nmea` (the profile's `gps` source) or `exif` (the frame's own tags).
+    pub source: FixSource,
+    /// For `nmea`: ms between the set's time and the nearest fix.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub age_ms: Option<f64>,
+    /// For `nmea`: the position is interpolated between the two fixes around the set's time.
+    #[serde(default)]
+    pub interpolated: bool,
+}
+
+/// The source of a position.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "kebab-case")]
+pub enum FixSource {
+    /// The boat's GPS (NMEA 0183), through the profile's `gps` source.
+    Nmea,
+    /// The frame's EXIF GPS tags.
+    Exif,
 }
 
 /// A frame of a frame set.
@@ -273,9 +301,37 @@ pub struct StageLatency {
     pub total: f64,
 }
 
-/// The JSON Schema of one log line.
+impl StageLatency {
+    /// Each stage with its name, in pipeline order.
+    pub fn named(&self) -> [(&'static str, f64); 8] {
+        [
+            ("read", self.read),
+            ("decode", self.decode),
+            ("preprocess", self.preprocess),
+            ("inference", self.inference),
+            ("decide", self.decide),
+            ("actuate", self.actuate),
+            ("record", self.record),
+            ("total", self.total),
+        ]
+    }
+}
+
+/// One line of the log, for its schema: a frame set's record or a crew control.
+#[derive(JsonSchema)]
+#[serde(untagged)]
+#[schemars(title = "RGS decision log line")]
+#[allow(dead_code)]
+enum LogLineSchema {
+    /// A frame set's record.
+    Decision(Box<DecisionRecord>),
+    /// A crew control (pause, resume of actuation).
+    Control(crate::control::ControlRecord),
+}
+
+/// The JSON Schema of one log line (a frame-set record or a crew control).
 pub fn record_schema() -> serde_json::Value {
-    schemars::schema_for!(DecisionRecord).to_value()
+    schemars::schema_for!(LogLineSchema).to_value()
 }
 
 /// The schema as the pretty-printed text that is committed in `schemas/`.

@@ -15,6 +15,7 @@ fn record(seq: u64) -> DecisionRecord {
             lat: -17.48 - seq as f64 * 1e-5,
             lon: -149.83,
         }),
+        gps_fix: None,
         frames: vec![FrameRef {
             camera: "down".into(),
             source: format!("frames/{seq:04}.jpg"),
@@ -218,4 +219,56 @@ fn dispenser_spacing_and_inventory_over_a_track() {
             Deployed, Empty
         ]
     );
+}
+
+#[test]
+fn crew_controls_are_lines_of_the_log_and_a_resumed_log_stays_paused() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let path = dir.path().join("decisions.jsonl");
+    let (mut log, _) = DecisionLog::open(&path, false).expect("open");
+    log.append(&record(0)).expect("append");
+    let pause = log
+        .append_control(ControlAction::Pause, "127.0.0.1:5000 tablet", 7)
+        .expect("pause");
+    assert_eq!(pause.from_seq, 1, "applies from the next frame set");
+    log.append(&record(1)).expect("append");
+    drop(log);
+    let c = read_log(&path).expect("reads");
+    assert_eq!(c.records.len(), 2);
+    assert_eq!(c.controls, vec![pause.clone()]);
+    // Readers of frame-set records skip the control line; `next_line` gives it.
+    let seqs: Vec<u64> = LogReader::open(&path)
+        .expect("open")
+        .map(|r| r.expect("record").seq)
+        .collect();
+    assert_eq!(seqs, vec![0, 1]);
+    let mut reader = LogReader::open(&path).expect("open");
+    let kinds: Vec<bool> = std::iter::from_fn(|| reader.next_line())
+        .map(|l| matches!(l.expect("line"), LogLine::Control(_)))
+        .collect();
+    assert_eq!(kinds, vec![false, true, false]);
+    // A log whose last control is a pause is resumed paused; a new run without --resume is
+    // refused even when the log holds only a control.
+    let (mut log, resumed) = DecisionLog::open(&path, true).expect("resume");
+    assert_eq!(resumed.expect("resumed").paused, Some(pause));
+    log.append_control(ControlAction::Resume, "127.0.0.1:5000 tablet", 8)
+        .expect("resume");
+    drop(log);
+    let (_, resumed) = DecisionLog::open(&path, true).expect("resume");
+    assert_eq!(resumed.expect("resumed").paused, None);
+    let only = dir.path().join("only-control.jsonl");
+    let (mut log, _) = DecisionLog::open(&only, false).expect("open");
+    log.append_control(ControlAction::Pause, "x", 1).expect("pause");
+    drop(log);
+    assert!(matches!(
+        DecisionLog::open(&only, false),
+        Err(LogError::Exists { .. })
+    ));
+    // A damaged control line is named by its line and says what is wrong with it.
+    let text = std::fs::read_to_string(&path).expect("read");
+    std::fs::write(&path, text.replacen("\"control\":\"pause\"", "\"control\":\"stop\"", 1))
+        .expect("write");
+    let err = read_log(&path).expect_err("corrupt");
+    let msg = err.to_string();
+    assert!(msg.contains("decisions.jsonl:2") && msg.contains("stop"), "{msg}");
 }
