@@ -1,0 +1,98 @@
+//! Each camera's latest frame, kept decoded and drawn with its patch overlay (the colours of
+//! the overlay files) and JPEG-encoded only when a page asks for it, once per frame.
+
+use rgs_survey::{DecisionRecord, overlay};
+use std::collections::BTreeMap;
+use std::sync::{Arc, OnceLock};
+
+/// Widest frame sent to the page.
+pub const PAGE_WIDTH: u32 = 960;
+
+/// One camera's frame as analysed, handed over by the loop (its pixels are moved, not
+/// copied).
+#[derive(Debug, Clone)]
+pub struct LiveFrame {
+    /// The camera.
+    pub camera: String,
+    /// Width of `rgb`.
+    pub width: u32,
+    /// Height of `rgb`.
+    pub height: u32,
+    /// Interleaved RGB, `width * height * 3` bytes.
+    pub rgb: Vec<u8>,
+    /// The cells the model saw, `[left, top, width, height]` in pixels of `rgb`.
+    pub cells: Vec<[u32; 4]>,
+    /// Argmax class of each patch, row-major.
+    pub argmax: Vec<usize>,
+    /// The text written on the frame (decision, score, reason), as on the overlay files.
+    pub banner: String,
+}
+
+/// A camera's latest frame and, once a page asked, its JPEG.
+#[derive(Debug)]
+pub(crate) struct Entry {
+    pub(crate) seq: u64,
+    deploy: bool,
+    frame: LiveFrame,
+    classes: Vec<String>,
+    jpeg: OnceLock<Result<Arc<Vec<u8>>, String>>,
+}
+
+impl Entry {
+    /// The overlay as JPEG, drawn and encoded on the first call only.
+    pub(crate) fn jpeg(&self) -> Result<Arc<Vec<u8>>, String> {
+        self.jpeg
+            .get_or_init(|| {
+                let f = &self.frame;
+                let spec = overlay::OverlaySpec {
+                    cells: &f.cells,
+                    patch_classes: &f.argmax,
+                    classes: &self.classes,
+                    deploy: self.deploy,
+                    banner: &f.banner,
+                };
+                let img = overlay::render(&f.rgb, f.width, f.height, &spec, PAGE_WIDTH)
+                    .map_err(|e| e.to_string())?;
+                let mut out = Vec::with_capacity(128 * 1024);
+                image::codecs::jpeg::JpegEncoder::new_with_quality(&mut out, 80)
+                    .encode_image(&img)
+                    .map_err(|e| e.to_string())?;
+                Ok(Arc::new(out))
+            })
+            .clone()
+    }
+}
+
+/// The latest frame of every camera.
+#[derive(Debug, Default)]
+pub(crate) struct Latest {
+    by_camera: BTreeMap<String, Arc<Entry>>,
+}
+
+impl Latest {
+    /// Replaces the cameras' frames with those of a record.
+    pub(crate) fn replace(&mut self, rec: &DecisionRecord, frames: Vec<LiveFrame>) {
+        let classes = rec
+            .analysis
+            .as_ref()
+            .map(|a| a.classes.clone())
+            .unwrap_or_default();
+        for frame in frames {
+            self.by_camera.insert(
+                frame.camera.clone(),
+                Arc::new(Entry {
+                    seq: rec.seq,
+                    deploy: rec.decision.deploy,
+                    frame,
+                    classes: classes.clone(),
+                    jpeg: OnceLock::new(),
+                }),
+            );
+        }
+    }
+
+    /// A camera's latest frame.
+    pub(crate) fn get(&self, camera: &str) -> Option<Arc<Entry>> {
+        self.by_camera.get(camera).cloned()
+    }
+}
