@@ -167,7 +167,7 @@ pub fn decide_survey(
             seq,
         );
         let mut rec = decide_set(plan, policies, provider, info, analysed, None);
-        actuator.apply(&mut rec, &mut summary);
+        actuator.apply(&mut rec, &mut summary, false);
         writer.append(&rec)?;
         summary.count(&rec);
         if let Some(why) = actuator.stop_reason() {

@@ -4,6 +4,8 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
+pub mod cdp;
+pub mod fixtures;
 pub mod skip;
 
 /// The repository root.

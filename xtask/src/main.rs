@@ -42,6 +42,10 @@ fn main() -> Result<()> {
             setup(&root)?;
             bench_batch(&root, &rest)
         }
+        "bench-console" => {
+            setup(&root)?;
+            bench_console(&root, &rest)
+        }
         "help" | "--help" | "-h" => {
             print_help();
             Ok(())
@@ -62,7 +66,8 @@ fn print_help() {
          test    setup, then cargo fmt --check, clippy -D warnings and every test\n  \
          demo    setup, then run the main job on the bundled default\n  \
          bench-replay  memory and time of rgs replay over 1,000 and 10,000 frame sets\n  \
-         bench-batch   frames/s of rgs run and of rgs-batch (1 and 2 actors) on the same surveys"
+         bench-batch   frames/s of rgs run and of rgs-batch (1 and 2 actors) on the same surveys\n  \
+         bench-console the loop's median time per frame set with 0 and 5 live-console clients"
     );
 }
 
@@ -138,6 +143,23 @@ fn bench_batch(root: &std::path::Path, extra: &[String]) -> Result<()> {
     args.extend(extra.iter().cloned());
     let args: Vec<&str> = args.iter().map(String::as_str).collect();
     util::run_with_env(root, &py, &args, &[])
+}
+
+/// The survey loop's median time per frame set with no live-console client and with 5 (one
+/// never reading), in one run of the benchmark.
+fn bench_console(root: &std::path::Path, extra: &[String]) -> Result<()> {
+    let cargo = util::cargo();
+    util::run(root, &cargo, &["build", "--quiet", "--package", "rgs"])?;
+    let rgs = root.join("target").join("debug").join("rgs");
+    let py = python::venv_python(root).to_string_lossy().to_string();
+    let mut args = vec![
+        "demo/bench_console.py".to_string(),
+        rgs.display().to_string(),
+        "profiles/patch-threshold.yaml".to_string(),
+    ];
+    args.extend(extra.iter().cloned());
+    let args: Vec<&str> = args.iter().map(String::as_str).collect();
+    util::run_with_env(root, &py, &args, &ort::test_env(root))
 }
 
 /// Replays long synthetic surveys (built from the demo's log) and prints peak RSS per length.

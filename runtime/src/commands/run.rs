@@ -43,6 +43,11 @@ pub struct RunArgs {
     /// decoded on the loop's own thread). Live sources never decode ahead.
     #[arg(long, value_name = "N")]
     pub decode_workers: Option<usize>,
+    /// Serve the live console for the crew at ADDR (default 127.0.0.1:8080; listening beyond
+    /// this machine needs the address given, e.g. 0.0.0.0:8080). Pausing and resuming drops
+    /// from the page needs the token printed at start, or the one in RGS_CONSOLE_TOKEN.
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:8080")]
+    pub serve: Option<std::net::SocketAddr>,
 }
 
 /// Runs `rgs run`: exit 0 when the survey ran to its end with no alarm, 1 when a policy's
@@ -79,6 +84,27 @@ pub fn run(args: &RunArgs) -> Result<ExitCode> {
         bail!("--live needs --frames DIR or `watch` sources for every camera");
     }
     let out = OutputPaths::from_plan(&plan, args.out.as_deref());
+    let serve = match args.serve {
+        Some(addr) => {
+            let (token, token_from_env) = match std::env::var(rgs::run::console::TOKEN_ENV) {
+                Ok(t) => (t, true),
+                Err(_) => (
+                    rgs::run::console::random_token()
+                        .context("--serve: cannot make a control token")?,
+                    false,
+                ),
+            };
+            if !addr.ip().is_loopback() {
+                tracing::warn!(%addr, "the console listens beyond this machine: anyone on that network can watch the run (controls need the token)");
+            }
+            Some(rgs::run::console::ServeOptions {
+                addr,
+                token,
+                token_from_env,
+            })
+        }
+        None => None,
+    };
     let opts = RunOptions {
         resume: args.resume,
         live: args.live,
@@ -87,6 +113,7 @@ pub fn run(args: &RunArgs) -> Result<ExitCode> {
         progress: args.progress,
         throttle: args.throttle_ms.map(Duration::from_millis),
         decode_workers: args.decode_workers,
+        serve: serve.clone(),
     };
     let source = plan.source.clone();
     let mut survey = Survey::load(plan, args.onnxruntime.clone())
@@ -109,6 +136,12 @@ pub fn run(args: &RunArgs) -> Result<ExitCode> {
         "rgs run: median per frame set: analysis+decision {:.2} ms, whole loop {:.2} ms (record+fsync {:.2} ms)",
         summary.median_analysis_decision_ms, summary.median_loop_ms, summary.median_record_ms
     );
+    if summary.paused_sets > 0 {
+        eprintln!(
+            "rgs run: {} frame sets decided while the crew held the drops (see the log's control lines)",
+            summary.paused_sets
+        );
+    }
     eprintln!(
         "rgs run: frames decoded {}",
         match summary.decode_workers {

@@ -67,17 +67,29 @@ fn wants(rec: &DecisionRecord, name: &str) -> bool {
 
 /// Every dispenser considers the record's decision; drops go to `sink`. With `late`, a
 /// dispenser that wants to drop does not (outcome `late`) unless `on_late` is `actuate`.
+/// With `paused` (the crew held actuation from the console), a dispenser that wants to drop
+/// does not (outcome `paused`), and its inventory and spacing are untouched.
 pub fn actuate(
     rec: &DecisionRecord,
     at: TrackPoint,
     late: bool,
     on_late: OnLate,
+    paused: bool,
     dispensers: &mut BTreeMap<String, Dispenser>,
     sink: &mut Sink,
 ) -> Vec<Actuation> {
     let mut out = Vec::new();
     for (name, disp) in dispensers.iter_mut() {
         let wants = wants(rec, name);
+        if wants && paused {
+            out.push(Actuation {
+                dispenser: name.clone(),
+                triggered: false,
+                outcome: rgs_survey::PAUSED_OUTCOME.to_string(),
+                inventory_left: disp.inventory(),
+            });
+            continue;
+        }
         if wants && late && on_late == OnLate::Skip {
             out.push(Actuation {
                 dispenser: name.clone(),

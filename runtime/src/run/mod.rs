@@ -10,6 +10,8 @@
 
 pub mod actuate;
 pub mod analyse;
+pub mod console;
+pub mod position;
 pub mod products;
 pub mod record;
 pub mod sources;
@@ -47,6 +49,12 @@ pub enum RunError {
     /// The decision log could not be opened or written.
     #[error(transparent)]
     Log(#[from] LogError),
+    /// The profile's GPS position source could not start.
+    #[error("gps: {0}")]
+    Gps(#[from] rgs_gps::GpsError),
+    /// The live console could not start.
+    #[error(transparent)]
+    Console(#[from] rgs_console::ConsoleError),
     /// The trigger sink could not be opened.
     #[error("dispenser.trigger: {0}")]
     Sink(#[from] sink::SinkError),
@@ -129,6 +137,8 @@ pub struct RunOptions {
     /// [`rgs_infer::pipeline::default_workers`]; `Some(0)`: none, frames decoded on the
     /// loop's thread).
     pub decode_workers: Option<usize>,
+    /// Serve the live console (`--serve`).
+    pub serve: Option<console::ServeOptions>,
 }
 
 /// Everything a run holds: the plan, the model on its provider, the policies on their host.

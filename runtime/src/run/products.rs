@@ -9,6 +9,22 @@ use std::path::{Path, PathBuf};
 /// Widest overlay written, in pixels.
 pub const OVERLAY_WIDTH: u32 = 960;
 
+/// The text written on a camera's overlay: set, camera, decision, score, lateness, reason.
+pub fn overlay_banner(rec: &DecisionRecord, camera: &str) -> String {
+    let d = &rec.decision;
+    let late = rec
+        .late_by_ms
+        .map(|ms| format!(" (late by {ms:.0} ms)"))
+        .unwrap_or_default();
+    format!(
+        "#{} {camera}: {} {:.2}{late} - {}",
+        rec.seq,
+        if d.deploy { "DEPLOY" } else { "NO DEPLOY" },
+        d.score,
+        d.reason
+    )
+}
+
 /// Draws and saves the overlay of one camera's frame; returns its file name.
 pub fn write_overlay(
     dir: &Path,
@@ -18,18 +34,7 @@ pub fn write_overlay(
     classes: &[String],
 ) -> Result<String, String> {
     let d = &rec.decision;
-    let late = rec
-        .late_by_ms
-        .map(|ms| format!(" (late by {ms:.0} ms)"))
-        .unwrap_or_default();
-    let banner = format!(
-        "#{} {}: {} {:.2}{late} - {}",
-        rec.seq,
-        cam.camera,
-        if d.deploy { "DEPLOY" } else { "NO DEPLOY" },
-        d.score,
-        d.reason
-    );
+    let banner = overlay_banner(rec, &cam.camera);
     let spec = overlay::OverlaySpec {
         cells: &cam.cells,
         patch_classes: &cam.argmax,

@@ -10,7 +10,7 @@ use crate::plan::RunPlan;
 use rgs_profile::{OnLate, WhenEmpty};
 use rgs_survey::dispenser::{Dispenser, TrackPoint};
 use rgs_survey::sink::Sink;
-use rgs_survey::{Analysis, DecisionRecord, FrameRef, Gps, LOG_FORMAT};
+use rgs_survey::{Analysis, DecisionRecord, FixSource, FrameRef, Gps, GpsFix, LOG_FORMAT};
 use std::collections::BTreeMap;
 use std::time::Instant;
 
@@ -23,8 +23,10 @@ pub struct SetInfo {
     pub frames: Vec<FrameRef>,
     /// The set's time (the earliest frame time).
     pub timestamp_ms: Option<i64>,
-    /// The set's position (the first frame's fix).
+    /// The set's position (the boat's fix nearest the set's time, else the first frame's).
     pub gps: Option<Gps>,
+    /// Where `gps` came from.
+    pub gps_fix: Option<GpsFix>,
     /// Sets dropped under backpressure before this one.
     pub dropped_before: u64,
 }
@@ -36,6 +38,11 @@ impl SetInfo {
             seq,
             timestamp_ms: frames.iter().filter_map(|f| f.timestamp_ms).min(),
             frames,
+            gps_fix: gps.map(|_| GpsFix {
+                source: FixSource::Exif,
+                age_ms: None,
+                interpolated: false,
+            }),
             gps,
             dropped_before,
         }
@@ -129,6 +136,7 @@ pub fn decide_set(
         written_at_ms: now_ms(),
         timestamp_ms: info.timestamp_ms,
         gps: info.gps,
+        gps_fix: info.gps_fix,
         frames: info.frames,
         missing_cameras: analysed.missing,
         dropped_before: info.dropped_before,
@@ -173,8 +181,9 @@ impl Actuator {
 
     /// Every dispenser considers the record's decision (at the record's position and time;
     /// time since the start when the frames had none); fills `actuation` and its latency,
-    /// and counts late sets in `summary`.
-    pub fn apply(&mut self, rec: &mut DecisionRecord, summary: &mut RunSummary) {
+    /// and counts late sets in `summary`. With `paused` (the crew's pause from the console),
+    /// no trigger is sent.
+    pub fn apply(&mut self, rec: &mut DecisionRecord, summary: &mut RunSummary, paused: bool) {
         let ta = Instant::now();
         let at = TrackPoint {
             gps: rec.gps,
@@ -188,6 +197,7 @@ impl Actuator {
             at,
             late,
             self.on_late,
+            paused,
             &mut self.dispensers,
             &mut self.sink,
         );
@@ -197,6 +207,17 @@ impl Actuator {
             let skipped = rec.actuation.iter().any(|a| a.outcome == LATE_OUTCOME);
             summary.late_not_actuated += u64::from(skipped);
         }
+        if paused {
+            summary.paused_sets += 1;
+        }
+    }
+
+    /// Each dispenser's name and the devices it has left.
+    pub fn inventories(&self) -> Vec<(String, u32)> {
+        self.dispensers
+            .iter()
+            .map(|(n, d)| (n.clone(), d.inventory()))
+            .collect()
     }
 
     /// Why the survey ends here: every dispenser is empty and the profile says

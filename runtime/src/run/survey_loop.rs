@@ -1,7 +1,8 @@
 //! The loop: for every frame set, analyse, decide, check the deadline, actuate, record
 //! (fsynced before the next set), and at the end the products.
 
-use super::analyse::{SetFrame, analyse_set, analyse_set_with};
+use super::analyse::{CameraFrame, SetFrame, analyse_set, analyse_set_with};
+use super::console::{CrewLog, config, live_frames};
 use super::products::{write_overlay, write_products};
 use super::record::{Actuator, SetInfo, decide_set};
 use super::sources::Sets;
@@ -49,6 +50,10 @@ pub struct RunSummary {
     pub median_record_ms: f64,
     /// Decode workers that read frames ahead of the model (0: on the loop's thread).
     pub decode_workers: usize,
+    /// Frame sets decided while the crew held actuation from the console.
+    pub paused_sets: u64,
+    /// Where the live console listened (`--serve`).
+    pub console: Option<std::net::SocketAddr>,
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -66,7 +71,7 @@ fn ms_since(t: Instant) -> f64 {
 impl Survey {
     /// Runs the survey to its end (or `max_sets`), writing the outputs.
     pub fn run(&mut self, out: &OutputPaths, opts: &RunOptions) -> Result<RunSummary, RunError> {
-        let (mut log, resumed) = DecisionLog::open(&out.decision_log, opts.resume)?;
+        let (log, resumed) = DecisionLog::open(&out.decision_log, opts.resume)?;
         let earlier = if resumed.is_some() {
             read_log(&out.decision_log)?.records
         } else {
@@ -78,23 +83,48 @@ impl Survey {
                 torn_bytes = r.dropped_torn_bytes,
                 "resuming the decision log"
             );
+            if let Some(p) = &r.paused {
+                tracing::warn!(
+                    from_seq = p.from_seq,
+                    client = %p.client,
+                    "the crew's pause is still in force: drops stay held until the crew resumes"
+                );
+            }
         }
+        let paused = resumed.as_ref().and_then(|r| r.paused.clone());
+        let crew = Arc::new(CrewLog::new(log, paused.clone()));
+        let console = match &opts.serve {
+            Some(serve) => {
+                let c = rgs_console::Console::start(config(&self.plan, serve), crew.clone())?;
+                c.seed(&earlier, paused);
+                eprintln!("{}", serve.banner(c.local_addr()));
+                Some(c)
+            }
+            None => None,
+        };
         let sink = match &self.plan.profile.dispenser.trigger {
             TriggerSink::Stdout => Sink::Stdout,
             TriggerSink::File(p) => Sink::file(&p.resolve(&self.plan.base))?,
             TriggerSink::Udp(a) => Sink::udp(a.as_str())?,
             TriggerSink::Tcp(a) => Sink::tcp(a.as_str())?,
         };
+        let mut position = self
+            .plan
+            .profile
+            .gps
+            .as_ref()
+            .map(super::position::Position::start)
+            .transpose()?;
         let mut actuator = Actuator::new(&self.plan, &earlier, sink);
         let mut summary = RunSummary {
             resumed: earlier.len() as u64,
             provider: self.provider(),
             ..RunSummary::default()
         };
-        let skip = log.next_seq();
+        let skip = crew.lock().log.next_seq();
         let mut sets = Sets::open(&self.plan, opts, skip)?;
         let total_sets = sets.remaining().map(|r| r + skip);
-        let keep_frames = out.overlays.is_some();
+        let keep_frames = out.overlays.is_some() || console.is_some();
         let max_bytes = self.engine.config().max_bytes;
         let jobs = sets
             .pipeline_jobs(max_bytes)
@@ -117,6 +147,7 @@ impl Survey {
             }
             None => None,
         };
+        summary.console = console.as_ref().map(rgs_console::Console::local_addr);
         let progress = Progress::new(opts.progress, total_sets, "frame sets");
         progress.set_position(skip);
         let (mut t_ad, mut t_loop, mut t_record) = (Vec::new(), Vec::new(), Vec::new());
@@ -136,13 +167,38 @@ impl Survey {
             }
             summary.dropped_sets += arrived.dropped_before;
             let t0 = Instant::now();
-            let mut rec = self.frame_set(seq, &arrived, out, &mut overlays, pipeline.as_mut());
+            let (mut rec, frames) = self.frame_set(
+                seq,
+                &arrived,
+                out,
+                &mut overlays,
+                Inputs {
+                    pipeline: pipeline.as_mut(),
+                    position: position.as_mut(),
+                },
+                console.is_some(),
+            );
             let analysis_decision_ms = ms_since(t0);
-            actuator.apply(&mut rec, &mut summary);
-            rec.latency_ms.record = last_record_ms;
-            let tr = Instant::now();
-            log.append(&rec)?;
-            last_record_ms = ms_since(tr);
+            {
+                // One lock for the pause, the trigger and the record: a crew control lands
+                // between frame sets, never inside one.
+                let mut crew = crew.lock();
+                actuator.apply(&mut rec, &mut summary, crew.paused.is_some());
+                rec.latency_ms.record = last_record_ms;
+                let tr = Instant::now();
+                crew.log.append(&rec)?;
+                last_record_ms = ms_since(tr);
+            }
+            if let Some(c) = &console {
+                c.publish(
+                    &rec,
+                    rgs_console::Published {
+                        frames: live_frames(frames, &rec),
+                        inventories: actuator.inventories(),
+                        gps: position.as_ref().map(super::position::Position::view),
+                    },
+                );
+            }
             t_record.push(last_record_ms);
             t_ad.push(analysis_decision_ms);
             t_loop.push(ms_since(t0));
@@ -161,6 +217,14 @@ impl Survey {
         drop(pipeline);
         sets.close();
         progress.finish();
+        if let Some(c) = &console {
+            let why = summary
+                .stopped_early
+                .clone()
+                .unwrap_or_else(|| format!("{} frame sets decided", summary.sets));
+            c.publish_end(&why);
+        }
+        drop(console);
         summary.alarm = self.policies.alarm_raised();
         summary.median_analysis_decision_ms = median(t_ad);
         summary.median_loop_ms = median(t_loop);
@@ -180,20 +244,22 @@ impl Survey {
     /// Analyses and decides one frame set (never fails: faults become fail-safe decisions),
     /// and writes its overlays. With a pipeline, the set's frames come from its decode
     /// workers (in order), and the set's latency counts from when the first of them began
-    /// to be read.
+    /// to be read. Returns the record and, with `keep`, the decoded frames (for the console).
     fn frame_set(
         &mut self,
         seq: u64,
         arrived: &super::sources::Arrived,
         out: &OutputPaths,
         overlays: &mut Vec<(u64, String)>,
-        pipeline: Option<&mut Pipeline<SetFrame>>,
-    ) -> DecisionRecord {
+        inputs: Inputs<'_>,
+        keep: bool,
+    ) -> (DecisionRecord, Vec<CameraFrame>) {
+        let Inputs { pipeline, position } = inputs;
         let set = &arrived.set;
         let p = &self.plan.profile;
         let classes = p.classifier.classes.names().to_vec();
         let sides = camera_sides(&self.plan);
-        let keep_frames = out.overlays.is_some();
+        let keep_frames = out.overlays.is_some() || keep;
         let level = p.classifier.level;
         let mut at = arrived.at;
         let mut analysed = match pipeline {
@@ -225,11 +291,15 @@ impl Survey {
         }
         let frames = std::mem::take(&mut analysed.frames);
         let provider = self.provider();
+        let mut info = SetInfo::of(seq, set, arrived.dropped_before);
+        if let Some(p) = position {
+            p.locate(&mut info);
+        }
         let rec = decide_set(
             &self.plan,
             &mut self.policies,
             &provider,
-            SetInfo::of(seq, set, arrived.dropped_before),
+            info,
             analysed,
             Some(at),
         );
@@ -243,8 +313,15 @@ impl Survey {
                 }
             }
         }
-        rec
+        (rec, if keep { frames } else { Vec::new() })
     }
+}
+
+/// Where a frame set's frames and position come from besides its source: the decode
+/// workers (folder, list and bag sources) and the boat's GPS (the profile's `gps`).
+struct Inputs<'a> {
+    pipeline: Option<&'a mut Pipeline<SetFrame>>,
+    position: Option<&'a mut super::position::Position>,
 }
 
 /// The pipeline's next result, which is frame `index` of `set` (the jobs are the sets'

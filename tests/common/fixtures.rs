@@ -1,0 +1,163 @@
+//! The survey fixtures shared by the `rgs run` tests: demo frames with deploy patches, the
+//! tiny generated model, and a profile around them.
+
+use super::{python, repo_root};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+pub fn sha256(path: &Path) -> String {
+    rgs_profile::sha256_file(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+pub fn run_py(args: &[&str]) {
+    let out = Command::new(python())
+        .args(args)
+        .current_dir(repo_root())
+        .output()
+        .expect("python runs");
+    assert!(
+        out.status.success(),
+        "python {args:?} failed:\n{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// Frames from the demo generator (small, for speed). The tiny model never calls the demo's
+/// sand, rock or coral `deploy`, so frame i gets i % 3 white cells (of the 4 x 7 grid, 128 px
+/// square) in its top row, which it does: ratios 0, 1/27 and 2/26, EXIF kept. Without them
+/// no frame set deploys and every drop count is zero.
+pub fn make_frames(dir: &Path, count: usize) {
+    super::demo_frames(dir, count, 7);
+    let d = dir.to_str().expect("utf-8");
+    let paint = r#"
+import glob, sys
+from PIL import Image
+for i, f in enumerate(sorted(glob.glob(sys.argv[1] + "/*.jpg"))):
+    im = Image.open(f)
+    exif = im.info.get("exif", b"")
+    im = im.convert("RGB")
+    for k in range(i % 3):
+        im.paste((255, 255, 255), (k * 128, 0, (k + 1) * 128, 128))
+    im.save(f, quality=95, exif=exif)
+"#;
+    run_py(&["-c", paint, d]);
+}
+
+/// A model from rgs-infer's generator: `tiny` (32x32) or `mobilenetv3_small` (256x256).
+pub fn make_model(dir: &Path, name: &str) -> PathBuf {
+    let d = dir.to_str().expect("utf-8");
+    run_py(&["crates/infer/scripts/gen_models.py", d, name]);
+    dir.join(format!("{name}.onnx"))
+}
+
+pub struct Setup {
+    pub vessel: String,
+    pub model: PathBuf,
+    pub input: u32,
+    pub plugin: &'static str,
+    pub alpha: f64,
+    pub cameras: String,
+    pub fusion: &'static str,
+    pub trigger: String,
+    pub extra_decision: String,
+    pub out: PathBuf,
+}
+
+impl Setup {
+    /// The usual test setup: the tiny model, patch-threshold at alpha 0, unified, stdout.
+    pub fn new(model: PathBuf, cameras: String, out: PathBuf) -> Setup {
+        Setup {
+            vessel: "{ name: RV Test, speed_mps: 1.0, footprint_along_track_m: 5.0 }".into(),
+            model,
+            input: 32,
+            plugin: "patch-threshold",
+            alpha: 0.0,
+            cameras,
+            fusion: "unified",
+            trigger: "stdout".into(),
+            extra_decision: String::new(),
+            out,
+        }
+    }
+}
+
+pub fn plugin_path(name: &str) -> PathBuf {
+    repo_root()
+        .join("plugins")
+        .join("dist")
+        .join(format!("{name}.wasm"))
+}
+
+pub fn write_profile(dir: &Path, s: &Setup) -> PathBuf {
+    let plugin = plugin_path(s.plugin);
+    let text = format!(
+        r#"version: 1
+name: e2e
+description: end-to-end test profile
+vessel: {vessel}
+labeling_scheme: human-patch
+classifier:
+  level: patch
+  backbone: {{ other: test-model }}
+  model: {{ path: "{model}", sha256: "{msha}" }}
+  classes: [no_deploy, coral, deploy]
+  input: {{ width: {input}, height: {input} }}
+  output: logits
+  grid: {{ rows: 4, cols: 7 }}
+  execution_providers:
+    - provider: tensorrt
+    - provider: cuda
+    - provider: cpu
+cameras:
+{cameras}
+fusion: {fusion}
+frame_sync: {{ tolerance_ms: 100, on_missing_camera: decide-on-available }}
+decision:
+  policy: {{ path: "{plugin}", sha256: "{psha}" }}
+  alpha: {alpha}
+{extra}
+dispenser:
+  min_spacing_m: 1.0
+  inventory: 5
+  when_empty: continue-survey
+  trigger: {trigger}
+outputs:
+  decision_log: "{out}/decisions.jsonl"
+  overlays: {{ enabled: true, dir: "{out}/overlays" }}
+  geojson: "{out}/track.geojson"
+  report: "{out}/report.html"
+"#,
+        vessel = s.vessel,
+        model = s.model.display(),
+        msha = sha256(&s.model),
+        input = s.input,
+        cameras = s.cameras,
+        fusion = s.fusion,
+        plugin = plugin.display(),
+        psha = sha256(&plugin),
+        alpha = s.alpha,
+        extra = s.extra_decision,
+        trigger = s.trigger,
+        out = s.out.display(),
+    );
+    let p = dir.join("profile.yaml");
+    std::fs::write(&p, text).expect("write profile");
+    p
+}
+
+/// A port and a starboard camera, each on its own folder.
+pub fn two_cameras(port: &Path, starboard: &Path) -> String {
+    format!(
+        "  - {{ id: port, side: port, source: {{ folder: \"{}\" }} }}\n  - {{ id: starboard, side: starboard, source: {{ folder: \"{}\" }} }}",
+        port.display(),
+        starboard.display()
+    )
+}
+
+pub fn one_camera(frames: &Path) -> String {
+    format!(
+        "  - {{ id: down, side: centre, source: {{ folder: \"{}\" }} }}",
+        frames.display()
+    )
+}

@@ -1,0 +1,207 @@
+//! The boat's GPS through the real binary: `rgs run` with a profile naming an NMEA 0183 UDP
+//! source, fed by a local sender on 127.0.0.1 replaying a recorded-style stream (RMC + GGA at
+//! 10 Hz, some sentences with bad checksums, a dropout). Each frame set gets the fix nearest
+//! its time, interpolated, with the fix's age in the record; in the dropout it keeps its
+//! EXIF position, and the run says the GPS was lost.
+
+mod common;
+
+use common::fixtures::*;
+use common::{repo_root, rgs};
+use std::io::{BufRead, BufReader};
+use std::net::UdpSocket;
+use std::process::Stdio;
+use std::time::{Duration, Instant};
+
+/// The demo frames' time: 2026-12-01 09:00:00 UTC, frame i at i x 0.5 s.
+const DAY: &str = "011226";
+
+fn nmea(body: &str) -> String {
+    let sum = body.bytes().fold(0u8, |a, b| a ^ b);
+    format!("${body}*{sum:02X}")
+}
+
+fn coord(v: f64, pos: char, neg: char, deg_digits: usize) -> String {
+    let a = v.abs();
+    let d = a.trunc();
+    let m = (a - d) * 60.0;
+    format!(
+        "{:0w$}{:08.5},{}",
+        d as u32,
+        m,
+        if v < 0.0 { neg } else { pos },
+        w = deg_digits
+    )
+}
+
+/// The boat's position at `t_ms` after the start: 111 m north of the frames' EXIF track
+/// (so a position from the GPS is told from one from EXIF), moving east 1 m/s.
+fn boat(t_ms: u64) -> (f64, f64) {
+    let lat = -17.48 + 0.001;
+    let lon = -149.83 + (t_ms as f64 / 1e3) / (111_320.0 * (17.48f64).to_radians().cos());
+    (lat, lon)
+}
+
+fn sentences(t_ms: u64) -> [String; 2] {
+    let (lat, lon) = boat(t_ms);
+    let secs = t_ms / 1000;
+    let time = format!(
+        "09{:02}{:02}.{:02}",
+        secs / 60,
+        secs % 60,
+        (t_ms % 1000) / 10
+    );
+    let (la, lo) = (coord(lat, 'N', 'S', 2), coord(lon, 'E', 'W', 3));
+    [
+        nmea(&format!("GPRMC,{time},A,{la},{lo},1.9,90.0,{DAY},,,A")),
+        nmea(&format!("GPGGA,{time},{la},{lo},1,09,0.9,2.0,M,0.0,M,,")),
+    ]
+}
+
+#[test]
+fn frame_sets_get_the_boats_fix_nearest_their_time_and_survive_a_dropout() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let made_dir = tmp.path().join("made");
+    make_frames(&made_dir, 12);
+    let mut made: Vec<_> = std::fs::read_dir(&made_dir)
+        .expect("frames")
+        .map(|e| e.expect("entry").path())
+        .collect();
+    made.sort();
+    let frames = tmp.path().join("frames");
+    std::fs::create_dir(&frames).expect("mkdir");
+    let model = make_model(tmp.path(), "tiny");
+    let out = tmp.path().join("out");
+    // A free port for the run's GPS socket.
+    let port = UdpSocket::bind("127.0.0.1:0")
+        .and_then(|s| s.local_addr())
+        .expect("free port")
+        .port();
+    let profile = write_profile(
+        tmp.path(),
+        &Setup::new(model, one_camera(&frames), out.clone()),
+    );
+    let text = std::fs::read_to_string(&profile).expect("profile");
+    let text = text.replace(
+        "outputs:",
+        &format!("gps: {{ nmea_udp: \"127.0.0.1:{port}\", max_fix_age_ms: 300 }}\noutputs:"),
+    );
+    std::fs::write(&profile, text).expect("profile");
+
+    let mut child = rgs()
+        .args([
+            "--log-level",
+            "info",
+            "run",
+            "--live",
+            "--progress",
+            "never",
+        ])
+        .arg("--profile")
+        .arg(&profile)
+        .arg("--frames")
+        .arg(&frames)
+        .current_dir(repo_root())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("rgs runs");
+    let stderr = child.stderr.take().expect("stderr");
+    let (tx, rx) = std::sync::mpsc::channel::<String>();
+    let reader = std::thread::spawn(move || {
+        let mut all = String::new();
+        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+            let _ = tx.send(line.clone());
+            all.push_str(&line);
+            all.push('\n');
+        }
+        all
+    });
+    loop {
+        let line = rx
+            .recv_timeout(Duration::from_secs(60))
+            .expect("rgs starts its GPS source");
+        if line.contains("GPS position source started") {
+            break;
+        }
+    }
+    // The recorded stream, 0 to 6 s at 10 Hz; nothing from 1.6 s to 4.4 s (the dropout);
+    // every seventh sentence with a wrong checksum.
+    let sender = UdpSocket::bind("127.0.0.1:0").expect("sender");
+    let mut bad = 0;
+    let mut n = 0;
+    for k in 0..=60u64 {
+        let t = k * 100;
+        if t > 1500 && t < 4500 {
+            continue;
+        }
+        for mut s in sentences(t) {
+            n += 1;
+            if n % 7 == 0 {
+                s.replace_range(s.len() - 2.., "00");
+                bad += 1;
+            }
+            sender
+                .send_to(format!("{s}\r\n").as_bytes(), ("127.0.0.1", port))
+                .expect("send");
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    std::thread::sleep(Duration::from_millis(300));
+    let log = out.join("decisions.jsonl");
+    for (i, src) in made.iter().enumerate() {
+        std::fs::copy(src, frames.join(src.file_name().expect("name"))).expect("copy");
+        let t = Instant::now();
+        while rgs_survey::read_log(&log)
+            .map(|c| c.records.len())
+            .unwrap_or(0)
+            <= i
+        {
+            assert!(t.elapsed() < Duration::from_secs(60), "no record {i}");
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+    std::fs::write(frames.join("STOP"), b"").expect("STOP");
+    let status = child.wait().expect("rgs ends");
+    let stderr = reader.join().expect("stderr");
+    assert!(status.success(), "{stderr}");
+    assert!(bad > 0);
+
+    let recs = rgs_survey::read_log(&log).expect("log").records;
+    assert_eq!(recs.len(), 12);
+    for (i, r) in recs.iter().enumerate() {
+        let t = i as u64 * 500;
+        let fix = r.gps_fix.expect("every set has a position: GPS or EXIF");
+        let gps = r.gps.expect("position");
+        let in_dropout = t > 1500 + 300 && t < 4500 - 300;
+        if in_dropout {
+            assert_eq!(
+                fix.source,
+                rgs_survey::FixSource::Exif,
+                "set {i} at {t} ms: {fix:?}"
+            );
+            assert!((gps.lat - -17.48).abs() < 1e-6, "EXIF latitude: {gps:?}");
+        } else {
+            assert_eq!(
+                fix.source,
+                rgs_survey::FixSource::Nmea,
+                "set {i} at {t} ms: {fix:?}"
+            );
+            let age = fix.age_ms.expect("age");
+            assert!(age <= 100.0, "set {i}: the nearest fix is {age} ms away");
+            let (lat, lon) = boat(t);
+            assert!(
+                (gps.lat - lat).abs() < 2e-6 && (gps.lon - lon).abs() < 2e-6,
+                "set {i}: {gps:?} vs ({lat}, {lon})"
+            );
+        }
+    }
+    assert!(recs.iter().any(|r| {
+        r.gps_fix
+            .is_some_and(|f| f.source == rgs_survey::FixSource::Exif)
+    }));
+    assert!(
+        stderr.contains("GPS lost"),
+        "the run says the GPS was lost:\n{stderr}"
+    );
+}
