@@ -4,7 +4,8 @@
 Runs the same survey twice with `rgs run --serve` (demo frames, the given profile, a short
 pause after each frame set so that clients are connected for the whole run), once with no
 client and once with 5: 4 that read the event stream and fetch each camera's frame as a page
-does (the next one once the last has loaded), and 1 that connects and never reads. Prints
+does (the next one once the last has loaded), and 1 that connects and never reads; the
+clients run here, at nice 10, where on the boat they run on the crew's tablets. Prints
 the loop's median time per frame set (analysis, decision, actuation, record and fsync, from
 `rgs run`'s own summary) of both runs, their ratio, and how long after a record was written
 the reading clients had it (the page's push latency).
@@ -38,18 +39,37 @@ def http_get(addr, path):
 
 
 class Reader(threading.Thread):
-    """A page: reads every event, fetches the latest frame of each camera at its own pace."""
+    """A page: reads every event as it comes; a second thread fetches each camera's latest
+    frame at its own pace (the next once the last has loaded), as a page's images load."""
 
     def __init__(self, addr):
         super().__init__(daemon=True)
         self.addr, self.lags, self.frames, self.stop = addr, [], 0, False
+        self.wanted, self.cond = {}, threading.Condition()
+        threading.Thread(target=self.fetch, daemon=True).start()
+
+    def fetch(self):
+        shown = {}
+        while not self.stop:
+            with self.cond:
+                todo = [(c, s) for c, s in self.wanted.items() if shown.get(c) != s]
+                if not todo:
+                    self.cond.wait(0.5)
+                    continue
+            for cam, seq in todo:
+                try:
+                    http_get(self.addr, f"/api/frame/{cam}?seq={seq}")
+                except OSError:
+                    return
+                shown[cam] = seq
+                self.frames += 1
 
     def run(self):
         host, port = self.addr
         s = socket.create_connection((host, port), timeout=30)
         s.sendall(f"GET /api/events HTTP/1.1\r\nHost: {host}:{port}\r\nAccept: text/event-stream\r\n\r\n".encode())
         f = s.makefile("rb")
-        event, shown = None, {}
+        event = None
         while not self.stop:
             try:
                 line = f.readline()
@@ -65,11 +85,11 @@ class Reader(threading.Thread):
                 d = view.get("decision")
                 if event == "update" and d:
                     self.lags.append(time.time() * 1e3 - d["written_at_ms"])
-                for cam in view["cameras"]:
-                    if cam["seq"] is not None and shown.get(cam["id"]) != cam["seq"]:
-                        http_get(self.addr, f"/api/frame/{cam['id']}?seq={cam['seq']}")
-                        shown[cam["id"]] = cam["seq"]
-                        self.frames += 1
+                with self.cond:
+                    for cam in view["cameras"]:
+                        if cam["seq"] is not None:
+                            self.wanted[cam["id"]] = cam["seq"]
+                    self.cond.notify()
 
 
 def run(rgs, profile, frames, throttle_ms, clients):
@@ -88,6 +108,10 @@ def run(rgs, profile, frames, throttle_ms, clients):
                 break
         if addr is None:
             sys.exit("rgs run printed no console address:\n" + "".join(lines))
+        if clients and os.nice(0) < 10:
+            # The clients would run on the crew's tablets: here they share the two cores, at
+            # a lower priority than the run (rgs is already started, at the normal one).
+            os.nice(10)
         for _ in range(clients - 1 if clients else 0):
             r = Reader(addr)
             r.start()

@@ -15,6 +15,7 @@
 
 mod frames;
 pub mod metrics;
+mod nice;
 mod server;
 mod stall;
 mod view;
@@ -176,15 +177,21 @@ impl Console {
             cfg,
         });
         let (stop, stopped) = tokio::sync::oneshot::channel();
+        // The console's threads (the server, and the pool that draws and encodes frames)
+        // run at a lower priority than the survey loop: on a busy core the loop goes first.
         let runtime = tokio::runtime::Builder::new_current_thread()
             .enable_all()
             .max_blocking_threads(2)
+            .on_thread_start(nice::lower_this_thread)
             .build()
             .map_err(|e| ConsoleError::Start(e.to_string()))?;
         let s = shared.clone();
         let thread = std::thread::Builder::new()
             .name("rgs-console".into())
-            .spawn(move || runtime.block_on(server::serve(listener, s, stopped)))
+            .spawn(move || {
+                nice::lower_this_thread();
+                runtime.block_on(server::serve(listener, s, stopped))
+            })
             .map_err(|e| ConsoleError::Start(e.to_string()))?;
         Ok(Console {
             shared,

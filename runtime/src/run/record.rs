@@ -68,7 +68,8 @@ pub fn frame_ref(camera: &str, source: &str, timestamp_ms: Option<i64>) -> Frame
     }
 }
 
-fn now_ms() -> u64 {
+/// Now, ms since the Unix epoch.
+pub fn now_ms() -> u64 {
     std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map(|d| d.as_millis() as u64)

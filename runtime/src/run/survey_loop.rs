@@ -185,6 +185,7 @@ impl Survey {
                 let mut crew = crew.lock();
                 actuator.apply(&mut rec, &mut summary, crew.paused.is_some());
                 rec.latency_ms.record = last_record_ms;
+                rec.written_at_ms = super::record::now_ms();
                 let tr = Instant::now();
                 crew.log.append(&rec)?;
                 last_record_ms = ms_since(tr);
