@@ -10,7 +10,7 @@ use common::fixtures::*;
 use common::skip::skip;
 use common::{repo_root, rgs};
 use serde_json::Value;
-use std::io::{BufRead, BufReader, Read, Write};
+use std::io::{Read, Write};
 use std::net::{SocketAddr, TcpStream, UdpSocket};
 use std::path::Path;
 use std::process::Stdio;
@@ -108,17 +108,7 @@ fn the_crew_watches_the_run_and_pauses_and_resumes_drops_from_the_page() {
         .stderr(Stdio::piped())
         .spawn()
         .expect("rgs runs");
-    let stderr = child.stderr.take().expect("stderr");
-    let (tx, rx) = std::sync::mpsc::channel::<String>();
-    let reader = std::thread::spawn(move || {
-        let mut all = String::new();
-        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
-            let _ = tx.send(line.clone());
-            all.push_str(&line);
-            all.push('\n');
-        }
-        all
-    });
+    let (rx, reader) = common::stderr_lines(&mut child);
     let addr: SocketAddr = loop {
         let line = rx
             .recv_timeout(Duration::from_secs(60))

@@ -8,7 +8,6 @@ mod common;
 
 use common::fixtures::*;
 use common::{repo_root, rgs};
-use std::io::{BufRead, BufReader};
 use std::net::UdpSocket;
 use std::process::Stdio;
 use std::time::{Duration, Instant};
@@ -106,17 +105,7 @@ fn frame_sets_get_the_boats_fix_nearest_their_time_and_survive_a_dropout() {
         .stderr(Stdio::piped())
         .spawn()
         .expect("rgs runs");
-    let stderr = child.stderr.take().expect("stderr");
-    let (tx, rx) = std::sync::mpsc::channel::<String>();
-    let reader = std::thread::spawn(move || {
-        let mut all = String::new();
-        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
-            let _ = tx.send(line.clone());
-            all.push_str(&line);
-            all.push('\n');
-        }
-        all
-    });
+    let (rx, reader) = common::stderr_lines(&mut child);
     loop {
         let line = rx
             .recv_timeout(Duration::from_secs(60))

@@ -156,26 +156,14 @@ print(len(pts))
 }
 
 fn render_report_in_chromium(report: &Path, rows: usize) {
-    let Some(chromium) = ["chromium", "chromium-browser"].into_iter().find(|c| {
-        Command::new(c)
-            .arg("--version")
-            .output()
-            .is_ok_and(|o| o.status.success())
-    }) else {
+    let Some(chromium) = common::cdp::chromium_binary() else {
         skip("report rendering: chromium is not installed (cargo xtask setup installs it)");
         return;
     };
     let profile_dir = tempfile::tempdir().expect("tempdir");
     let out = Command::new(chromium)
+        .args(common::cdp::HEADLESS)
         .args([
-            "--headless",
-            "--no-sandbox",
-            "--disable-gpu",
-            "--disable-quic",
-            "--no-first-run",
-            "--disable-background-networking",
-            "--disable-component-update",
-            "--disable-sync",
             "--enable-logging=stderr",
             "--v=0",
             "--virtual-time-budget=2000",

@@ -10,6 +10,19 @@ use std::time::{Duration, Instant};
 use tungstenite::stream::MaybeTlsStream;
 use tungstenite::{Message, WebSocket};
 
+/// How the tests start Chromium: headless, as root, and quiet on a machine with no network
+/// (without the background-networking flags it keeps trying to reach Google's hosts).
+pub const HEADLESS: [&str; 8] = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+];
+
 /// The Chromium binary, when installed.
 pub fn chromium_binary() -> Option<&'static str> {
     ["chromium", "chromium-browser"].into_iter().find(|c| {
@@ -75,15 +88,8 @@ impl Chromium {
     pub fn launch(binary: &str, width: u32, height: u32) -> Chromium {
         let profile = tempfile::tempdir().expect("tempdir");
         let child = Command::new(binary)
+            .args(HEADLESS)
             .args([
-                "--headless",
-                "--no-sandbox",
-                "--disable-gpu",
-                "--disable-quic",
-                "--no-first-run",
-                "--disable-background-networking",
-                "--disable-component-update",
-                "--disable-sync",
                 "--disable-extensions",
                 "--remote-debugging-port=0",
                 // No name resolves and nothing but loopback is reachable: a page that

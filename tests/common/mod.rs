@@ -102,3 +102,29 @@ pub fn demo_frames(dir: &Path, count: usize, seed: u32) -> Vec<PathBuf> {
         .map(|i| dir.join(format!("frame-{i:04}.jpg")))
         .collect()
 }
+
+/// Forwards a child's standard error line by line to a channel (for waiting on a line while
+/// it runs) and collects it all (the handle's result, once the child has closed it).
+pub fn stderr_lines(
+    child: &mut std::process::Child,
+) -> (
+    std::sync::mpsc::Receiver<String>,
+    std::thread::JoinHandle<String>,
+) {
+    use std::io::BufRead;
+    let stderr = child.stderr.take().expect("stderr piped");
+    let (tx, rx) = std::sync::mpsc::channel::<String>();
+    let all = std::thread::spawn(move || {
+        let mut all = String::new();
+        for line in std::io::BufReader::new(stderr)
+            .lines()
+            .map_while(Result::ok)
+        {
+            let _ = tx.send(line.clone());
+            all.push_str(&line);
+            all.push('\n');
+        }
+        all
+    });
+    (rx, all)
+}

@@ -12,7 +12,10 @@ pub(crate) fn lower_this_thread() {
     // `PRIO_PROCESS` with who = 0 names the calling thread on Linux.
     let (now, r) = unsafe {
         let now = libc::getpriority(libc::PRIO_PROCESS, 0);
-        (now, libc::setpriority(libc::PRIO_PROCESS, 0, (now + CONSOLE_NICE).min(19)))
+        (
+            now,
+            libc::setpriority(libc::PRIO_PROCESS, 0, (now + CONSOLE_NICE).min(19)),
+        )
     };
     if r != 0 {
         tracing::debug!(nice = now, "console: thread priority left as it is");

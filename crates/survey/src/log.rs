@@ -322,25 +322,11 @@ impl DecisionLog {
 
     /// Appends one record as one line and makes it durable (`fdatasync`) before returning.
     pub fn append(&mut self, rec: &DecisionRecord) -> Result<(), LogError> {
-        self.line.clear();
-        serde_json::to_writer(&mut self.line, rec).map_err(|e| LogError::Serialize {
-            path: self.path.clone(),
-            seq: rec.seq,
-            message: e.to_string(),
-        })?;
-        self.line.push(b'\n');
-        let io = |source| LogError::Io {
-            path: self.path.clone(),
-            source,
-        };
-        self.file.write_all(&self.line).map_err(io)?;
-        self.file.sync_data().map_err(io)?;
+        self.write_line(rec, rec.seq)?;
         self.next_seq = rec.seq + 1;
         Ok(())
     }
-}
 
-impl DecisionLog {
     /// Appends a crew control as one line, applying from the next frame set's seq, and makes
     /// it durable before returning. Returns the line as written.
     pub fn append_control(
@@ -356,10 +342,16 @@ impl DecisionLog {
             client: client.to_string(),
             from_seq: self.next_seq,
         };
+        self.write_line(&rec, self.next_seq)?;
+        Ok(rec)
+    }
+
+    /// One line, written and synced (`seq` names it in an error).
+    fn write_line<T: serde::Serialize>(&mut self, line: &T, seq: u64) -> Result<(), LogError> {
         self.line.clear();
-        serde_json::to_writer(&mut self.line, &rec).map_err(|e| LogError::Serialize {
+        serde_json::to_writer(&mut self.line, line).map_err(|e| LogError::Serialize {
             path: self.path.clone(),
-            seq: self.next_seq,
+            seq,
             message: e.to_string(),
         })?;
         self.line.push(b'\n');
@@ -368,8 +360,7 @@ impl DecisionLog {
             source,
         };
         self.file.write_all(&self.line).map_err(io)?;
-        self.file.sync_data().map_err(io)?;
-        Ok(rec)
+        self.file.sync_data().map_err(io)
     }
 }
 

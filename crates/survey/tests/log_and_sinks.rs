@@ -258,7 +258,8 @@ fn crew_controls_are_lines_of_the_log_and_a_resumed_log_stays_paused() {
     assert_eq!(resumed.expect("resumed").paused, None);
     let only = dir.path().join("only-control.jsonl");
     let (mut log, _) = DecisionLog::open(&only, false).expect("open");
-    log.append_control(ControlAction::Pause, "x", 1).expect("pause");
+    log.append_control(ControlAction::Pause, "x", 1)
+        .expect("pause");
     drop(log);
     assert!(matches!(
         DecisionLog::open(&only, false),
@@ -266,9 +267,15 @@ fn crew_controls_are_lines_of_the_log_and_a_resumed_log_stays_paused() {
     ));
     // A damaged control line is named by its line and says what is wrong with it.
     let text = std::fs::read_to_string(&path).expect("read");
-    std::fs::write(&path, text.replacen("\"control\":\"pause\"", "\"control\":\"stop\"", 1))
-        .expect("write");
+    std::fs::write(
+        &path,
+        text.replacen("\"control\":\"pause\"", "\"control\":\"stop\"", 1),
+    )
+    .expect("write");
     let err = read_log(&path).expect_err("corrupt");
     let msg = err.to_string();
-    assert!(msg.contains("decisions.jsonl:2") && msg.contains("stop"), "{msg}");
+    assert!(
+        msg.contains("decisions.jsonl:2") && msg.contains("stop"),
+        "{msg}"
+    );
 }
