@@ -1,7 +1,9 @@
 //! `rgs eval` reproduces the figures of every committed model card (`models/*.json`) from
 //! the held-out split, through the real binary on the real Moorea photos (skipped with a
 //! message when ../shared/data is absent, a failure under `RGS_REQUIRE_DATA=1`); and
-//! `rgs eval coverage` and `--plots` write what they say.
+//! `rgs eval coverage` and `--plots` write what they say. A patch card's point-level figures
+//! (a cell-sized crop centred on each expert point) come from `rgs eval patches --points` on
+//! the annotations of its test photos.
 //!
 //! Every expectation comes from the committed results JSON, so the test follows retrained
 //! models. The runtime resizes with fast_image_resize's Catmull-Rom, the cards' figures come
@@ -318,6 +320,41 @@ fn eval_reproduces_every_model_card() {
             let want = &results["fp32"]["test"]["moorea-cell"];
             compare_classes(&format!("{name} grid cells"), &v["metrics"], want);
             assert_eq!(v["metrics"]["samples"], card["test_csv_rows"]);
+            let want = &results["fp32"]["test"]["moorea-point"];
+            if want.is_object() {
+                // The point-level figures: a cell-sized crop centred on every expert point of
+                // the test photos, from the annotations themselves.
+                let moorea = data_root.join("moorea-mcr-lter");
+                let (points, labelset) = (
+                    moorea.join("all_annotations.csv"),
+                    moorea.join("labelset.csv"),
+                );
+                let v = eval_json(&[
+                    os("patches"),
+                    os("--profile"),
+                    profile.as_os_str(),
+                    os("--points"),
+                    points.as_os_str(),
+                    os("--labelset"),
+                    labelset.as_os_str(),
+                    os("--images"),
+                    images.as_os_str(),
+                    os("--only"),
+                    csv.as_os_str(),
+                ]);
+                assert_eq!(v["level"], "points", "{name}: point level");
+                assert_eq!(v["points"], want["n"], "{name}: points used");
+                assert_eq!(
+                    v["photos"].as_u64(),
+                    card["splits"]["test"].as_array().map(|a| a.len() as u64),
+                    "{name}: the test photos"
+                );
+                println!(
+                    "{name} points: {} used, {} ignored {}",
+                    v["points"], v["ignored"], v["ignored_labels"]
+                );
+                compare_classes(&format!("{name} points"), &v["metrics"], want);
+            }
         } else if card["kind"] == "image" {
             // The image-level model: its test photos and their sub-windows, as classes
             // (Table IV) and as deploy decisions (Table III).

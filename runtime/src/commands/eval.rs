@@ -18,17 +18,32 @@ pub enum EvalFormat {
 /// `rgs eval ...`.
 #[derive(Debug, clap::Subcommand)]
 pub enum EvalCmd {
-    /// Patch classification (Table IV): folders of patches per class, or a CSV
-    /// `image,row,col,label` of grid cells.
+    /// Patch classification (Table IV): folders of patches per class, a CSV
+    /// `image,row,col,label` of grid cells, or (`--points`) a cell-sized crop centred on each
+    /// expert point of CoralNet-style point annotations.
     Patches {
         /// The profile (model, classes, grid).
         #[arg(long, short)]
         profile: PathBuf,
         /// A folder with one sub-folder of patch images per class, or a grid-cell CSV.
-        input: PathBuf,
-        /// Folder the CSV's image names are relative to (default: the CSV's folder).
+        #[arg(required_unless_present = "points", conflicts_with = "points")]
+        input: Option<PathBuf>,
+        /// Folder the CSV's image names are relative to (default: the CSV's folder); with
+        /// `--points`, the folder of the annotated photos.
         #[arg(long)]
         images: Option<PathBuf>,
+        /// Point level: point annotations (CoralNet export: `Name`, `Row`, `Column`, `Label`).
+        #[arg(long, requires = "labelset", requires = "images")]
+        points: Option<PathBuf>,
+        /// With `--points`, the labelset (`Short_Code`, `Functional_Group`): hard corals are
+        /// coral (besides Porit, Monti, Fung, Pocill; CCA is deploy; Sand, Macro, Turf are
+        /// no_deploy; Off and other labels are ignored, unless `--map` says otherwise).
+        #[arg(long, requires = "points")]
+        labelset: Option<PathBuf>,
+        /// With `--points`, only the photos this CSV lists (its `image` column, e.g. a
+        /// model's `*.test-split.csv`).
+        #[arg(long, requires = "points")]
+        only: Option<PathBuf>,
         /// Label mapping, `LABEL=CLASS` (or `LABEL=ignore`), repeatable.
         #[arg(long = "map", value_name = "LABEL=CLASS")]
         map: Vec<String>,
@@ -135,6 +150,45 @@ fn write_plots(dir: &std::path::Path, name: &str, e: &eval::DecisionEval) -> Res
     Ok(())
 }
 
+/// The point-level output of `rgs eval patches --points`.
+fn print_points(format: EvalFormat, set: &eval::PointSet<'_>, e: &eval::PointEval) -> Result<()> {
+    let conf = &e.confusion;
+    let ignored: Vec<String> = e.ignored.iter().map(|(l, n)| format!("{l} {n}")).collect();
+    match format {
+        EvalFormat::Table => {
+            println!(
+                "point-level patch classification: {} points of {} photos, a cell-sized crop centred on each ({}{})",
+                conf.total(),
+                e.photos,
+                set.points.display(),
+                set.only
+                    .map(|o| format!(", photos of {}", o.display()))
+                    .unwrap_or_default()
+            );
+            println!(
+                "points ignored (label maps to no class): {}{}",
+                e.ignored_total(),
+                if ignored.is_empty() {
+                    String::new()
+                } else {
+                    format!(" ({})", ignored.join(", "))
+                }
+            );
+            print!("{}", conf.table());
+        }
+        EvalFormat::Json => println!(
+            "{}",
+            serde_json::to_string_pretty(&serde_json::json!({
+                "kind": "patches", "level": "points", "input": set.points, "only": set.only,
+                "photos": e.photos, "points": conf.total(),
+                "ignored": e.ignored_total(), "ignored_labels": e.ignored,
+                "metrics": conf.json(),
+            }))?
+        ),
+    }
+    Ok(())
+}
+
 /// Runs `rgs eval`.
 pub fn run(cmd: &EvalCmd) -> Result<ExitCode> {
     match cmd {
@@ -142,12 +196,32 @@ pub fn run(cmd: &EvalCmd) -> Result<ExitCode> {
             profile,
             input,
             images,
+            points,
+            labelset,
+            only,
             map,
             format,
             progress,
         } => {
             let plan = super::plan_profile(profile)?;
             let map = label_map(map)?;
+            if let Some(points) = points {
+                let (Some(labelset), Some(images)) = (labelset, images) else {
+                    bail!("--points needs --labelset and --images");
+                };
+                let set = eval::PointSet {
+                    points,
+                    labelset,
+                    images,
+                    only: only.as_deref(),
+                };
+                let e = eval::patches_from_points(*progress, &plan, &set, &map)?;
+                print_points(*format, &set, &e)?;
+                return Ok(ExitCode::SUCCESS);
+            }
+            let Some(input) = input else {
+                bail!("give a folder of patches, a grid-cell CSV or --points");
+            };
             let conf = if input.is_dir() {
                 eval::patches_from_folders(*progress, &plan, input, &map)?
             } else {

@@ -1,7 +1,9 @@
 //! `rgs eval`: measures a profile's model and policy the way the paper does.
 //!
 //! - patches: per-class precision, recall, F1, macro F1 and the confusion matrix (Table IV)
-//!   from folders of patches per class, or a CSV of `image,row,col,label` grid cells;
+//!   from folders of patches per class, a CSV of `image,row,col,label` grid cells, or at
+//!   point level from CoralNet-style point annotations (a cell-sized crop centred on each
+//!   expert point, `points.rs`);
 //! - decisions: deploy precision / recall / accuracy / F1 (Table III) from frames in
 //!   `Deploy/` and `No-Deploy/` folders (or a CSV `image,label`), the same over a sweep of α
 //!   (the α sweep) and the PR curve over the decision score threshold (each as CSV, SVG and
@@ -20,11 +22,13 @@ use std::path::{Path, PathBuf};
 
 mod coverage;
 mod decisions;
+mod points;
 pub use coverage::{CoverageRow, coverage, coverage_mae, point_coverage};
 pub use decisions::{
     DecisionEval, FrameDecision, SweepPoint, ThresholdPoint, decisions, evaluate_decisions,
     pr_curve, pr_curve_csv, pr_curve_png, pr_curve_svg, sweep_csv, sweep_png, sweep_svg,
 };
+pub use points::{PointEval, PointSet, patches_from_points, point_window};
 
 /// Evaluation errors.
 #[derive(Debug, thiserror::Error)]
@@ -554,12 +558,12 @@ struct FullFrame {
 }
 
 impl FullFrame {
-    fn crop(
+    /// Decodes `path` at full resolution unless it is the photo held; its width and height.
+    fn load(
         &mut self,
         path: &Path,
-        reg: &Region,
         cfg: &rgs_infer::InferenceConfig,
-    ) -> Result<(u32, u32, Vec<u8>), EvalError> {
+    ) -> Result<(u32, u32), EvalError> {
         let limits = rgs_infer::frame::Limits {
             max_pixels: cfg.max_pixels,
             max_bytes: cfg.max_bytes,
@@ -578,6 +582,16 @@ impl FullFrame {
                 .map_err(frame_err)?;
             self.path = Some(path.to_path_buf());
         }
+        Ok((self.frame.width, self.frame.height))
+    }
+
+    fn crop(
+        &mut self,
+        path: &Path,
+        reg: &Region,
+        cfg: &rgs_infer::InferenceConfig,
+    ) -> Result<(u32, u32, Vec<u8>), EvalError> {
+        self.load(path, cfg)?;
         let f = &self.frame;
         let (bottom, right) = (
             u64::from(reg.top) + u64::from(reg.height),
