@@ -58,15 +58,7 @@ fn the_crew_watches_the_run_and_pauses_and_resumes_drops_from_the_page() {
         return;
     };
     let tmp = tempfile::tempdir().expect("tempdir");
-    let made_dir = tmp.path().join("made");
-    make_frames(&made_dir, 18);
-    let mut made: Vec<_> = std::fs::read_dir(&made_dir)
-        .expect("frames")
-        .map(|e| e.expect("entry").path())
-        .collect();
-    made.sort();
-    let frames = tmp.path().join("frames");
-    std::fs::create_dir(&frames).expect("mkdir");
+    let (made, frames) = live_frames(tmp.path(), 18);
     let model = make_model(tmp.path(), "tiny");
     let out = tmp.path().join("out");
     let sink = UdpSocket::bind("127.0.0.1:0").expect("udp sink");

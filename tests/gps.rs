@@ -60,15 +60,7 @@ fn sentences(t_ms: u64) -> [String; 2] {
 #[test]
 fn frame_sets_get_the_boats_fix_nearest_their_time_and_survive_a_dropout() {
     let tmp = tempfile::tempdir().expect("tempdir");
-    let made_dir = tmp.path().join("made");
-    make_frames(&made_dir, 12);
-    let mut made: Vec<_> = std::fs::read_dir(&made_dir)
-        .expect("frames")
-        .map(|e| e.expect("entry").path())
-        .collect();
-    made.sort();
-    let frames = tmp.path().join("frames");
-    std::fs::create_dir(&frames).expect("mkdir");
+    let (made, frames) = live_frames(tmp.path(), 12);
     let model = make_model(tmp.path(), "tiny");
     let out = tmp.path().join("out");
     // A free port for the run's GPS socket.

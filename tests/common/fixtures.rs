@@ -44,6 +44,21 @@ for i, f in enumerate(sorted(glob.glob(sys.argv[1] + "/*.jpg"))):
     run_py(&["-c", paint, d]);
 }
 
+/// For a live run: `count` frames of [`make_frames`] made under `dir/made` (sorted, for the
+/// test to copy in one at a time) and the empty folder `dir/frames` the run watches.
+pub fn live_frames(dir: &Path, count: usize) -> (Vec<PathBuf>, PathBuf) {
+    let made_dir = dir.join("made");
+    make_frames(&made_dir, count);
+    let mut made: Vec<_> = std::fs::read_dir(&made_dir)
+        .expect("frames")
+        .map(|e| e.expect("entry").path())
+        .collect();
+    made.sort();
+    let frames = dir.join("frames");
+    std::fs::create_dir(&frames).expect("mkdir");
+    (made, frames)
+}
+
 /// A model from rgs-infer's generator: `tiny` (32x32) or `mobilenetv3_small` (256x256).
 pub fn make_model(dir: &Path, name: &str) -> PathBuf {
     let d = dir.to_str().expect("utf-8");
