@@ -2,6 +2,7 @@
 
 import ast
 import os
+import re
 import threading
 import time
 from pathlib import Path
@@ -42,8 +43,10 @@ def test_a_swapped_model_is_refused_as_by_rgs_run(tmp_path):
     # The profile pins its model by sha256: the same profile naming another model is refused
     # (the copy stays beside the original so that its other relative paths still resolve).
     text = PROFILE.read_text()
-    rel = "../models/mnv3s-human-patch.onnx"
-    assert f"path: {rel}" in text
+    # The profile's own model, whichever it is.
+    m = re.search(r"path: (\.\./models/[^\s,}]+\.onnx)", text)
+    assert m, "the profile names its model under ../models/"
+    rel = m.group(1)
     swapped = tmp_path / "model.onnx"
     swapped.write_bytes((PROFILE.parent / rel).read_bytes() + b"\0")
     prof = PROFILE.parent / f".test-swapped-{os.getpid()}.yaml"
