@@ -20,7 +20,6 @@ card of such a run (the common card of `card.py` plus what fine-tuning changes i
 
 from __future__ import annotations
 
-import copy
 import os
 import time
 from pathlib import Path
@@ -115,7 +114,7 @@ def fit_tail(model, backbone: str, n: int, x_train, y_train, x_val, y_val, *, vi
 
     from .focal import class_weights
     from .metrics import report
-    from .train import _MEAN, _STD, augment, downsample, focal_loss, seed_everything
+    from .train import _MEAN, _STD, augment, downsample, end_epoch, focal_loss, seed_everything
 
     seed_everything(seed)
     gen = torch.Generator().manual_seed(seed)
@@ -201,13 +200,7 @@ def fit_tail(model, backbone: str, n: int, x_train, y_train, x_val, y_val, *, vi
         model.eval()
         with torch.no_grad():
             pred = torch.cat([forward(fv[i : i + 256]) for i in range(0, len(fv), 256)]).argmax(1).numpy()
-        rep = report(y_val, pred)
-        history.append({"epoch": ep + 1, "loss": tot / max(nb, 1), "val_macro_f1": rep["macro_f1"],
-                        "seconds": time.time() - t0})
-        log(f"epoch {ep + 1}/{epochs}: loss {tot / max(nb, 1):.4f}  val macro F1 {rep['macro_f1']:.4f}  "
-            f"({time.time() - t0:.0f} s)")
-        if rep["macro_f1"] > best[0]:
-            best = (rep["macro_f1"], copy.deepcopy(model.state_dict()), ep + 1)
+        best = end_epoch(history, best, model, ep, epochs, tot / max(nb, 1), report(y_val, pred), t0, log)
     model.load_state_dict(best[1])
     for p in model.parameters():
         p.requires_grad_(True)

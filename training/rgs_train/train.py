@@ -16,6 +16,19 @@ from .focal import class_weights
 from .metrics import report
 
 
+def end_epoch(history, best, module, ep, epochs, loss, rep, t0, log):
+    """One epoch's bookkeeping, shared by every training loop of the toolkit: the history row,
+    the log line (when `log` is given), and the best validation macro F1 so far with a copy of
+    `module`'s weights then. Returns the new `(macro_f1, state_dict, epoch)`."""
+    history.append({"epoch": ep + 1, "loss": loss, "val_macro_f1": rep["macro_f1"],
+                    "seconds": time.time() - t0})
+    if log is not None:
+        log(f"epoch {ep + 1}/{epochs}: loss {loss:.4f}  val macro F1 {rep['macro_f1']:.4f}  "
+            f"({time.time() - t0:.0f} s)")
+    if rep["macro_f1"] > best[0]:
+        return (rep["macro_f1"], copy.deepcopy(module.state_dict()), ep + 1)
+    return best
+
 def seed_everything(seed: int) -> None:
     random.seed(seed)
     np.random.seed(seed)
@@ -139,13 +152,7 @@ def fit(model, x_train, y_train, x_val, y_val, *, epochs: int, epoch_size: int, 
             tot += float(loss.detach())
             nb += 1
         pred = predict_tensor(model, xv).argmax(1)
-        rep = report(y_val, pred)
-        history.append({"epoch": ep + 1, "loss": tot / max(nb, 1), "val_macro_f1": rep["macro_f1"],
-                        "seconds": time.time() - t0})
-        log(f"epoch {ep + 1}/{epochs}: loss {tot / max(nb, 1):.4f}  val macro F1 {rep['macro_f1']:.4f}  "
-            f"({time.time() - t0:.0f} s)")
-        if rep["macro_f1"] > best[0]:
-            best = (rep["macro_f1"], copy.deepcopy(model.state_dict()), ep + 1)
+        best = end_epoch(history, best, model, ep, epochs, tot / max(nb, 1), report(y_val, pred), t0, log)
     model.load_state_dict(best[1])
     return {"history": history, "best_epoch": best[2], "best_val_macro_f1": best[0],
             "class_weights": w.tolist(), "train_counts": counts.tolist(), "seconds": time.time() - t0}
@@ -202,10 +209,7 @@ def fit_frozen(model, x_train, y_train, x_val, y_val, *, views: int, epochs: int
         head.eval()
         with torch.no_grad():
             rep = report(y_val, head(fv).argmax(1).numpy())
-        history.append({"epoch": ep + 1, "loss": tot / max(nb, 1), "val_macro_f1": rep["macro_f1"],
-                        "seconds": time.time() - t0})
-        if rep["macro_f1"] > best[0]:
-            best = (rep["macro_f1"], copy.deepcopy(head.state_dict()), ep + 1)
+        best = end_epoch(history, best, head, ep, epochs, tot / max(nb, 1), rep, t0, None)
     log(f"head: best val macro F1 {best[0]:.4f} at epoch {best[2]}/{epochs} ({time.time() - t0:.0f} s)")
     head.load_state_dict(best[1])
     return {"history": history, "best_epoch": best[2], "best_val_macro_f1": best[0],
