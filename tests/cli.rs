@@ -380,3 +380,168 @@ fn plugin_test_runs_the_python_example() {
         stdout_of(&inspect)
     );
 }
+
+/// Waits for `child` to exit on its own (a child that is still running after a minute is
+/// hung on its input: it is killed and the test fails).
+fn exits_on_its_own(mut child: std::process::Child, what: &str) -> std::process::Output {
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
+    loop {
+        match child.try_wait().expect("try_wait") {
+            Some(_) => return child.wait_with_output().expect("output"),
+            None if std::time::Instant::now() > deadline => {
+                let _ = child.kill();
+                let _ = child.wait();
+                panic!("{what} did not exit: it blocked on its input");
+            }
+            None => std::thread::sleep(std::time::Duration::from_millis(50)),
+        }
+    }
+}
+
+fn mkfifo(p: &std::path::Path) {
+    let st = std::process::Command::new("mkfifo")
+        .arg(p)
+        .status()
+        .expect("mkfifo runs");
+    assert!(st.success(), "mkfifo {}", p.display());
+}
+
+/// `tests/golden/valid/base.yaml` with its file references made absolute (to be copied
+/// anywhere).
+fn base_profile() -> String {
+    let fixtures = golden().join("fixtures");
+    std::fs::read_to_string(golden().join("valid/base.yaml"))
+        .expect("base.yaml")
+        .replace("../fixtures/", &format!("{}/", fixtures.display()))
+}
+
+#[test]
+fn a_profile_that_is_a_fifo_is_refused_at_once_with_its_path() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let fifo = tmp.path().join("x.yaml");
+    mkfifo(&fifo);
+    let spawn = |args: &[&str]| {
+        rgs()
+            .args(args)
+            .current_dir(tmp.path())
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("rgs runs")
+    };
+    // Named on the command line.
+    let out = exits_on_its_own(
+        spawn(&["validate", "--color", "never", "x.yaml"]),
+        "rgs validate x.yaml",
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(out.status.code(), Some(1), "{text}");
+    assert!(
+        text.contains("error[not-a-regular-file]: it is a FIFO") && text.contains("--> x.yaml"),
+        "{text}"
+    );
+    // Found in a directory, next to a valid profile: reported, and the other one checked.
+    std::fs::write(tmp.path().join("ok.yaml"), base_profile()).expect("write");
+    let out = exits_on_its_own(
+        spawn(&["validate", "--format", "json", "."]),
+        "rgs validate DIR",
+    );
+    assert_eq!(out.status.code(), Some(1));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    assert_eq!(v["summary"]["files"], 2, "{v}");
+    assert_eq!(v["summary"]["invalid"], 1, "{v}");
+    let files = v["files"].as_array().expect("files");
+    let bad = files
+        .iter()
+        .find(|f| f["file"].as_str().is_some_and(|f| f.ends_with("x.yaml")))
+        .expect("the FIFO is reported");
+    assert_eq!(bad["diagnostics"][0]["code"], "not-a-regular-file", "{bad}");
+    // `rgs run` refuses it before anything starts (exit 2), naming it.
+    let out = exits_on_its_own(
+        spawn(&["run", "--profile", "x.yaml", "--out", "out"]),
+        "rgs run --profile x.yaml",
+    );
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("x.yaml") && err.contains("it is a FIFO, not a regular file"),
+        "{err}"
+    );
+    assert!(!tmp.path().join("out").exists());
+}
+
+#[test]
+fn many_profiles_check_each_distinct_model_and_plugin_once_and_each_profile_still() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let base = base_profile();
+    for i in 0..200 {
+        let text = match i {
+            // A wrong model pin: refused by the semantic pass, whatever the cache holds.
+            57 => base.replace(
+                "057eb1b1d46f49fc381a0f4a2a6d1dc0f50b9521c3b15da078cc056abdd53e5b",
+                &"0".repeat(64),
+            ),
+            // Settings the plugin refuses: another plugin check (another load).
+            120 => base.replace("ratio: paper", "ratio: sideways"),
+            // Another alpha: the same plugin load, this profile's alpha checked.
+            150 => base.replace("alpha: 0.4", "alpha: 0.7"),
+            _ => base.clone(),
+        };
+        std::fs::write(tmp.path().join(format!("p{i:03}.yaml")), text).expect("write");
+    }
+    let out = rgs()
+        .args(["--log-level", "debug", "validate", "--format", "json", "."])
+        .current_dir(tmp.path())
+        .output()
+        .expect("rgs validate");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    assert_eq!(v["summary"]["files"], 200, "{v}");
+    assert_eq!(v["summary"]["invalid"], 2, "{}", v["summary"]);
+    let file = |n: &str| {
+        v["files"]
+            .as_array()
+            .expect("files")
+            .iter()
+            .find(|f| f["file"].as_str().is_some_and(|f| f.ends_with(n)))
+            .unwrap_or_else(|| panic!("{n} reported"))
+            .clone()
+    };
+    let codes = |f: &serde_json::Value| -> Vec<String> {
+        f["diagnostics"]
+            .as_array()
+            .expect("diagnostics")
+            .iter()
+            .map(|d| format!("{} {}", d["code"], d["path"]))
+            .collect()
+    };
+    let pin = codes(&file("p057.yaml"));
+    assert!(
+        pin.iter().any(|c| c.contains("classifier.model")),
+        "the wrong pin is reported: {pin:?}"
+    );
+    let settings = codes(&file("p120.yaml"));
+    assert!(
+        settings
+            .iter()
+            .any(|c| c.contains("plugin-settings") && c.contains("decision.settings.ratio")),
+        "{settings:?}"
+    );
+    assert_eq!(file("p150.yaml")["errors"], 0);
+    assert_eq!(file("p000.yaml")["notes"], file("p199.yaml")["notes"]);
+    let count = |what: &str| stderr.lines().filter(|l| l.contains(what)).count();
+    assert_eq!(count("validate: describing the model"), 1, "{stderr}");
+    assert_eq!(count("validate: building an ONNX Runtime session"), 1);
+    // The shipped settings, and the refused ones.
+    assert_eq!(count("validate: loading the plugin"), 2);
+    assert!(
+        stderr.contains("profiles=200 models_described=1 sessions_built=1 plugins_loaded=2"),
+        "{stderr}"
+    );
+}
+
+// ==== `rgs doctor` and the execution-provider fallback (issue 20, section 3) ====
+#[path = "cli/doctor.rs"]
+mod doctor;

@@ -363,3 +363,207 @@ fn a_camera_may_allow_links_that_stay_inside_its_folder() {
         "two frames and the link inside the folder analysed: {recs:?}"
     );
 }
+
+/// Writes a ROS 2 bag of `messages` on `/down` (uncompressed chunks, one message each);
+/// `raw` messages are `sensor_msgs/msg/Image`, the others `CompressedImage`.
+fn write_bag(path: &Path, raw: bool, messages: &[Vec<u8>]) {
+    let f = std::io::BufWriter::new(std::fs::File::create(path).expect("create"));
+    let opts = mcap::WriteOptions::new().compression(None);
+    let mut w = mcap::Writer::with_options(f, opts).expect("writer");
+    let schema = if raw {
+        "sensor_msgs/msg/Image"
+    } else {
+        "sensor_msgs/msg/CompressedImage"
+    };
+    let s = w.add_schema(schema, "ros2msg", b"").expect("schema");
+    let c = w
+        .add_channel(s, "/down", "cdr", &Default::default())
+        .expect("channel");
+    for (i, m) in messages.iter().enumerate() {
+        let t = (1_764_579_600_000 + i as u64 * 500) * 1_000_000;
+        let header = mcap::records::MessageHeader {
+            channel_id: c,
+            sequence: i as u32,
+            log_time: t,
+            publish_time: t,
+        };
+        w.write_to_known_channel(&header, m).expect("write");
+        w.flush().expect("flush");
+    }
+    w.finish().expect("finish");
+}
+
+/// A profile around the tiny model with one camera reading `/down` of `bag`.
+fn bag_profile(dir: &Path, bag: &Path, out: &Path) -> PathBuf {
+    use common::fixtures::{Setup, make_model, write_profile};
+    let model = make_model(dir, "tiny");
+    let camera = format!(
+        "  - {{ id: down, side: centre, source: {{ mcap: {{ path: \"{}\", topic: /down }} }} }}",
+        bag.display()
+    );
+    write_profile(dir, &Setup::new(model, camera, out.to_path_buf()))
+}
+
+fn cause(r: &Value) -> &str {
+    r["fail_safe_cause"].as_str().unwrap_or("")
+}
+
+#[test]
+fn a_damaged_bag_gets_error_records_and_its_intact_messages_are_decided() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let jpegs = common::demo_frames(&tmp.path().join("frames"), 8, 7);
+    let messages: Vec<Vec<u8>> = jpegs
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let jpeg = std::fs::read(p).expect("frame");
+            let t = 1_764_579_600_000 + i as i64 * 500;
+            rgs_survey::frames::encode_compressed_image(t, "down", "jpeg", &jpeg)
+        })
+        .collect();
+    let bag = tmp.path().join("survey.mcap");
+    write_bag(&bag, false, &messages);
+    let mut bytes = std::fs::read(&bag).expect("bag");
+    let summary = mcap::Summary::read(&bytes)
+        .expect("summary")
+        .expect("a summary");
+    let mut chunks: Vec<_> = summary.chunk_indexes.iter().collect();
+    chunks.sort_by_key(|c| c.chunk_start_offset);
+    // The message record inside chunk `i`: the first 0x05 record after the chunk header.
+    let message_record = |bytes: &[u8], i: usize| {
+        let c = chunks[i].chunk_start_offset as usize;
+        (c..c + 200)
+            .find(|&j| bytes[j] == 0x05 && bytes[j + 9..j + 11] == [1, 0])
+            .expect("the message record")
+    };
+    // Message 2: its CDR damaged (the format string claims 4 GiB).
+    let m2 = message_record(&bytes, 2) + 9 + 22;
+    let fmt = (m2..m2 + 64)
+        .find(|&j| bytes[j..j + 5] == [5, 0, 0, 0, b'j'])
+        .expect("the format string");
+    bytes[fmt..fmt + 4].copy_from_slice(&0xffff_fff0u32.to_le_bytes());
+    // Message 4: its record claims 1 GiB (refused on the claim, nothing allocated for it).
+    let m4 = message_record(&bytes, 4);
+    bytes[m4 + 1..m4 + 9].copy_from_slice(&(1u64 << 30).to_le_bytes());
+    // And the bag cut short inside the last chunk.
+    let last = chunks[7];
+    bytes.truncate((last.chunk_start_offset + last.chunk_length / 2) as usize);
+    std::fs::write(&bag, &bytes).expect("write");
+
+    let out = tmp.path().join("out");
+    let profile = bag_profile(tmp.path(), &bag, &out);
+    let (run, peak) = rgs_with_peak_rss(
+        &[
+            "run",
+            "--progress",
+            "never",
+            "--profile",
+            profile.to_str().expect("utf-8"),
+        ],
+        &tmp.path().join("rss"),
+    );
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert_eq!(run.status.code(), Some(0), "{stderr}");
+    println!("rgs run on the damaged bag: peak RSS {} MiB", peak / MIB);
+    let recs = records(&out.join("decisions.jsonl"));
+    let at = |i: usize| format!("{}#/down@{i}", bag.display());
+    let analysed: Vec<usize> = (0..8)
+        .filter(|i| {
+            recs.iter()
+                .any(|r| source(r) == at(*i) && r["analysis"].is_object())
+        })
+        .collect();
+    assert_eq!(analysed, vec![0, 1, 3, 5, 6], "{recs:#?}");
+    for (i, why) in [
+        (2, "malformed CDR"),
+        (4, "claims 1073741824 bytes"),
+        (7, "cut short"),
+    ] {
+        let r = recs
+            .iter()
+            .find(|r| cause(r).contains(&at(i)))
+            .unwrap_or_else(|| panic!("no record for message {i}: {recs:#?}"));
+        assert!(
+            cause(r).contains(why) && cause(r).contains(&format!("message {i} (log time")),
+            "message {i}: {}",
+            cause(r)
+        );
+        assert!(r["decision"]["fail_safe"] == true && r["decision"]["deploy"] == false);
+    }
+    assert_eq!(recs.len(), 8, "{recs:#?}");
+    assert!(
+        peak < 400 * MIB,
+        "peak RSS {} MiB: the 1 GiB claim was allocated",
+        peak / MIB
+    );
+}
+
+#[test]
+fn a_bag_of_large_messages_is_decided_in_memory_bounded_by_a_few_messages() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    // 1600 x 1600 rgb8: 7.7 MB a message.
+    let (w, h) = (1600u32, 1600u32);
+    let msg_bytes = u64::from(w * h * 3);
+    let pixels: Vec<u8> = (0..w * h * 3).map(|i| (i % 251) as u8).collect();
+    let message = |i: i64| {
+        rgs_survey::frames::encode_image(1_764_579_600_000 + i * 500, "down", w, h, "rgb8", &pixels)
+    };
+    let peak_of = |n: usize| {
+        let dir = tmp.path().join(format!("n{n}"));
+        std::fs::create_dir(&dir).expect("mkdir");
+        let bag = dir.join("big.mcap");
+        let msgs: Vec<Vec<u8>> = (0..n as i64).map(message).collect();
+        write_bag(&bag, true, &msgs);
+        drop(msgs);
+        let out = dir.join("out");
+        let profile = bag_profile(&dir, &bag, &out);
+        let (run, peak) = rgs_with_peak_rss(
+            &[
+                "run",
+                "--progress",
+                "never",
+                "--profile",
+                profile.to_str().expect("utf-8"),
+            ],
+            &dir.join("rss"),
+        );
+        assert_eq!(
+            run.status.code(),
+            Some(0),
+            "{}",
+            String::from_utf8_lossy(&run.stderr)
+        );
+        let recs = records(&out.join("decisions.jsonl"));
+        assert_eq!(recs.len(), n);
+        assert!(recs.iter().all(|r| r["analysis"].is_object()), "{recs:#?}");
+        let size = std::fs::metadata(&bag).expect("bag").len();
+        std::fs::remove_file(&bag).expect("rm");
+        (peak, size)
+    };
+    let mib = |b: u64| b / MIB;
+    let (one, _) = peak_of(1);
+    let (eight, _) = peak_of(8);
+    let (many, size) = peak_of(24);
+    println!(
+        "peak RSS: 1 message {} MiB, 8 messages {} MiB, 24 messages ({} MiB bag) {} MiB",
+        mib(one),
+        mib(eight),
+        mib(size),
+        mib(many)
+    );
+    // What is in memory is the decode pipeline's few messages in flight, whatever the
+    // bag's length: 16 more messages (123 MB) add less than 4 messages' worth. Collected
+    // first, they would all be held at once.
+    assert!(
+        many < eight + 4 * msg_bytes,
+        "peak RSS {} MiB for 24 messages, {} MiB for 8: the bag is held, not streamed",
+        mib(many),
+        mib(eight)
+    );
+    assert!(
+        many < one + 10 * msg_bytes,
+        "peak RSS {} MiB for 24 messages, {} MiB for one: more than 10 messages more",
+        mib(many),
+        mib(one)
+    );
+}

@@ -108,7 +108,13 @@ fn valid_base() -> Result<(), Failed> {
 }
 
 /// The generated hostile inputs, by name (their bytes: [`generated_bytes`]).
-const GENERATED: [&str; 4] = ["fifty-megabytes", "binary-garbage", "latin1", "nul-bytes"];
+const GENERATED: [&str; 5] = [
+    "fifty-megabytes",
+    "binary-garbage",
+    "latin1",
+    "nul-bytes",
+    "fifo",
+];
 
 fn generated_bytes(name: &str) -> Vec<u8> {
     match name {
@@ -143,11 +149,17 @@ fn generated_bytes(name: &str) -> Vec<u8> {
 
 fn generated_case(name: &str) -> Result<(), Failed> {
     let tmp = tempfile::tempdir().expect("tempdir");
-    std::fs::write(
-        tmp.path().join(format!("{name}.yaml")),
-        generated_bytes(name),
-    )
-    .expect("write");
+    let path = tmp.path().join(format!("{name}.yaml"));
+    if name == "fifo" {
+        // A FIFO named like a profile: refused from what it is, without opening it.
+        let st = std::process::Command::new("mkfifo")
+            .arg(&path)
+            .status()
+            .expect("mkfifo runs");
+        assert!(st.success(), "mkfifo");
+    } else {
+        std::fs::write(&path, generated_bytes(name)).expect("write");
+    }
     let started = std::time::Instant::now();
     let (code, text) = validate_text(tmp.path(), &format!("{name}.yaml"));
     println!("{name}: exit {code} in {:?}", started.elapsed());

@@ -180,6 +180,16 @@ pub fn read_input(input: &Input) -> Result<SourceText, InputError> {
 /// Validates one profile's text: the load and check of every command that runs a profile
 /// ([`crate::plan`]), then the model and plugin passes.
 pub fn validate_source(src: SourceText, opts: &ValidateOptions) -> FileReport {
+    validate_source_with(src, opts, &mut CheckCache::default())
+}
+
+/// [`validate_source`] with the model and plugin checks of earlier profiles of the same
+/// run ([`CheckCache`]): each distinct model and plugin is loaded once.
+pub fn validate_source_with(
+    src: SourceText,
+    opts: &ValidateOptions,
+    cache: &mut CheckCache,
+) -> FileReport {
     let loaded = match rgs_profile::load_source(src) {
         Ok(l) => l,
         Err(u) => return FileReport::unloadable(*u),
@@ -200,13 +210,100 @@ pub fn validate_source(src: SourceText, opts: &ValidateOptions) -> FileReport {
             &checked,
             cfg,
             opts,
+            cache,
             &mut report.diagnostics,
             &mut report.notes,
         );
     }
-    plugin_checks(&checked, &mut report.diagnostics, &mut report.notes);
+    plugin_checks(&checked, cache, &mut report.diagnostics, &mut report.notes);
     report.sort();
     report
+}
+
+/// Validates one input: read ([`read_input`]), then [`validate_source_with`]. A path that
+/// is not a regular file (a FIFO, socket, device) is that input's one error, reported
+/// with its path and without reading it; the other inputs are still validated.
+pub fn validate_input(
+    input: &Input,
+    opts: &ValidateOptions,
+    cache: &mut CheckCache,
+) -> Result<FileReport, InputError> {
+    match read_input(input) {
+        Ok(src) => Ok(validate_source_with(src, opts, cache)),
+        Err(InputError::Read(rgs_profile::ReadError::NotRegular { path, kind })) => {
+            Ok(FileReport {
+                name: path.display().to_string(),
+                profile_name: None,
+                text: None,
+                diagnostics: vec![Diagnostic::error(
+                    Pass::Read,
+                    "not-a-regular-file",
+                    "",
+                    format!(
+                        "it is a {kind}, not a regular file: a profile is a regular file (nothing was read)"
+                    ),
+                )],
+                notes: Vec::new(),
+            })
+        }
+        Err(e) => Err(e),
+    }
+}
+
+/// What the model and plugin passes found, kept for the rest of one `rgs validate` run and
+/// keyed by sha256 of the bytes checked and of every other input of the check: a model is
+/// described once per distinct model, a session built once per distinct model and
+/// inference configuration, a plugin loaded once per distinct component, settings, assets
+/// and limits. Nothing of a profile goes unchecked: the semantic pass still hashes each
+/// profile's files against its pins, the model contract is checked per profile, and a
+/// cached plugin checks each profile's level and α. Failures (which name a file) are not
+/// kept: they are checked again for each profile that has them.
+#[derive(Default)]
+pub struct CheckCache {
+    models: std::collections::HashMap<String, rgs_infer::ModelInfo>,
+    sessions: std::collections::HashMap<String, (Vec<String>, String)>,
+    host: Option<rgs_policy_host::PolicyHost>,
+    plugins: std::collections::HashMap<String, Result<rgs_policy_host::Plugin, Rejected>>,
+    /// What was loaded (not taken from the cache) in this run.
+    pub loads: Loads,
+}
+
+impl std::fmt::Debug for CheckCache {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("CheckCache")
+            .field("loads", &self.loads)
+            .finish_non_exhaustive()
+    }
+}
+
+/// Settings a plugin refused (what a report needs of
+/// [`rgs_policy_host::LoadError::SettingsRejected`]).
+#[derive(Debug, Clone)]
+struct Rejected {
+    name: String,
+    problems: Vec<rgs_policy_host::SettingsProblem>,
+}
+
+/// How many models were described, sessions built and plugins loaded in a run.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Loads {
+    /// Models described (ONNX Runtime read their inputs, outputs and metadata).
+    pub models: u64,
+    /// ONNX Runtime sessions built (execution providers tried).
+    pub sessions: u64,
+    /// Plugins compiled, instantiated and initialised.
+    pub plugins: u64,
+}
+
+/// sha256 of `parts`, each prefixed with its length (hex).
+fn sha256_hex(parts: &[&[u8]]) -> String {
+    use sha2::{Digest, Sha256};
+    let mut h = Sha256::new();
+    for p in parts {
+        h.update((p.len() as u64).to_le_bytes());
+        h.update(p);
+    }
+    h.finalize().iter().map(|b| format!("{b:02x}")).collect()
 }
 
 /// Pass 3 (model): the real model's inputs, outputs and `rgs.*` metadata against the
@@ -215,6 +312,7 @@ fn model_checks(
     checked: &Checked,
     mut cfg: rgs_infer::InferenceConfig,
     opts: &ValidateOptions,
+    cache: &mut CheckCache,
     out: &mut Vec<Diagnostic>,
     notes: &mut Vec<String>,
 ) {
@@ -222,7 +320,33 @@ fn model_checks(
     cfg.dylib_path = opts.ort_dylib.clone();
     let key = "classifier.model";
     let bytes = cfg.model_bytes.clone().unwrap_or_default();
-    let info = match rgs_infer::describe_bytes(&cfg.model_path, &bytes, cfg.dylib_path.as_deref()) {
+    let dylib = cfg
+        .dylib_path
+        .as_ref()
+        .map(|d| d.as_os_str().as_encoded_bytes().to_vec())
+        .unwrap_or_default();
+    // The semantic pass hashed these bytes against the pin: that hash keys them here.
+    let model_sha = match checked.pinned(key) {
+        Some(p) => p.sha256.clone(),
+        None => sha256_hex(&[&bytes]),
+    };
+    let model_key = sha256_hex(&[model_sha.as_bytes(), &dylib]);
+    let described = match cache.models.get(&model_key) {
+        Some(info) => Ok(rgs_infer::ModelInfo {
+            path: cfg.model_path.clone(),
+            ..info.clone()
+        }),
+        None => {
+            cache.loads.models += 1;
+            tracing::debug!(sha256 = %model_sha, model = %cfg.model_path.display(), "validate: describing the model");
+            let r = rgs_infer::describe_bytes(&cfg.model_path, &bytes, cfg.dylib_path.as_deref());
+            if let Ok(info) = &r {
+                cache.models.insert(model_key.clone(), info.clone());
+            }
+            r
+        }
+    };
+    let info = match described {
         Ok(i) => i,
         Err(e) => {
             out.push(
@@ -257,13 +381,45 @@ fn model_checks(
     if errors > 0 {
         return;
     }
-    match rgs_infer::Engine::new(cfg) {
+    // Which providers start is a property of this machine, not of the profile: the model is
+    // checked on whichever starts, and a refusal `rgs run` would make here is a note
+    // (`rgs doctor --profile` says so on the machine that runs it).
+    let refuse = cfg.provider_fallback == rgs_infer::ProviderFallback::Refuse;
+    cfg.provider_fallback = rgs_infer::ProviderFallback::Warn;
+    // A session is built once per model and configuration: its notes are kept, the model
+    // named as each profile names it.
+    let session_key = {
+        let unnamed = rgs_infer::InferenceConfig {
+            model_path: PathBuf::new(),
+            model_bytes: None,
+            ..cfg.clone()
+        };
+        let json = serde_json::to_vec(&unnamed).unwrap_or_default();
+        sha256_hex(&[model_key.as_bytes(), &json, &[u8::from(refuse)]])
+    };
+    let named = format!("model {} ", info.path.display());
+    if let Some((seen, runs_on)) = cache.sessions.get(&session_key) {
+        notes.extend(seen.iter().cloned());
+        notes.push(format!("{named}{runs_on}"));
+        return;
+    }
+    cache.loads.sessions += 1;
+    tracing::debug!(sha256 = %model_sha, model = %cfg.model_path.display(), "validate: building an ONNX Runtime session");
+    let before = notes.len();
+    let built = rgs_infer::Engine::new(cfg);
+    let ok = built.is_ok();
+    match built {
         Ok(engine) => {
-            for a in engine.provider_attempts() {
+            for (i, a) in engine.provider_attempts().iter().enumerate() {
                 if let Some(why) = &a.failure {
                     notes.push(format!(
-                        "execution provider {} not used: {why}",
-                        a.provider.as_str()
+                        "execution provider {} not used: {why}{}",
+                        a.provider.as_str(),
+                        if refuse && i == 0 {
+                            "; with `classifier.provider_fallback: refuse`, `rgs run` does not start on this machine"
+                        } else {
+                            ""
+                        }
                     ));
                 }
             }
@@ -278,6 +434,15 @@ fn model_checks(
             Diagnostic::error(Pass::Model, "model-session", key, e.to_string())
                 .at(doc.position_of(key)),
         ),
+    }
+    // Kept only when it worked (a failure names the file: checked again for each profile).
+    if ok
+        && let Some((last, seen)) = notes[before..].split_last()
+        && let Some(runs_on) = last.strip_prefix(&named)
+    {
+        cache
+            .sessions
+            .insert(session_key, (seen.to_vec(), runs_on.to_string()));
     }
 }
 
@@ -322,7 +487,12 @@ fn pointer_to_path(pointer: &str) -> String {
 
 /// Pass 3 (plugins): every policy loads, its WIT version is accepted, it supports the
 /// profile's level, its settings are accepted and α is there when it needs it.
-fn plugin_checks(checked: &Checked, out: &mut Vec<Diagnostic>, notes: &mut Vec<String>) {
+fn plugin_checks(
+    checked: &Checked,
+    cache: &mut CheckCache,
+    out: &mut Vec<Diagnostic>,
+    notes: &mut Vec<String>,
+) {
     let doc = &checked.loaded.document;
     // A policy whose component or an asset did not verify has its semantic finding already.
     let specs: Vec<_> = plan::policy_specs(checked)
@@ -332,23 +502,68 @@ fn plugin_checks(checked: &Checked, out: &mut Vec<Diagnostic>, notes: &mut Vec<S
     if specs.is_empty() {
         return;
     }
-    let host = match rgs_policy_host::PolicyHost::new(rgs_policy_host::HostOptions::default()) {
-        Ok(h) => h,
-        Err(e) => {
-            out.push(Diagnostic::error(
-                Pass::Plugin,
-                "plugin-host",
-                "decision.policy",
-                e.to_string(),
-            ));
-            return;
+    let CheckCache {
+        host,
+        plugins,
+        loads,
+        ..
+    } = cache;
+    if host.is_none() {
+        match rgs_policy_host::PolicyHost::new(rgs_policy_host::HostOptions::default()) {
+            Ok(h) => *host = Some(h),
+            Err(e) => {
+                out.push(Diagnostic::error(
+                    Pass::Plugin,
+                    "plugin-host",
+                    "decision.policy",
+                    e.to_string(),
+                ));
+                return;
+            }
         }
-    };
+    }
+    let Some(host) = host.as_ref() else { return };
     let level = plan::wit_level(checked.profile().classifier.level);
     for spec in specs {
         let key = format!("{}.policy", spec.key);
-        match host.load(&spec.config) {
-            Err(rgs_policy_host::LoadError::SettingsRejected { name, problems, .. }) => {
+        let pkey = plugin_key(&spec.config);
+        if !plugins.contains_key(&pkey) {
+            loads.plugins += 1;
+            tracing::debug!(
+                sha256 = %spec.config.sha256,
+                plugin = %spec.config.wasm_path.display(),
+                "validate: loading the plugin"
+            );
+            match host.load(&spec.config) {
+                Ok(plugin) => {
+                    plugins.insert(pkey.clone(), Ok(plugin));
+                }
+                Err(rgs_policy_host::LoadError::SettingsRejected { name, problems, .. }) => {
+                    plugins.insert(pkey.clone(), Err(Rejected { name, problems }));
+                }
+                // Not kept: the message names the file.
+                Err(e) => {
+                    let code = match &e {
+                        rgs_policy_host::LoadError::UnsupportedWitVersion { .. } => {
+                            "plugin-wit-version"
+                        }
+                        _ => "plugin-unloadable",
+                    };
+                    let at = if matches!(e, rgs_policy_host::LoadError::Init { .. }) {
+                        format!("{}.settings", spec.key)
+                    } else {
+                        key.clone()
+                    };
+                    out.push(
+                        Diagnostic::error(Pass::Plugin, code, &at, e.to_string())
+                            .at(doc.position_of(&at)),
+                    );
+                    continue;
+                }
+            }
+        }
+        match &plugins[&pkey] {
+            Err(Rejected { name, problems }) => {
                 for pr in problems {
                     let at = format!("{}.settings{}", spec.key, pointer_to_path(&pr.pointer));
                     let msg = format!(
@@ -361,23 +576,6 @@ fn plugin_checks(checked: &Checked, out: &mut Vec<Diagnostic>, notes: &mut Vec<S
                     );
                 }
             }
-            Err(e) => {
-                let code = match &e {
-                    rgs_policy_host::LoadError::UnsupportedWitVersion { .. } => {
-                        "plugin-wit-version"
-                    }
-                    _ => "plugin-unloadable",
-                };
-                let at = if matches!(e, rgs_policy_host::LoadError::Init { .. }) {
-                    format!("{}.settings", spec.key)
-                } else {
-                    key.clone()
-                };
-                out.push(
-                    Diagnostic::error(Pass::Plugin, code, &at, e.to_string())
-                        .at(doc.position_of(&at)),
-                );
-            }
             Ok(plugin) => {
                 let m = plugin.metadata();
                 notes.push(format!(
@@ -387,6 +585,7 @@ fn plugin_checks(checked: &Checked, out: &mut Vec<Diagnostic>, notes: &mut Vec<S
                     m.version,
                     plugin.wit_version()
                 ));
+                // The profile's own level and alpha, checked against the plugin every time.
                 if let Err(e) = plugin.check_profile(level, spec.alpha) {
                     let at = match e {
                         rgs_policy_host::ProfileCheckError::Level { .. } => {
@@ -403,4 +602,40 @@ fn plugin_checks(checked: &Checked, out: &mut Vec<Diagnostic>, notes: &mut Vec<S
             }
         }
     }
+}
+
+/// What a plugin's load depends on: its component (by the sha256 the semantic pass
+/// verified against its bytes), settings, assets (by sha256) and limits; not its path,
+/// which only names it (a load that fails, and so names it, is not kept).
+fn plugin_key(c: &rgs_policy_host::PluginConfig) -> String {
+    let rgs_policy_host::PluginConfig {
+        wasm_path: _,
+        wasm_bytes,
+        sha256,
+        settings,
+        assets,
+        memory_limit_bytes,
+        time_per_call,
+        fuel_per_call,
+        fail_safe,
+        max_consecutive_failures,
+        random_seed,
+    } = c;
+    // The bytes' hash: the semantic pass verified `wasm_bytes` against this pin (and the
+    // host verifies it again on load).
+    let _ = wasm_bytes;
+    let mut parts: Vec<Vec<u8>> = vec![
+        sha256.to_ascii_lowercase().into_bytes(),
+        serde_json::to_vec(settings).unwrap_or_default(),
+        format!(
+            "{memory_limit_bytes}|{time_per_call:?}|{fuel_per_call}|{fail_safe:?}|{max_consecutive_failures}|{random_seed}"
+        )
+        .into_bytes(),
+    ];
+    for (name, bytes) in assets {
+        parts.push(name.clone().into_bytes());
+        parts.push(sha256_hex(&[bytes]).into_bytes());
+    }
+    let refs: Vec<&[u8]> = parts.iter().map(Vec::as_slice).collect();
+    sha256_hex(&refs)
 }

@@ -33,18 +33,66 @@ pub enum ReadError {
         #[source]
         source: std::io::Error,
     },
+    /// The path is not a regular file (a FIFO, socket, device or directory): refused before
+    /// it is opened for reading, so that nothing blocks on it.
+    #[error("cannot read {path}: it is a {kind}, not a regular file (a profile is a regular file)")]
+    NotRegular {
+        /// The path.
+        path: PathBuf,
+        /// `directory`, `FIFO`, `socket`, `block device`, `character device`.
+        kind: &'static str,
+    },
 }
 
-/// Reads a profile file, refusing huge or binary files before parsing.
+/// What a file that is not a regular one is.
+fn kind_of_file(ft: std::fs::FileType) -> &'static str {
+    use std::os::unix::fs::FileTypeExt;
+    if ft.is_dir() {
+        "directory"
+    } else if ft.is_fifo() {
+        "FIFO"
+    } else if ft.is_socket() {
+        "socket"
+    } else if ft.is_block_device() {
+        "block device"
+    } else if ft.is_char_device() {
+        "character device"
+    } else {
+        "special file"
+    }
+}
+
+/// Reads a profile file, refusing what is not a regular file (a FIFO, socket, device or
+/// directory: before it is opened, so nothing blocks), huge or binary files before parsing.
+///
+/// The size is checked from the metadata before a byte is read, and at most one byte more
+/// than the budget is read (a file that grows meanwhile is still refused as too large).
 pub fn read_file(path: &Path) -> Result<SourceText, ReadError> {
+    use std::os::unix::fs::OpenOptionsExt;
     let io = |source| ReadError::Io {
         path: path.to_path_buf(),
         source,
     };
-    let file = std::fs::File::open(path).map_err(io)?;
+    let not_regular = |ft: std::fs::FileType| ReadError::NotRegular {
+        path: path.to_path_buf(),
+        kind: kind_of_file(ft),
+    };
+    // stat (a link is followed to what it names) before open: opening a FIFO for reading
+    // blocks until a writer comes.
+    let meta = std::fs::metadata(path).map_err(io)?;
+    if !meta.is_file() {
+        return Err(not_regular(meta.file_type()));
+    }
+    // Opened without blocking in case a FIFO or device was put in its place since, and
+    // checked again on the open file.
+    let file = std::fs::OpenOptions::new()
+        .read(true)
+        .custom_flags(libc::O_NONBLOCK | libc::O_NOCTTY)
+        .open(path)
+        .map_err(io)?;
     let meta = file.metadata().map_err(io)?;
-    if meta.is_dir() {
-        return Err(io(std::io::Error::other("is a directory")));
+    if !meta.is_file() {
+        return Err(not_regular(meta.file_type()));
     }
     let base_dir = path
         .parent()
@@ -68,10 +116,15 @@ pub fn read_file(path: &Path) -> Result<SourceText, ReadError> {
     file.take(MAX_PROFILE_BYTES as u64 + 1)
         .read_to_end(&mut bytes)
         .map_err(io)?;
+    let text = if bytes.len() > MAX_PROFILE_BYTES {
+        Err(too_big(bytes.len() as u64))
+    } else {
+        bytes_to_text(bytes)
+    };
     Ok(SourceText {
         name,
         base_dir,
-        text: bytes_to_text(bytes),
+        text,
     })
 }
 
@@ -299,4 +352,78 @@ fn tidy(raw: &str) -> String {
         s = s.replace(from, to);
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `read_file` on `path` from another thread: its result, or `None` when it did not
+    /// return (a read that blocks) before the deadline.
+    fn read_or_hang(path: &Path) -> Option<Result<SourceText, ReadError>> {
+        let (tx, rx) = std::sync::mpsc::channel();
+        let p = path.to_path_buf();
+        std::thread::spawn(move || {
+            let _ = tx.send(read_file(&p));
+        });
+        rx.recv_timeout(std::time::Duration::from_secs(20)).ok()
+    }
+
+    #[test]
+    fn only_regular_files_are_read() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let fifo = dir.path().join("fifo.yaml");
+        let st = std::process::Command::new("mkfifo")
+            .arg(&fifo)
+            .status()
+            .expect("mkfifo");
+        assert!(st.success());
+        let sock = dir.path().join("sock.yaml");
+        let _listener = std::os::unix::net::UnixListener::bind(&sock).expect("bind");
+        let link = dir.path().join("link.yaml");
+        std::os::unix::fs::symlink(&fifo, &link).expect("symlink");
+        for (p, kind) in [
+            (fifo.as_path(), "FIFO"),
+            (sock.as_path(), "socket"),
+            (link.as_path(), "FIFO"),
+            (dir.path(), "directory"),
+            (Path::new("/dev/zero"), "character device"),
+        ] {
+            let r = read_or_hang(p).unwrap_or_else(|| panic!("{} blocked", p.display()));
+            let e = r.expect_err("refused");
+            assert!(
+                matches!(&e, ReadError::NotRegular { kind: k, .. } if *k == kind),
+                "{}: {e}",
+                p.display()
+            );
+            let msg = e.to_string();
+            assert!(
+                msg.contains(&p.display().to_string()) && msg.contains("not a regular file"),
+                "{msg}"
+            );
+        }
+    }
+
+    #[test]
+    fn the_size_is_checked_before_reading() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        // 4 GiB, sparse: refused on its metadata, never read.
+        let big = dir.path().join("big.yaml");
+        let f = std::fs::File::create(&big).expect("create");
+        f.set_len(4 << 30).expect("set_len");
+        let src = read_file(&big).expect("read");
+        let d = src.text.expect_err("too big");
+        assert_eq!(d.code, "file-too-large");
+        assert!(d.message.contains("4294967296 bytes"), "{}", d.message);
+        // One byte over the budget.
+        let over = dir.path().join("over.yaml");
+        std::fs::write(&over, vec![b'#'; MAX_PROFILE_BYTES + 1]).expect("write");
+        assert!(read_file(&over).expect("read").text.is_err());
+        let ok = dir.path().join("ok.yaml");
+        std::fs::write(&ok, "version: 1\n").expect("write");
+        assert_eq!(
+            read_file(&ok).expect("read").text.expect("text"),
+            "version: 1\n"
+        );
+    }
 }

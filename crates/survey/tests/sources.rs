@@ -11,6 +11,24 @@ use std::time::{Duration, Instant};
 
 const MAX: u64 = 128 << 20;
 
+/// The shipped profile's frame limits.
+const LIMITS: frames::FrameLimits = frames::FrameLimits {
+    max_bytes: MAX,
+    max_pixels: 64_000_000,
+};
+
+fn bag_frames(camera: &str, bag: &Path, topic: &str) -> Result<Vec<Frame>, frames::FrameError> {
+    frames::mcap(camera, bag, topic, &LIMITS)
+}
+
+/// A bag frame's message, read (as a run reads it when the frame is analysed).
+fn read(f: &Frame) -> Payload {
+    match &f.payload {
+        Payload::Message(m) => m.read().unwrap_or_else(|e| panic!("{}: {e}", f.source)),
+        p => panic!("{}: not a bag message: {p:?}", f.source),
+    }
+}
+
 #[test]
 fn mcap_bag_with_compressed_and_raw_image_topics() {
     let dir = tempfile::tempdir().expect("tempdir");
@@ -66,19 +84,19 @@ fn mcap_bag_with_compressed_and_raw_image_topics() {
         }
         w.finish().expect("finish");
     }
-    let port = frames::mcap("port", &bag, "/port/image/compressed").expect("port frames");
+    let port = bag_frames("port", &bag, "/port/image/compressed").expect("port frames");
     assert_eq!(port.len(), 3);
     assert_eq!(port[1].timestamp_ms, Some(1_700_000_000_200));
     assert_eq!(
-        port[2].payload,
+        read(&port[2]),
         Payload::Encoded {
             format: "jpeg".into(),
             bytes: vec![0xff, 0xd8, 2, 0xff, 0xd9]
         }
     );
-    let stbd = frames::mcap("starboard", &bag, "/starboard/image_raw").expect("starboard frames");
+    let stbd = bag_frames("starboard", &bag, "/starboard/image_raw").expect("starboard frames");
     assert!(
-        matches!(&stbd[0].payload, Payload::Raw { width: 2, height: 2, encoding, step: 6, data } if encoding == "rgb8" && data.len() == 12)
+        matches!(&read(&stbd[0]), Payload::Raw { width: 2, height: 2, encoding, step: 6, data } if encoding == "rgb8" && data.len() == 12)
     );
 
     let sets =
@@ -89,13 +107,13 @@ fn mcap_bag_with_compressed_and_raw_image_topics() {
             .all(|s| s.frames.len() == 2 && s.missing.is_empty())
     );
 
-    let err = frames::mcap("port", &bag, "/bow/image").expect_err("no such topic");
+    let err = bag_frames("port", &bag, "/bow/image").expect_err("no such topic");
     assert!(
         err.to_string().contains("/port/image/compressed"),
         "lists the topics: {err}"
     );
     std::fs::write(dir.path().join("junk.mcap"), b"not a bag").expect("write");
-    let err = frames::mcap("port", &dir.path().join("junk.mcap"), "/x").expect_err("junk");
+    let err = bag_frames("port", &dir.path().join("junk.mcap"), "/x").expect_err("junk");
     assert!(
         err.to_string().contains("not a readable MCAP file"),
         "{err}"
@@ -387,10 +405,10 @@ fn mcap_frames_come_in_log_time_order_whatever_the_write_order() {
     for (name, opts) in layouts {
         let bag = dir.path().join(format!("{}.mcap", name.replace(' ', "-")));
         bag_out_of_order(&bag, opts, &messages);
-        let fr = frames::mcap("cam", &bag, "/cam").unwrap_or_else(|e| panic!("{name}: {e}"));
+        let fr = bag_frames("cam", &bag, "/cam").unwrap_or_else(|e| panic!("{name}: {e}"));
         let got: Vec<(Option<i64>, u8)> = fr
             .iter()
-            .map(|f| match &f.payload {
+            .map(|f| match read(f) {
                 Payload::Encoded { bytes, .. } => (f.timestamp_ms, bytes[2]),
                 p => panic!("{name}: {p:?}"),
             })
@@ -412,14 +430,14 @@ fn mcap_frames_come_in_log_time_order_whatever_the_write_order() {
             "{name}: {}",
             fr[3].source
         );
-        let err = frames::mcap("cam", &bag, "/bow").expect_err("no such topic");
+        let err = bag_frames("cam", &bag, "/bow").expect_err("no such topic");
         assert!(
             err.to_string()
                 .ends_with("no topic `/bow` (topics: /cam, /other)"),
             "{name}: {err}"
         );
         // the other topic is there, but is no image topic
-        let err = frames::mcap("cam", &bag, "/other").expect_err("not images");
+        let err = bag_frames("cam", &bag, "/other").expect_err("not images");
         assert!(
             matches!(&err, frames::FrameError::Message { index: 0, message, .. } if message.contains("std_msgs/msg/String")),
             "{name}: {err}"
@@ -476,14 +494,22 @@ fn a_big_bag_gives_only_its_topic_and_a_bad_message_by_its_log_time_index() {
         w.finish().expect("finish");
     }
     assert!(std::fs::metadata(&bag).expect("bag").len() > 40 << 20);
-    let err = frames::mcap("cam", &bag, "/cam").expect_err("a truncated message");
-    assert!(
-        matches!(&err, frames::FrameError::Message { index: 2, topic, .. } if topic == "/cam"),
-        "{err}"
-    );
-    assert!(err.to_string().contains("topic /cam message 2:"), "{err}");
-    let fr = frames::mcap("lidar", &bag, "/cam").map(|f| f.len());
-    assert!(fr.is_err());
+    // The truncated message is the third in log-time order: an error frame of its own,
+    // named by its index and log time; the others are frames.
+    let fr = bag_frames("cam", &bag, "/cam").expect("frames");
+    assert_eq!(fr.len(), 4);
+    assert!(fr[2].source.ends_with("#/cam@2"), "{}", fr[2].source);
+    let Payload::Refused { reason } = &fr[2].payload else {
+        panic!("{:?}", fr[2].payload)
+    };
+    let why = reason.to_string();
+    assert!(why.contains("message 2 (log time 25 ms)"), "{why}");
+    assert_eq!(fr[2].timestamp_ms, Some(25));
+    for i in [0, 1, 3] {
+        assert!(matches!(read(&fr[i]), Payload::Encoded { .. }));
+    }
+    let fr = bag_frames("lidar", &bag, "/cam").map(|f| f.len());
+    assert_eq!(fr.ok(), Some(4));
 }
 
 #[test]
@@ -666,3 +692,7 @@ fn a_watch_ends_after_idle_without_a_new_frame() {
     let err = w.next_frame().expect_err("no folder");
     assert!(err.to_string().contains("No such file"), "{err}");
 }
+
+/// Damaged bags: cut short, a damaged message or chunk, a record claiming 1 GiB.
+#[path = "sources_bag/damage.rs"]
+mod damage;

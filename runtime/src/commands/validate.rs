@@ -55,15 +55,25 @@ pub fn run(args: &ValidateArgs) -> Result<ExitCode> {
         ort_dylib: args.onnxruntime.clone(),
     };
     let mut reports = Vec::with_capacity(inputs.len());
+    // Each distinct model and plugin is checked once per run (keyed by sha256).
+    let mut cache = validate::CheckCache::default();
     for input in &inputs {
-        match validate::read_input(input) {
-            Ok(src) => reports.push(validate::validate_source(src, &opts)),
+        match validate::validate_input(input, &opts, &mut cache) {
+            Ok(report) => reports.push(report),
             Err(e) => {
                 eprintln!("rgs validate: {e}");
                 return Ok(ExitCode::from(2));
             }
         }
     }
+    let loads = cache.loads;
+    tracing::info!(
+        profiles = reports.len(),
+        models_described = loads.models,
+        sessions_built = loads.sessions,
+        plugins_loaded = loads.plugins,
+        "validate: checks done"
+    );
     let color = match args.color {
         Color::Always => true,
         Color::Never => false,

@@ -228,6 +228,37 @@ pub fn load_frame<'a>(
             })
         }
         Payload::Refused { reason } => Err(format!("frame {}: {reason}", f.source)),
+        // A bag's message, read now (one at a time, never the whole bag).
+        Payload::Message(m) => match m.read() {
+            Ok(Payload::Encoded { bytes, .. }) => {
+                *scratch = bytes;
+                Ok(Loaded {
+                    name,
+                    input: FrameInput::Bytes(scratch),
+                })
+            }
+            Ok(Payload::Raw {
+                width,
+                height,
+                encoding,
+                step,
+                data,
+            }) => {
+                *scratch = raw_to_rgb(width, height, &encoding, step, &data)
+                    .map_err(|e| format!("frame {}: {e}", f.source))?;
+                drop(data);
+                Ok(Loaded {
+                    name,
+                    input: FrameInput::Rgb {
+                        width,
+                        height,
+                        rgb: scratch,
+                    },
+                })
+            }
+            Ok(_) => Err(format!("frame {}: not an image message", f.source)),
+            Err(e) => Err(format!("frame {}: {e}", f.source)),
+        },
         Payload::Encoded { bytes, .. } => Ok(Loaded {
             name,
             input: FrameInput::Bytes(bytes),

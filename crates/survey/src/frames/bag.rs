@@ -1,324 +1,355 @@
 //! Recorded ROS 2 bags in MCAP: `sensor_msgs/msg/CompressedImage` and `sensor_msgs/msg/Image`
-//! messages, CDR-encoded, as frames; and the encoders tools and tests use to write them.
+//! messages, CDR-encoded ([`super::cdr`]), as frames.
 //!
-//! A bag is read message by message, never whole: where its summary indexes its chunks, only
-//! the chunks that hold the topic's messages are read (one at a time, in log-time order, by
-//! mcap's indexed reader); a bag without a usable index (no summary, unchunked messages, or
-//! statistics that the index does not account for) is streamed through once, from start to
-//! end. Either way only the chosen topic's messages become frames; the others are skipped
-//! where they lie. The CDR is decoded by `cdr-encoding` (the CDR of RustDDS and ros2-client).
+//! A bag is *listed* once, record by record, and its messages are *read* one at a time when
+//! their frame is analysed ([`BagMessage::read`]): a frame of a bag holds where its message
+//! lies, never its bytes, so a run holds a few messages in memory whatever the bag's size.
+//!
+//! Listing trusts no length: every record's claimed length is checked against the file's
+//! size (and a message's against the profile's frame limits) before anything is read or
+//! allocated for it. Only the topic's messages are read (each checked in place: its CDR, its
+//! header stamp, its image size); the other topics' messages are skipped where they lie, and
+//! where the bag's summary indexes its chunks, the chunks without the topic are not read at
+//! all. A damaged message, a damaged chunk or a bag cut short becomes an *error frame*
+//! ([`Payload::Refused`], its reason naming the byte, the topic and the log time): the run
+//! records it as a fail-safe decision and decides every intact message around it. After a
+//! record whose length is impossible, listing goes on at the next chunk the summary names.
+//!
+//! Frames come in log-time order (messages with the same log time in file order);
+//! `bag.mcap#topic@index` counts the topic's messages, damaged ones included, in that order.
 
+use super::cdr::{self, FrameLimits, Kind};
 use super::{Frame, FrameError, Payload};
-use mcap::records::Record;
-use mcap::sans_io::indexed_reader::ReadOrder;
+use mcap::records::{MessageHeader, Record, op};
 use mcap::sans_io::{
-    IndexedReadEvent, IndexedReader, IndexedReaderOptions, LinearReadEvent, LinearReader,
-    LinearReaderOptions, SummaryReadEvent, SummaryReader, SummaryReaderOptions,
+    LinearReadEvent, LinearReader, LinearReaderOptions, SummaryReadEvent, SummaryReader,
+    SummaryReaderOptions,
 };
-use std::collections::{BTreeSet, HashMap};
+use std::collections::{BTreeSet, HashMap, HashSet};
 use std::io::{Read, Seek, SeekFrom};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
-/// The largest record or chunk (compressed or not) read from a bag: a corrupt length is an
-/// error, not an allocation of that size.
-const RECORD_LIMIT: usize = 1 << 30;
+/// Bytes of a record's opcode and length.
+const RECORD_HEAD: u64 = 9;
+/// Bytes of a message record's header (channel, sequence, log and publish time).
+const MESSAGE_HEAD: u64 = 2 + 4 + 8 + 8;
+/// The most bytes of a schema or channel record (a schema's text is small).
+const META_LIMIT: u64 = 16 << 20;
+/// The most bytes of the summary section's records.
+const SUMMARY_LIMIT: u64 = 256 << 20;
 
-/// The image messages of one topic in a ROS 2 bag (MCAP, CDR), in log-time order (messages
-/// with the same log time in file order); `bag.mcap#topic@index` counts in that order.
-pub fn mcap(camera: &str, path: &Path, topic: &str) -> Result<Vec<Frame>, FrameError> {
+/// Where a listed message lies in its bag, to be read when its frame is analysed.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BagMessage {
+    path: PathBuf,
+    at: At,
+    len: u64,
+    kind: Kind,
+    limits: FrameLimits,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum At {
+    /// The message's CDR bytes start at this byte of the file (a message outside chunks or
+    /// in an uncompressed chunk).
+    File(u64),
+    /// Record `record` (counting from 0) of the compressed chunk whose record starts at
+    /// byte `chunk` and has `len` bytes.
+    Chunk { chunk: u64, len: u64, record: u64 },
+}
+
+impl BagMessage {
+    /// The message's CDR bytes.
+    pub fn len(&self) -> u64 {
+        self.len
+    }
+
+    /// Whether the message has no bytes (never, for a listed message).
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// Reads and decodes the message (its size checked again against the file and the
+    /// limits before it is read): [`Payload::Encoded`] or [`Payload::Raw`].
+    pub fn read(&self) -> Result<Payload, String> {
+        let file = open(&self.path).map_err(|e| e.to_string())?;
+        let size = file.metadata().map_err(|e| e.to_string())?.len();
+        let data = self.bytes(&file, size)?;
+        cdr::into_payload(self.kind, data, &self.limits)
+    }
+
+    fn bytes(&self, file: &impl ReadAt, size: u64) -> Result<Vec<u8>, String> {
+        if self.len > self.limits.message_bytes() {
+            return Err(format!("a message of {} bytes is over the limit", self.len));
+        }
+        match self.at {
+            At::File(offset) => {
+                if offset.checked_add(self.len).is_none_or(|end| end > size) {
+                    return Err(format!(
+                        "the bag is {size} bytes now, too short for this message (byte {offset}, {} bytes)",
+                        self.len
+                    ));
+                }
+                let mut data = vec![0; self.len as usize];
+                file.read_exact_at(&mut data, offset)
+                    .map_err(|e| e.to_string())?;
+                Ok(data)
+            }
+            At::Chunk { chunk, len, record } => {
+                let end = chunk.saturating_add(len).min(size);
+                let mut found = None;
+                compressed_records(file, chunk, end, &self.limits, |k, opcode, data| {
+                    if k == record {
+                        found = Some((opcode, data.to_vec()));
+                        return false;
+                    }
+                    true
+                })
+                .map_err(|e| format!("the chunk at byte {chunk}: {e}"))?;
+                match found {
+                    Some((op::MESSAGE, data)) if data.len() as u64 >= MESSAGE_HEAD => {
+                        let mut data = data;
+                        data.drain(..MESSAGE_HEAD as usize);
+                        Ok(data)
+                    }
+                    _ => Err(format!(
+                        "the chunk at byte {chunk} no longer holds this message (record {record})"
+                    )),
+                }
+            }
+        }
+    }
+}
+
+/// Opens a bag without blocking on a FIFO or device put in its place (reads are `pread`s).
+fn open(path: &Path) -> std::io::Result<std::fs::File> {
+    use std::os::unix::fs::OpenOptionsExt;
+    let file = std::fs::OpenOptions::new()
+        .read(true)
+        .custom_flags(libc::O_NONBLOCK)
+        .open(path)?;
+    if !file.metadata()?.is_file() {
+        return Err(std::io::Error::other("not a regular file"));
+    }
+    Ok(file)
+}
+
+/// Positional reads (`pread`): listing and reading never share a file position.
+trait ReadAt {
+    fn read_exact_at(&self, buf: &mut [u8], offset: u64) -> std::io::Result<()>;
+}
+
+impl ReadAt for std::fs::File {
+    fn read_exact_at(&self, buf: &mut [u8], offset: u64) -> std::io::Result<()> {
+        std::os::unix::fs::FileExt::read_exact_at(self, buf, offset)
+    }
+}
+
+/// A [`ReadAt`] as `Read + Seek`, for mcap's summary reader.
+struct Cursor<'a, R: ReadAt> {
+    inner: &'a R,
+    pos: u64,
+    len: u64,
+}
+
+impl<R: ReadAt> Read for Cursor<'_, R> {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        let n = (buf.len() as u64).min(self.len.saturating_sub(self.pos)) as usize;
+        self.inner.read_exact_at(&mut buf[..n], self.pos)?;
+        self.pos += n as u64;
+        Ok(n)
+    }
+}
+
+impl<R: ReadAt> Seek for Cursor<'_, R> {
+    fn seek(&mut self, to: SeekFrom) -> std::io::Result<u64> {
+        let pos = match to {
+            SeekFrom::Start(p) => Some(p),
+            SeekFrom::End(d) => self.len.checked_add_signed(d),
+            SeekFrom::Current(d) => self.pos.checked_add_signed(d),
+        };
+        self.pos = pos.ok_or_else(|| std::io::Error::other("seek out of range"))?;
+        Ok(self.pos)
+    }
+}
+
+/// The records of the compressed chunk whose record spans `[chunk, end)` (cut at the end of
+/// the file), decompressed by mcap's linear reader with every length bounded by `limits`:
+/// `f(index, opcode, data)` for each until it returns `false`.
+fn compressed_records(
+    file: &impl ReadAt,
+    chunk: u64,
+    end: u64,
+    limits: &FrameLimits,
+    mut f: impl FnMut(u64, u8, &[u8]) -> bool,
+) -> Result<(), String> {
+    let limit = limits
+        .message_bytes()
+        .saturating_add(MESSAGE_HEAD)
+        .min(usize::MAX as u64) as usize;
+    let mut reader = LinearReader::new_with_options(
+        LinearReaderOptions::default()
+            .with_skip_start_magic(true)
+            .with_skip_end_magic(true)
+            .with_record_length_limit(limit),
+    );
+    let mut pos = chunk;
+    let mut k = 0;
+    while let Some(event) = reader.next_event() {
+        match event.map_err(|e| e.to_string())? {
+            LinearReadEvent::ReadRequest(need) => {
+                let n = (need as u64).min(end.saturating_sub(pos)) as usize;
+                file.read_exact_at(&mut reader.insert(n)[..n], pos)
+                    .map_err(|e| e.to_string())?;
+                reader.notify_read(n);
+                pos += n as u64;
+            }
+            LinearReadEvent::Record { opcode, data } => {
+                if !f(k, opcode, data) {
+                    return Ok(());
+                }
+                k += 1;
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The image messages of one topic in a ROS 2 bag (MCAP, CDR), in log-time order, each
+/// read only when its frame is analysed ([`Payload::Message`]); damaged messages and
+/// chunks as error frames ([`Payload::Refused`]). Refused whole: a file that is not MCAP,
+/// a bag without the topic, a topic that is not an image topic.
+pub fn mcap(
+    camera: &str,
+    path: &Path,
+    topic: &str,
+    limits: &FrameLimits,
+) -> Result<Vec<Frame>, FrameError> {
     let io = |source| FrameError::Io {
         path: path.to_path_buf(),
         source,
     };
-    let file = std::fs::File::open(path).map_err(io)?;
-    let len = file.metadata().map_err(io)?.len();
-    let mut file = std::io::BufReader::with_capacity(1 << 16, file);
-    read_bag(camera, path, topic, &mut file, len)
+    let file = open(path).map_err(io)?;
+    let meta = file.metadata().map_err(io)?;
+    list(camera, path, topic, limits, &file, meta.len())
 }
 
 /// What a channel says about its messages.
+#[derive(Debug, Clone)]
 struct ChannelInfo {
     topic: String,
     encoding: String,
     schema: String,
 }
 
-/// One message of the topic, decoded (or why not).
-struct Decoded {
-    log_time: u64,
-    result: Result<(i64, Payload), String>,
+/// One of the topic's messages as listed, or why it is not one.
+struct Found {
+    log_time: Option<u64>,
+    entry: Entry,
 }
 
-/// The bag at `path`, read from `file` (of `len` bytes).
-fn read_bag<R: Read + Seek>(
+enum Entry {
+    Message {
+        at: At,
+        len: u64,
+        kind: Kind,
+        stamp_ms: i64,
+    },
+    /// A message of the topic that cannot be read (it counts in the topic's indexes).
+    Damaged(String),
+    /// A part of the bag that cannot be read (no message of its own).
+    Lost(String),
+}
+
+/// The listing of one bag.
+struct Lister<'a, R: ReadAt> {
+    file: &'a R,
+    len: u64,
+    path: &'a Path,
+    topic: &'a str,
+    limits: FrameLimits,
+    schemas: HashMap<u16, String>,
+    channels: HashMap<u16, ChannelInfo>,
+    topics: BTreeSet<String>,
+    found: Vec<Found>,
+    /// The topic's messages on a channel that is not an image channel: the bag is refused.
+    not_images: Option<String>,
+    /// Channels without a channel record, reported once each.
+    unknown: HashSet<u16>,
+    /// Chunks known from the summary's index not to hold the topic.
+    skip: HashSet<u64>,
+    /// Every chunk the summary names, to go on after a record whose length is impossible.
+    chunk_starts: Vec<u64>,
+    buf: Vec<u8>,
+}
+
+fn list<R: ReadAt>(
     camera: &str,
     path: &Path,
     topic: &str,
-    file: &mut R,
+    limits: &FrameLimits,
+    file: &R,
     len: u64,
 ) -> Result<Vec<Frame>, FrameError> {
-    let bag = Bag { path, topic };
-    // A bag whose summary cannot be read is streamed through, which reports what is wrong
-    // with it (or reads it, when only its summary is damaged).
-    let summary = read_summary(file, len).ok().flatten();
-    let (topics, decoded) = match summary.as_ref().and_then(|s| bag.indexed(s, file, len)) {
-        Some(read) => read?,
-        None => bag.linear(file)?,
+    let bad = |message: String| FrameError::Mcap {
+        path: path.to_path_buf(),
+        message,
     };
-    bag.frames(camera, topics, decoded)
+    let mut magic = [0u8; 8];
+    if len < 8 || file.read_exact_at(&mut magic, 0).is_err() || magic != mcap::MAGIC {
+        return Err(bad("it does not start with the MCAP magic".into()));
+    }
+    let summary = read_summary(file, len).ok().flatten();
+    let mut lister = Lister::new(file, len, path, topic, *limits, summary.as_ref(), true);
+    lister.walk();
+    if let Some(s) = &summary
+        && !lister.skip.is_empty()
+        && (lister.messages() as u64) < expected(s, topic)
+    {
+        // The index missed some of the topic's messages: read every chunk.
+        lister = Lister::new(file, len, path, topic, *limits, Some(s), false);
+        lister.walk();
+    }
+    lister.frames(camera)
+}
+
+/// The topic's messages the summary's statistics count.
+fn expected(s: &mcap::Summary, topic: &str) -> u64 {
+    let Some(stats) = &s.stats else { return 0 };
+    s.channels
+        .iter()
+        .filter(|(_, c)| c.topic == topic)
+        .map(|(id, _)| stats.channel_message_counts.get(id).copied().unwrap_or(0))
+        .sum()
 }
 
 /// The bag's summary section, when it has one.
-fn read_summary<R: Read + Seek>(file: &mut R, len: u64) -> Result<Option<mcap::Summary>, String> {
+fn read_summary<R: ReadAt>(file: &R, len: u64) -> Result<Option<mcap::Summary>, String> {
+    let mut cursor = Cursor {
+        inner: file,
+        pos: 0,
+        len,
+    };
     let mut reader = SummaryReader::new_with_options(
         SummaryReaderOptions::default()
             .with_file_size(len)
-            .with_record_length_limit(RECORD_LIMIT),
+            .with_record_length_limit(len.min(SUMMARY_LIMIT) as usize),
     );
     while let Some(event) = reader.next_event() {
         match event.map_err(|e| e.to_string())? {
             SummaryReadEvent::ReadRequest(need) => {
-                let n = file.read(reader.insert(need)).map_err(|e| e.to_string())?;
+                let n = cursor
+                    .read(reader.insert(need))
+                    .map_err(|e| e.to_string())?;
                 reader.notify_read(n);
             }
             SummaryReadEvent::SeekRequest(to) => {
-                let at = file.seek(to).map_err(|e| e.to_string())?;
+                let at = cursor.seek(to).map_err(|e| e.to_string())?;
                 reader.notify_seeked(at);
             }
         }
     }
     Ok(reader.finish())
-}
-
-struct Bag<'a> {
-    path: &'a Path,
-    topic: &'a str,
-}
-
-impl Bag<'_> {
-    fn bad(&self, e: impl std::fmt::Display) -> FrameError {
-        FrameError::Mcap {
-            path: self.path.to_path_buf(),
-            message: e.to_string(),
-        }
-    }
-
-    fn io(&self, source: std::io::Error) -> FrameError {
-        FrameError::Io {
-            path: self.path.to_path_buf(),
-            source,
-        }
-    }
-
-    /// The topic's messages through the summary's chunk index, in log-time order: `None`
-    /// when the index cannot be trusted to hold every message of the topic (no statistics,
-    /// no chunks, messages outside chunks, channels the summary does not name).
-    #[allow(clippy::type_complexity)]
-    fn indexed<R: Read + Seek>(
-        &self,
-        summary: &mcap::Summary,
-        file: &mut R,
-        len: u64,
-    ) -> Option<Result<(BTreeSet<String>, Vec<Decoded>), FrameError>> {
-        let stats = summary.stats.as_ref()?;
-        if summary.chunk_indexes.is_empty() {
-            return None;
-        }
-        let count = |id: &u16| stats.channel_message_counts.get(id).copied().unwrap_or(0);
-        // Every channel with messages must be named, and every message counted per channel.
-        let counted: u64 = stats.channel_message_counts.values().sum();
-        if counted != stats.message_count
-            || stats
-                .channel_message_counts
-                .iter()
-                .any(|(id, n)| *n > 0 && !summary.channels.contains_key(id))
-        {
-            return None;
-        }
-        let topics: BTreeSet<String> = summary
-            .channels
-            .iter()
-            .filter(|(id, _)| count(id) > 0)
-            .map(|(_, c)| c.topic.clone())
-            .collect();
-        let ours: Vec<u16> = summary
-            .channels
-            .iter()
-            .filter(|(_, c)| c.topic == self.topic)
-            .map(|(id, _)| *id)
-            .collect();
-        let expected: u64 = ours.iter().map(count).sum();
-        if expected == 0 {
-            return Some(Ok((topics, Vec::new())));
-        }
-        let info: HashMap<u16, ChannelInfo> = ours
-            .iter()
-            .filter_map(|id| summary.channels.get(id).map(|c| (*id, channel_info(c))))
-            .collect();
-        let options = IndexedReaderOptions::new()
-            .with_order(ReadOrder::LogTime)
-            .include_topics([self.topic])
-            .with_record_length_limit(RECORD_LIMIT);
-        let mut reader = match IndexedReader::new_with_options(summary, options) {
-            Ok(r) => r,
-            Err(_) => return None,
-        };
-        let mut decoded = Vec::new();
-        let mut chunk = Vec::new();
-        while let Some(event) = reader.next_event() {
-            match event {
-                Err(e) => return Some(Err(self.bad(e))),
-                Ok(IndexedReadEvent::ReadChunkRequest { offset, length }) => {
-                    if offset
-                        .checked_add(length as u64)
-                        .is_none_or(|end| end > len)
-                    {
-                        return Some(Err(self.bad(format!(
-                            "a chunk of {length} bytes at byte {offset} runs past the end of the file ({len} bytes)"
-                        ))));
-                    }
-                    chunk.clear();
-                    chunk.resize(length, 0);
-                    if let Err(e) = file
-                        .seek(SeekFrom::Start(offset))
-                        .and_then(|_| file.read_exact(&mut chunk))
-                    {
-                        return Some(Err(self.io(e)));
-                    }
-                    if let Err(e) = reader.insert_chunk_record_data(offset, &chunk) {
-                        return Some(Err(self.bad(e)));
-                    }
-                }
-                Ok(IndexedReadEvent::Message { header, data }) => {
-                    let Some(channel) = info.get(&header.channel_id) else {
-                        continue;
-                    };
-                    let result = decode(channel, data);
-                    // In log-time order already: the first message that does not decode is
-                    // the one to report.
-                    let failed = result.is_err();
-                    decoded.push(Decoded {
-                        log_time: header.log_time,
-                        result,
-                    });
-                    if failed {
-                        return Some(Ok((topics, decoded)));
-                    }
-                }
-            }
-        }
-        if decoded.len() as u64 != expected {
-            // Some of the topic's messages are not in the indexed chunks.
-            return None;
-        }
-        Some(Ok((topics, decoded)))
-    }
-
-    /// The topic's messages, streaming the bag from start to end (one record, or one
-    /// decompressed chunk, in memory at a time), then put in log-time order.
-    fn linear<R: Read + Seek>(
-        &self,
-        file: &mut R,
-    ) -> Result<(BTreeSet<String>, Vec<Decoded>), FrameError> {
-        file.seek(SeekFrom::Start(0)).map_err(|e| self.io(e))?;
-        let mut reader = LinearReader::new_with_options(
-            LinearReaderOptions::default().with_record_length_limit(RECORD_LIMIT),
-        );
-        let mut schemas: HashMap<u16, String> = HashMap::new();
-        let mut channels: HashMap<u16, ChannelInfo> = HashMap::new();
-        let mut topics = BTreeSet::new();
-        let mut decoded = Vec::new();
-        let mut data_end = false;
-        while let Some(event) = reader.next_event() {
-            match event.map_err(|e| self.bad(e))? {
-                LinearReadEvent::ReadRequest(need) => {
-                    let n = file.read(reader.insert(need)).map_err(|e| self.io(e))?;
-                    reader.notify_read(n);
-                }
-                // The summary repeats schemas and channels: nothing after the data end counts.
-                LinearReadEvent::Record { .. } if data_end => {}
-                LinearReadEvent::Record { opcode, data } => {
-                    match mcap::parse_record(opcode, data).map_err(|e| self.bad(e))? {
-                        Record::DataEnd(_) => data_end = true,
-                        Record::Schema { header, .. } => {
-                            schemas.insert(header.id, header.name);
-                        }
-                        Record::Channel(c) => {
-                            let schema = schemas.get(&c.schema_id).cloned().unwrap_or_default();
-                            channels.insert(
-                                c.id,
-                                ChannelInfo {
-                                    topic: c.topic,
-                                    encoding: c.message_encoding,
-                                    schema,
-                                },
-                            );
-                        }
-                        Record::Message { header, data } => {
-                            let Some(channel) = channels.get(&header.channel_id) else {
-                                return Err(self.bad(mcap::McapError::UnknownChannel(
-                                    header.sequence,
-                                    header.channel_id,
-                                )));
-                            };
-                            if !topics.contains(&channel.topic) {
-                                topics.insert(channel.topic.clone());
-                            }
-                            if channel.topic == self.topic {
-                                decoded.push(Decoded {
-                                    log_time: header.log_time,
-                                    result: decode(channel, &data),
-                                });
-                            }
-                        }
-                        _ => {}
-                    }
-                }
-            }
-        }
-        // Stable: messages with the same log time stay in file order.
-        decoded.sort_by_key(|d| d.log_time);
-        Ok((topics, decoded))
-    }
-
-    /// The frames of the decoded messages, in their order; the first that did not decode is
-    /// the error.
-    fn frames(
-        &self,
-        camera: &str,
-        topics: BTreeSet<String>,
-        decoded: Vec<Decoded>,
-    ) -> Result<Vec<Frame>, FrameError> {
-        if decoded.is_empty() {
-            return Err(FrameError::NoTopic {
-                path: self.path.to_path_buf(),
-                topic: self.topic.to_string(),
-                available: topics.into_iter().collect::<Vec<_>>().join(", "),
-            });
-        }
-        let mut frames = Vec::with_capacity(decoded.len());
-        for (index, d) in decoded.into_iter().enumerate() {
-            let (stamp_ms, payload) = d.result.map_err(|message| FrameError::Message {
-                path: self.path.to_path_buf(),
-                topic: self.topic.to_string(),
-                index,
-                message,
-            })?;
-            let timestamp_ms = if stamp_ms > 0 {
-                Some(stamp_ms)
-            } else {
-                Some((d.log_time / 1_000_000) as i64)
-            };
-            frames.push(Frame {
-                camera: camera.to_string(),
-                source: format!("{}#{}@{index}", self.path.display(), self.topic),
-                timestamp_ms,
-                gps: None,
-                payload,
-            });
-        }
-        Ok(frames)
-    }
 }
 
 fn channel_info(c: &mcap::Channel<'_>) -> ChannelInfo {
@@ -333,406 +364,345 @@ fn channel_info(c: &mcap::Channel<'_>) -> ChannelInfo {
     }
 }
 
-/// A message of `channel`: its header stamp (ms) and payload.
-fn decode(channel: &ChannelInfo, data: &[u8]) -> Result<(i64, Payload), String> {
-    if channel.encoding != "cdr" {
-        return Err(format!(
-            "message encoding `{}`; only ROS 2 `cdr` is read",
-            channel.encoding
-        ));
-    }
-    match channel.schema.as_str() {
-        "sensor_msgs/msg/CompressedImage" => decode_compressed(data),
-        "sensor_msgs/msg/Image" => decode_raw(data),
-        other => Err(format!(
-            "schema `{other}`; expected sensor_msgs/msg/CompressedImage or sensor_msgs/msg/Image"
-        )),
+fn u64_at(b: &[u8], at: usize) -> u64 {
+    let mut w = [0u8; 8];
+    w.copy_from_slice(&b[at..at + 8]);
+    u64::from_le_bytes(w)
+}
+
+fn u32_at(b: &[u8], at: usize) -> u32 {
+    let mut w = [0u8; 4];
+    w.copy_from_slice(&b[at..at + 4]);
+    u32::from_le_bytes(w)
+}
+
+fn message_header(b: &[u8]) -> MessageHeader {
+    MessageHeader {
+        channel_id: u16::from_le_bytes([b[0], b[1]]),
+        sequence: u32_at(b, 2),
+        log_time: u64_at(b, 6),
+        publish_time: u64_at(b, 14),
     }
 }
 
-/// ROS 2 `builtin_interfaces/msg/Time`.
-#[derive(serde::Deserialize)]
-struct Time {
-    sec: i32,
-    nanosec: u32,
-}
-
-/// ROS 2 `std_msgs/msg/Header`.
-#[derive(serde::Deserialize)]
-struct Header {
-    stamp: Time,
-    _frame_id: String,
-}
-
-impl Header {
-    fn ms(&self) -> i64 {
-        i64::from(self.stamp.sec) * 1000 + i64::from(self.stamp.nanosec / 1_000_000)
-    }
-}
-
-/// A CDR `sequence<uint8>`, read in one piece.
-struct Bytes(Vec<u8>);
-
-impl<'de> serde::Deserialize<'de> for Bytes {
-    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Bytes, D::Error> {
-        struct V;
-        impl serde::de::Visitor<'_> for V {
-            type Value = Bytes;
-            fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-                f.write_str("a byte sequence")
-            }
-            fn visit_bytes<E: serde::de::Error>(self, v: &[u8]) -> Result<Bytes, E> {
-                Ok(Bytes(v.to_vec()))
-            }
-            fn visit_byte_buf<E: serde::de::Error>(self, v: Vec<u8>) -> Result<Bytes, E> {
-                Ok(Bytes(v))
-            }
-        }
-        d.deserialize_byte_buf(V)
-    }
-}
-
-/// `sensor_msgs/msg/CompressedImage`.
-#[derive(serde::Deserialize)]
-struct CompressedImage {
-    header: Header,
-    format: String,
-    data: Bytes,
-}
-
-/// `sensor_msgs/msg/Image`.
-#[derive(serde::Deserialize)]
-struct Image {
-    header: Header,
-    height: u32,
-    width: u32,
-    encoding: String,
-    _is_bigendian: u8,
-    step: u32,
-    data: Bytes,
-}
-
-/// A ROS 2 CDR message: the 4-byte encapsulation header (CDR or PL_CDR, either byte order),
-/// then the message, aligned from the end of that header.
-fn from_cdr<T: serde::de::DeserializeOwned>(data: &[u8]) -> Result<T, String> {
-    if data.len() < 4 {
-        return Err("message shorter than its CDR header".into());
-    }
-    let body = &data[4..];
-    let read = match data[1] {
-        0x01 | 0x03 => cdr_encoding::from_bytes::<T, byteorder::LittleEndian>(body),
-        0x00 | 0x02 => cdr_encoding::from_bytes::<T, byteorder::BigEndian>(body),
-        k => return Err(format!("unknown CDR encapsulation kind {k}")),
-    };
-    read.map(|(msg, _)| msg)
-        .map_err(|e| format!("malformed CDR: {e}"))
-}
-
-fn decode_compressed(data: &[u8]) -> Result<(i64, Payload), String> {
-    let m: CompressedImage = from_cdr(data)?;
-    Ok((
-        m.header.ms(),
-        Payload::Encoded {
-            format: m.format,
-            bytes: m.data.0,
-        },
-    ))
-}
-
-fn decode_raw(data: &[u8]) -> Result<(i64, Payload), String> {
-    let m: Image = from_cdr(data)?;
-    let (width, height, step) = (m.width, m.height, m.step);
-    if u64::from(step) * u64::from(height) > m.data.0.len() as u64 {
-        return Err(format!(
-            "{width}x{height} image with step {step} needs {} bytes, has {}",
-            u64::from(step) * u64::from(height),
-            m.data.0.len()
-        ));
-    }
-    Ok((
-        m.header.ms(),
-        Payload::Raw {
-            width,
-            height,
-            encoding: m.encoding,
-            step,
-            data: m.data.0,
-        },
-    ))
-}
-
-/// Encodes a ROS 2 message header + CompressedImage in little-endian CDR (for tools and
-/// tests that write bags).
-pub fn encode_compressed_image(
-    stamp_ms: i64,
-    frame_id: &str,
-    format: &str,
-    bytes: &[u8],
-) -> Vec<u8> {
-    let mut w = CdrWriter::default();
-    w.header(stamp_ms, frame_id);
-    w.string(format);
-    w.bytes(bytes);
-    w.finish()
-}
-
-/// Encodes a ROS 2 `sensor_msgs/msg/Image` in little-endian CDR.
-pub fn encode_image(
-    stamp_ms: i64,
-    frame_id: &str,
-    width: u32,
-    height: u32,
-    encoding: &str,
-    data: &[u8],
-) -> Vec<u8> {
-    let mut w = CdrWriter::default();
-    w.header(stamp_ms, frame_id);
-    w.u32(height);
-    w.u32(width);
-    w.string(encoding);
-    w.buf.push(0);
-    let channels = if encoding.starts_with("mono") { 1 } else { 3 };
-    w.u32(width * channels);
-    w.bytes(data);
-    w.finish()
-}
-
-#[derive(Default)]
-struct CdrWriter {
-    buf: Vec<u8>,
-}
-
-impl CdrWriter {
-    fn align(&mut self, n: usize) {
-        while !self.buf.len().is_multiple_of(n) {
-            self.buf.push(0);
-        }
-    }
-    fn u32(&mut self, v: u32) {
-        self.align(4);
-        self.buf.extend_from_slice(&v.to_le_bytes());
-    }
-    fn string(&mut self, s: &str) {
-        self.u32(s.len() as u32 + 1);
-        self.buf.extend_from_slice(s.as_bytes());
-        self.buf.push(0);
-    }
-    fn bytes(&mut self, b: &[u8]) {
-        self.u32(b.len() as u32);
-        self.buf.extend_from_slice(b);
-    }
-    fn header(&mut self, stamp_ms: i64, frame_id: &str) {
-        self.u32((stamp_ms.div_euclid(1000)) as u32);
-        self.u32((stamp_ms.rem_euclid(1000) * 1_000_000) as u32);
-        self.string(frame_id);
-    }
-    fn finish(self) -> Vec<u8> {
-        let mut out = vec![0x00, 0x01, 0x00, 0x00];
-        out.extend(self.buf);
-        out
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// A reader that counts the bytes read through it.
-    struct Counting<R> {
-        inner: R,
-        read: u64,
-    }
-
-    impl<R: Read> Read for Counting<R> {
-        fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
-            let n = self.inner.read(buf)?;
-            self.read += n as u64;
-            Ok(n)
-        }
-    }
-
-    impl<R: Seek> Seek for Counting<R> {
-        fn seek(&mut self, to: SeekFrom) -> std::io::Result<u64> {
-            self.inner.seek(to)
-        }
-    }
-
-    /// A bag of `/lidar` chunks (`big` messages of 1 MiB each, between flushes) with the
-    /// camera's three messages in chunks of their own between them.
-    fn mixed_bag(big: usize, opts: mcap::WriteOptions) -> Vec<u8> {
-        let mut w =
-            mcap::Writer::with_options(std::io::Cursor::new(Vec::new()), opts).expect("writer");
-        let img = w
-            .add_schema("sensor_msgs/msg/CompressedImage", "ros2msg", b"")
-            .expect("schema");
-        let cloud = w
-            .add_schema("sensor_msgs/msg/PointCloud2", "ros2msg", b"")
-            .expect("schema");
-        let cam = w
-            .add_channel(img, "/cam", "cdr", &Default::default())
-            .expect("channel");
-        let lidar = w
-            .add_channel(cloud, "/lidar", "cdr", &Default::default())
-            .expect("channel");
-        let mut seq = 0;
-        let mut put = |w: &mut mcap::Writer<_>, channel_id, t: u64, data: &[u8]| {
-            seq += 1;
-            w.write_to_known_channel(
-                &mcap::records::MessageHeader {
-                    channel_id,
-                    sequence: seq,
-                    log_time: t * 1_000_000,
-                    publish_time: t * 1_000_000,
-                },
-                data,
-            )
-            .expect("write");
+impl<'a, R: ReadAt> Lister<'a, R> {
+    fn new(
+        file: &'a R,
+        len: u64,
+        path: &'a Path,
+        topic: &'a str,
+        limits: FrameLimits,
+        summary: Option<&mcap::Summary>,
+        skip: bool,
+    ) -> Self {
+        let mut l = Lister {
+            file,
+            len,
+            path,
+            topic,
+            limits,
+            schemas: HashMap::new(),
+            channels: HashMap::new(),
+            topics: BTreeSet::new(),
+            found: Vec::new(),
+            not_images: None,
+            unknown: HashSet::new(),
+            skip: HashSet::new(),
+            chunk_starts: Vec::new(),
+            buf: Vec::new(),
         };
-        let noise: Vec<u8> = (0..1u32 << 20)
-            .map(|i| (i.wrapping_mul(2_654_435_761) >> 13) as u8)
-            .collect();
-        for i in 0..3u64 {
-            for j in 0..big as u64 {
-                put(&mut w, lidar, 1000 * i + j, &noise);
+        if let Some(s) = summary {
+            // The summary's channels stand in for channel records in chunks not read.
+            for (id, c) in &s.channels {
+                l.channels.insert(*id, channel_info(c));
             }
-            w.flush().expect("flush");
-            let t = 1000 * i + 500;
-            let msg = encode_compressed_image(t as i64, "cam", "jpeg", &[0xff, 0xd8, i as u8]);
-            put(&mut w, cam, t, &msg);
-            w.flush().expect("flush");
-        }
-        w.finish().expect("finish");
-        w.into_inner().into_inner()
-    }
-
-    #[test]
-    fn only_the_chunks_of_the_topic_are_read() {
-        let opts = mcap::WriteOptions::new().compression(None).chunk_size(None);
-        let bag = mixed_bag(4, opts);
-        assert!(bag.len() > 12 << 20, "{}", bag.len());
-        let len = bag.len() as u64;
-        let mut file = Counting {
-            inner: std::io::Cursor::new(bag),
-            read: 0,
-        };
-        let frames = read_bag("cam", Path::new("b.mcap"), "/cam", &mut file, len).expect("frames");
-        assert_eq!(frames.len(), 3);
-        assert_eq!(frames[2].timestamp_ms, Some(2500));
-        assert!(
-            file.read < 1 << 20,
-            "read {} bytes of a {len}-byte bag for three small messages",
-            file.read
-        );
-
-        // Without a summary the bag is streamed through, and gives the same frames.
-        let opts = mcap::WriteOptions::new()
-            .compression(None)
-            .chunk_size(None)
-            .emit_summary_records(false)
-            .emit_statistics(false)
-            .emit_chunk_indexes(false)
-            .emit_message_indexes(false)
-            .emit_summary_offsets(false);
-        let bag = mixed_bag(1, opts);
-        let len = bag.len() as u64;
-        let mut file = std::io::Cursor::new(bag);
-        let streamed =
-            read_bag("cam", Path::new("b.mcap"), "/cam", &mut file, len).expect("frames");
-        assert_eq!(
-            streamed.iter().map(|f| &f.payload).collect::<Vec<_>>(),
-            frames.iter().map(|f| &f.payload).collect::<Vec<_>>()
-        );
-    }
-
-    /// Valid messages, then every prefix of them, then random mutations and random bytes:
-    /// the decoders never panic, and a truncated message is always an error.
-    #[test]
-    fn cdr_decoders_never_panic_and_refuse_truncation() {
-        use rand::{RngExt, SeedableRng};
-        let mut rng = rand::rngs::StdRng::seed_from_u64(14);
-        let mut valid = Vec::new();
-        for i in 0..40usize {
-            let n = rng.random_range(0..64usize);
-            let bytes: Vec<u8> = (0..n).map(|_| rng.random()).collect();
-            let id = "c".repeat(i % 7);
-            valid.push((
-                true,
-                encode_compressed_image(i as i64 * 37, &id, "jpeg", &bytes),
-            ));
-            let (w, h) = (rng.random_range(1..5u32), rng.random_range(1..5u32));
-            let px = vec![7u8; (w * h * 3) as usize];
-            valid.push((false, encode_image(i as i64, &id, w, h, "rgb8", &px)));
-        }
-        let decode = |compressed: bool, m: &[u8]| {
-            if compressed {
-                decode_compressed(m).map(|_| ())
-            } else {
-                decode_raw(m).map(|_| ())
-            }
-        };
-        for (compressed, m) in &valid {
-            decode(*compressed, m).expect("a valid message decodes");
-            for cut in 0..m.len() {
-                assert!(
-                    decode(*compressed, &m[..cut]).is_err(),
-                    "a message cut at {cut} of {} bytes decoded",
-                    m.len()
-                );
-            }
-        }
-        for round in 0..20_000 {
-            let (compressed, m) = &valid[round % valid.len()];
-            let mut m = m.clone();
-            match rng.random_range(0..4u8) {
-                0 => {
-                    for _ in 0..rng.random_range(1..4) {
-                        let at = rng.random_range(0..m.len());
-                        m[at] = rng.random();
+            l.chunk_starts = s
+                .chunk_indexes
+                .iter()
+                .map(|c| c.chunk_start_offset)
+                .collect();
+            l.chunk_starts.sort_unstable();
+            if skip && let Some(ours) = trusted_channels(s, topic) {
+                l.skip = s
+                    .chunk_indexes
+                    .iter()
+                    .filter(|c| !c.message_index_offsets.keys().any(|id| ours.contains(id)))
+                    .map(|c| c.chunk_start_offset)
+                    .collect();
+                for (id, c) in &s.channels {
+                    let n = s
+                        .stats
+                        .as_ref()
+                        .and_then(|st| st.channel_message_counts.get(id));
+                    if n.is_some_and(|n| *n > 0) {
+                        l.topics.insert(c.topic.clone());
                     }
                 }
-                1 => {
-                    // a length field (or any aligned word) set to something large
-                    let at = rng.random_range(0..m.len() / 4) * 4;
-                    let v: u32 = if rng.random_bool(0.5) {
-                        u32::MAX - rng.random_range(0..8)
-                    } else {
-                        rng.random_range(0..256)
-                    };
-                    m[at..at + 4].copy_from_slice(&v.to_le_bytes());
-                }
-                2 => m.truncate(rng.random_range(0..m.len())),
-                _ => {
-                    let n = rng.random_range(0..96);
-                    m = (0..n).map(|_| rng.random()).collect();
-                }
             }
-            let _ = decode(*compressed, &m);
+        }
+        l
+    }
+
+    /// The topic's messages listed, damaged ones included.
+    fn messages(&self) -> usize {
+        self.found
+            .iter()
+            .filter(|f| !matches!(f.entry, Entry::Lost(_)))
+            .count()
+    }
+
+    fn lost(&mut self, log_time: Option<u64>, why: String) {
+        self.found.push(Found {
+            log_time,
+            entry: Entry::Lost(why),
+        });
+    }
+
+    fn read(&mut self, offset: u64, n: u64) -> Result<&[u8], String> {
+        self.buf.resize(n as usize, 0);
+        self.file
+            .read_exact_at(&mut self.buf, offset)
+            .map_err(|e| format!("byte {offset}: {e}"))?;
+        Ok(&self.buf)
+    }
+
+    /// The records from byte 8 to the data end.
+    fn walk(&mut self) {
+        let mut pos = 8;
+        loop {
+            if pos >= self.len {
+                self.lost(
+                    None,
+                    format!(
+                        "the bag ends at byte {} without its data end record: it was cut short",
+                        self.len
+                    ),
+                );
+                return;
+            }
+            if pos + RECORD_HEAD > self.len {
+                self.lost(
+                    None,
+                    format!("the bag is cut short inside the record at byte {pos}"),
+                );
+                return;
+            }
+            let (opcode, rlen) = match self.read(pos, RECORD_HEAD) {
+                Ok(h) => (h[0], u64_at(h, 1)),
+                Err(e) => return self.lost(None, e),
+            };
+            let body = pos + RECORD_HEAD;
+            let end = body.checked_add(rlen).filter(|e| *e <= self.len);
+            match (opcode, end) {
+                (op::DATA_END | op::FOOTER, _) => return,
+                (op::CHUNK, _) if self.skip.contains(&pos) && end.is_some() => {}
+                (op::CHUNK, _) => self.chunk(pos, body, body.saturating_add(rlen)),
+                (_, None) => {
+                    let what = if opcode == op::MESSAGE {
+                        self.message_head(body, self.len)
+                    } else {
+                        None
+                    };
+                    let why = format!(
+                        "the record at byte {pos} (opcode 0x{opcode:02x}) claims {rlen} bytes, past the end of the file ({} bytes): the bag is cut short or damaged",
+                        self.len
+                    );
+                    match what {
+                        Some(log_time) => self.damaged(Some(log_time), why),
+                        None => self.lost(None, why),
+                    }
+                }
+                (_, Some(end)) => self.record(opcode, body, end),
+            }
+            match end {
+                Some(end) => pos = end,
+                // An impossible length: go on at the next chunk the summary names.
+                None => match self.chunk_starts.iter().find(|s| **s > pos) {
+                    Some(next) => pos = *next,
+                    None => return,
+                },
+            }
         }
     }
 
-    #[test]
-    fn cdr_round_trip() {
-        let msg = encode_compressed_image(1_700_000_000_123, "cam", "jpeg", &[1, 2, 3]);
-        let (t, p) = decode_compressed(&msg).expect("decodes");
-        assert_eq!(t, 1_700_000_000_123);
-        assert_eq!(
-            p,
-            Payload::Encoded {
-                format: "jpeg".into(),
-                bytes: vec![1, 2, 3]
+    /// The log time of a message of the topic whose header lies at `body` (before `end`).
+    fn message_head(&mut self, body: u64, end: u64) -> Option<u64> {
+        if body + MESSAGE_HEAD > end {
+            return None;
+        }
+        let h = message_header(self.read(body, MESSAGE_HEAD).ok()?);
+        let c = self.channels.get(&h.channel_id)?;
+        (c.topic == self.topic).then_some(h.log_time)
+    }
+
+    fn damaged(&mut self, log_time: Option<u64>, why: String) {
+        self.found.push(Found {
+            log_time,
+            entry: Entry::Damaged(why),
+        });
+    }
+
+    /// A record (outside a chunk or in an uncompressed one) that lies in `[body, end)`.
+    fn record(&mut self, opcode: u8, body: u64, end: u64) {
+        let rlen = end - body;
+        match opcode {
+            op::SCHEMA | op::CHANNEL => {
+                if rlen > META_LIMIT {
+                    return self.lost(
+                        None,
+                        format!("a schema or channel record of {rlen} bytes at byte {body}"),
+                    );
+                }
+                let parsed = match self.read(body, rlen) {
+                    Ok(b) => mcap::parse_record(opcode, b).map(|r| r.into_owned()),
+                    Err(e) => return self.lost(None, e),
+                };
+                match parsed {
+                    Ok(r) => self.meta(r),
+                    Err(e) => self.lost(None, format!("the record at byte {body}: {e}")),
+                }
             }
-        );
-        let raw = encode_image(5, "c", 2, 1, "rgb8", &[1, 2, 3, 4, 5, 6]);
-        let (_, p) = decode_raw(&raw).expect("decodes");
-        assert!(matches!(
-            p,
-            Payload::Raw {
-                width: 2,
-                height: 1,
-                step: 6,
-                ..
+            op::MESSAGE => {
+                if rlen < MESSAGE_HEAD {
+                    return self.lost(
+                        None,
+                        format!("a message record of {rlen} bytes at byte {body}"),
+                    );
+                }
+                let h = match self.read(body, MESSAGE_HEAD) {
+                    Ok(b) => message_header(b),
+                    Err(e) => return self.lost(None, e),
+                };
+                let at = body + MESSAGE_HEAD;
+                self.message(h, rlen - MESSAGE_HEAD, At::File(at), None);
             }
-        ));
-        assert!(decode_raw(&raw[..raw.len() - 2]).is_err());
+            _ => {}
+        }
+    }
+
+    fn meta(&mut self, r: Record<'static>) {
+        match r {
+            Record::Schema { header, .. } => {
+                self.schemas.insert(header.id, header.name);
+            }
+            Record::Channel(c) => {
+                let schema = self.schemas.get(&c.schema_id).cloned().unwrap_or_default();
+                let schema = match self.channels.get(&c.id) {
+                    // A schema named by the summary but not read (its record in a skipped chunk).
+                    Some(old) if schema.is_empty() => old.schema.clone(),
+                    _ => schema,
+                };
+                self.channels.insert(
+                    c.id,
+                    ChannelInfo {
+                        topic: c.topic,
+                        encoding: c.message_encoding,
+                        schema,
+                    },
+                );
+            }
+            _ => {}
+        }
+    }
+
+    /// A message of `len` CDR bytes at `at`; `data` when they are in memory already (a
+    /// compressed chunk's), else read here if it is one of the topic's.
+    fn message(&mut self, h: MessageHeader, len: u64, at: At, data: Option<&[u8]>) {
+        let Some(c) = self.channels.get(&h.channel_id) else {
+            if !self.unknown.insert(h.channel_id) {
+                return;
+            }
+            return self.lost(
+                Some(h.log_time),
+                format!(
+                    "a message on channel {} that no channel record names (its topic is unknown; later ones are not reported)",
+                    h.channel_id
+                ),
+            );
+        };
+        if !self.topics.contains(&c.topic) {
+            self.topics.insert(c.topic.clone());
+        }
+        if c.topic != self.topic {
+            return;
+        }
+        let kind = match Kind::of(&c.encoding, &c.schema) {
+            Ok(k) => k,
+            Err(e) => {
+                self.not_images.get_or_insert(e);
+                return;
+            }
+        };
+        let t = Some(h.log_time);
+        let max = self.limits.message_bytes();
+        if len > max {
+            return self.damaged(
+                t,
+                format!(
+                    "a message of {len} bytes, more than the profile's frame limits allow ({max} bytes); not read"
+                ),
+            );
+        }
+        let checked = match (data, at) {
+            (Some(d), _) => cdr::check(kind, d, &self.limits),
+            (None, At::File(offset)) => {
+                let limits = self.limits;
+                match self.read(offset, len) {
+                    Ok(d) => cdr::check(kind, d, &limits),
+                    Err(e) => Err(e),
+                }
+            }
+            (None, At::Chunk { .. }) => Err("not read".into()),
+        };
+        match checked {
+            Ok(c) => self.found.push(Found {
+                log_time: t,
+                entry: Entry::Message {
+                    at,
+                    len,
+                    kind,
+                    stamp_ms: c.stamp_ms,
+                },
+            }),
+            Err(e) => self.damaged(t, e),
+        }
+        // A large message's buffer is not kept for the rest of the listing.
+        if self.buf.capacity() > 1 << 20 {
+            self.buf = Vec::new();
+        }
     }
 }
+
+/// The channels of `topic` when the summary can be trusted to index every message of
+/// theirs (statistics that account for every message, every channel with messages named,
+/// chunk indexes): chunks whose index names none of them need not be read.
+fn trusted_channels(s: &mcap::Summary, topic: &str) -> Option<Vec<u16>> {
+    let stats = s.stats.as_ref()?;
+    if s.chunk_indexes.is_empty() {
+        return None;
+    }
+    let counted: u64 = stats.channel_message_counts.values().sum();
+    let named = |id: &u16| s.channels.contains_key(id);
+    if counted != stats.message_count
+        || stats
+            .channel_message_counts
+            .iter()
+            .any(|(id, n)| *n > 0 && !named(id))
+    {
+        return None;
+    }
+    Some(
+        s.channels
+            .iter()
+            .filter(|(_, c)| c.topic == topic)
+            .map(|(id, _)| *id)
+            .collect(),
+    )
+}
+
+mod chunks;
+mod listed;
+
+#[cfg(test)]
+#[path = "bag_tests.rs"]
+mod tests;

@@ -7,10 +7,12 @@
 //! a set is reported as missing.
 
 mod bag;
+mod cdr;
 pub mod files;
 pub mod watch;
 
-pub use bag::{encode_compressed_image, encode_image, mcap};
+pub use bag::{BagMessage, mcap};
+pub use cdr::{FrameLimits, encode_compressed_image, encode_image};
 pub use files::{FolderOptions, Refusal, Symlinks, folder, list, read_frame};
 pub use watch::{WATCH_POLL_ENV, Watch, WatchBackend};
 
@@ -80,6 +82,9 @@ pub enum Payload {
         /// Why.
         reason: Refusal,
     },
+    /// A message of a ROS 2 bag, listed but not read: read it with [`BagMessage::read`]
+    /// when the frame is analysed (a bag's messages are never all in memory).
+    Message(BagMessage),
     /// Raw pixels (`Image`).
     Raw {
         /// Width in pixels.
