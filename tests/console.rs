@@ -217,9 +217,10 @@ fn the_crew_watches_the_run_and_pauses_and_resumes_drops_from_the_page() {
     );
     assert_eq!(code, 409, "resuming a live run changes nothing: {body}");
     // The page without the token is read-only.
-    page.eval("sessionStorage.clear(); location.href = '/'; true");
+    // (The old page is marked, so the wait is for the new one, not the one navigating away.)
+    page.eval("window.rgsOldPage = true; sessionStorage.clear(); location.href = '/'; true");
     page.wait_for(
-        "document.readyState === 'complete' && !!window.rgsConsole && !!window.rgsConsole.view",
+        "!window.rgsOldPage && document.readyState === 'complete' && !!window.rgsConsole && !!window.rgsConsole.view && !!document.getElementById('pause')",
         Duration::from_secs(30),
     );
     assert_eq!(
@@ -322,4 +323,116 @@ fn the_crew_watches_the_run_and_pauses_and_resumes_drops_from_the_page() {
     if std::env::var_os("RGS_UPDATE_DOCS").is_some_and(|v| v == "1") {
         std::fs::copy(&shot, repo_root().join("docs").join("console.png")).expect("docs");
     }
+}
+
+/// The status of `GET path` sent with this Host header.
+fn status_with_host(addr: SocketAddr, path: &str, host: &str) -> u16 {
+    let mut s = TcpStream::connect(addr).expect("console reachable");
+    s.set_read_timeout(Some(Duration::from_secs(10)))
+        .expect("timeout");
+    write!(
+        s,
+        "GET {path} HTTP/1.1\r\nHost: {host}\r\nConnection: close\r\n\r\n"
+    )
+    .expect("request");
+    let mut out = Vec::new();
+    let _ = s.read_to_end(&mut out);
+    String::from_utf8_lossy(&out)
+        .split_whitespace()
+        .nth(1)
+        .and_then(|c| c.parse().ok())
+        .unwrap_or(0)
+}
+
+#[test]
+fn the_console_answers_only_its_address_localhost_and_the_serve_host_names() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let (made, frames) = live_frames(tmp.path(), 1);
+    let model = make_model(tmp.path(), "tiny");
+    let out = tmp.path().join("out");
+    let profile = write_profile(
+        tmp.path(),
+        &Setup::new(model, one_camera(&frames), out.clone()),
+    );
+    let mut child = rgs()
+        .args([
+            "run",
+            "--live",
+            "--progress",
+            "never",
+            "--serve",
+            "127.0.0.1:0",
+            "--serve-host",
+            "boat.local",
+        ])
+        .arg("--profile")
+        .arg(&profile)
+        .arg("--frames")
+        .arg(&frames)
+        .env(rgs::run::console::TOKEN_ENV, TOKEN)
+        .current_dir(repo_root())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("rgs runs");
+    let (rx, reader) = common::stderr_lines(&mut child);
+    let addr: SocketAddr = loop {
+        let line = rx
+            .recv_timeout(Duration::from_secs(60))
+            .expect("rgs run prints the console's address");
+        if let Some(rest) = line.split("live console http://").nth(1) {
+            break rest
+                .split('/')
+                .next()
+                .and_then(|a| a.parse().ok())
+                .expect("address");
+        }
+    };
+    feed(&made, &frames, 0);
+    let port = addr.port();
+    // A page elsewhere, rebinding its own name to the boat: refused on every route asked.
+    for path in ["/api/state", "/api/frame/down", "/metrics", "/healthz", "/"] {
+        assert_eq!(status_with_host(addr, path, "evil.example"), 421, "{path}");
+        assert_eq!(
+            status_with_host(addr, path, &format!("evil.example:{port}")),
+            421,
+            "{path}"
+        );
+    }
+    for host in [
+        format!("boat.local:{port}"),
+        "boat.local".to_string(),
+        addr.to_string(),
+        format!("localhost:{port}"),
+    ] {
+        assert_eq!(status_with_host(addr, "/api/state", &host), 200, "{host}");
+    }
+    std::fs::write(frames.join("STOP"), b"").expect("STOP");
+    let status = child.wait().expect("rgs ends");
+    let stderr = reader.join().expect("stderr");
+    assert!(status.success(), "rgs run failed:\n{stderr}");
+    assert!(
+        stderr.contains("refused (421)"),
+        "the run says a foreign Host was refused:\n{stderr}"
+    );
+    // A name that is no name is refused before the run starts.
+    let bad = rgs()
+        .args([
+            "run",
+            "--serve",
+            "127.0.0.1:0",
+            "--serve-host",
+            "boat local",
+        ])
+        .arg("--profile")
+        .arg(&profile)
+        .current_dir(repo_root())
+        .output()
+        .expect("rgs runs");
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(
+        String::from_utf8_lossy(&bad.stderr).contains("`boat local` is not a host name"),
+        "{}",
+        String::from_utf8_lossy(&bad.stderr)
+    );
 }

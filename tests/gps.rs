@@ -186,3 +186,140 @@ fn frame_sets_get_the_boats_fix_nearest_their_time_and_survive_a_dropout() {
         "the run says the GPS was lost:\n{stderr}"
     );
 }
+
+/// An RMC at `t_ms` after the frames' start, at a position, dated `ddmmyy`.
+fn rmc_at(t_ms: u64, lat: f64, lon: f64, date: &str) -> String {
+    let secs = t_ms / 1000;
+    let time = format!(
+        "09{:02}{:02}.{:02}",
+        secs / 60,
+        secs % 60,
+        (t_ms % 1000) / 10
+    );
+    nmea(&format!(
+        "GPRMC,{time},A,{},{},1.9,90.0,{date},,,A",
+        coord(lat, 'N', 'S', 2),
+        coord(lon, 'E', 'W', 3)
+    ))
+}
+
+#[test]
+fn spoofed_jumps_dated_sentences_and_foreign_senders_do_not_move_the_boat() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let (made, frames) = live_frames(tmp.path(), 12);
+    let model = make_model(tmp.path(), "tiny");
+    let out = tmp.path().join("out");
+    let port = UdpSocket::bind("127.0.0.1:0")
+        .and_then(|s| s.local_addr())
+        .expect("free port")
+        .port();
+    let profile = write_profile(
+        tmp.path(),
+        &Setup::new(model, one_camera(&frames), out.clone()),
+    );
+    let text = std::fs::read_to_string(&profile).expect("profile");
+    // The plotter on 127.0.0.1; 127.0.0.2 is not one of its senders.
+    let text = text.replace(
+        "outputs:",
+        &format!("gps: {{ nmea_udp: {{ listen: \"127.0.0.1:{port}\", senders: [\"127.0.0.1\"] }}, max_fix_age_ms: 300, max_speed_mps: 5 }}\noutputs:"),
+    );
+    std::fs::write(&profile, text).expect("profile");
+
+    let mut child = rgs()
+        .args([
+            "--log-level",
+            "info",
+            "run",
+            "--live",
+            "--progress",
+            "never",
+        ])
+        .arg("--profile")
+        .arg(&profile)
+        .arg("--frames")
+        .arg(&frames)
+        .current_dir(repo_root())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("rgs runs");
+    let (rx, reader) = common::stderr_lines(&mut child);
+    loop {
+        let line = rx
+            .recv_timeout(Duration::from_secs(60))
+            .expect("rgs starts its GPS source");
+        if line.contains("GPS position source started") {
+            break;
+        }
+    }
+    let plotter = UdpSocket::bind("127.0.0.1:0").expect("sender");
+    let foreign = UdpSocket::bind("127.0.0.2:0").expect("a sender on 127.0.0.2");
+    let send = |s: &UdpSocket, line: &str| {
+        s.send_to(format!("{line}\r\n").as_bytes(), ("127.0.0.1", port))
+            .expect("send");
+    };
+    // First of all, a foreign sender's fix 1000 km away: were it read, it would be the
+    // track's first fix.
+    let (lat0, lon0) = boat(0);
+    send(&foreign, &rmc_at(0, lat0 - 9.0, lon0, DAY));
+    std::thread::sleep(Duration::from_millis(50));
+    for k in 0..=60u64 {
+        let t = k * 100;
+        for s in sentences(t) {
+            send(&plotter, &s);
+        }
+        let (lat, lon) = boat(t);
+        match t {
+            // Valid fixes 1000 km south for 200 ms, between the boat's own.
+            2000..=2200 => send(&plotter, &rmc_at(t + 50, lat - 9.0, lon, DAY)),
+            // A fix dated half a year ahead of this machine's clock, one a day back.
+            3000 => send(&plotter, &rmc_at(t + 50, lat, lon, "010627")),
+            3500 => send(&plotter, &rmc_at(t + 50, lat, lon, "301126")),
+            _ => {}
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    std::thread::sleep(Duration::from_millis(300));
+    let log = out.join("decisions.jsonl");
+    for (i, src) in made.iter().enumerate() {
+        std::fs::copy(src, frames.join(src.file_name().expect("name"))).expect("copy");
+        let t = Instant::now();
+        while rgs_survey::read_log(&log)
+            .map(|c| c.records.len())
+            .unwrap_or(0)
+            <= i
+        {
+            assert!(t.elapsed() < Duration::from_secs(60), "no record {i}");
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+    std::fs::write(frames.join("STOP"), b"").expect("STOP");
+    let status = child.wait().expect("rgs ends");
+    let stderr = reader.join().expect("stderr");
+    assert!(status.success(), "{stderr}");
+
+    // Every frame set, the spoofed 200 ms included, is placed on the boat's true track.
+    let recs = rgs_survey::read_log(&log).expect("log").records;
+    assert_eq!(recs.len(), 12);
+    for (i, r) in recs.iter().enumerate() {
+        let t = i as u64 * 500;
+        let fix = r.gps_fix.expect("a position");
+        assert_eq!(fix.source, rgs_survey::FixSource::Nmea, "set {i}: {fix:?}");
+        let gps = r.gps.expect("position");
+        let (lat, lon) = boat(t);
+        assert!(
+            (gps.lat - lat).abs() < 2e-6 && (gps.lon - lon).abs() < 2e-6,
+            "set {i} at {t} ms: {gps:?} vs ({lat}, {lon})"
+        );
+    }
+    for said in [
+        "GPS jump refused: 3 fixes",
+        "1001 km from a fix",
+        "GPS fixes from the future refused: 1",
+        "GPS fixes out of time order refused: 1",
+        "GPS datagrams from senders not in gps.nmea_udp.senders dropped: 1 (the last from 127.0.0.2:",
+    ] {
+        assert!(stderr.contains(said), "the run says `{said}`:\n{stderr}");
+    }
+    assert!(!stderr.contains("GPS lost"), "{stderr}");
+}

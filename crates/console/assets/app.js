@@ -44,7 +44,14 @@ function renderStatus(v) {
   const g = $("gps");
   if (v.gps) {
     g.className = "pill " + (v.gps.lost ? "lost" : "live");
-    g.textContent = v.gps.lost ? "GPS LOST" : `GPS ${fmt(v.gps.last_fix_age_ms, 0)} ms`;
+    const refused = (v.gps.implausible || 0) + (v.gps.out_of_order || 0) + (v.gps.future || 0);
+    const extra = [
+      refused ? `${refused} fixes refused` : "",
+      v.gps.foreign_datagrams ? `${v.gps.foreign_datagrams} foreign datagrams` : "",
+    ].filter(Boolean).join(" · ");
+    g.textContent = (v.gps.lost ? "GPS LOST" : `GPS ${fmt(v.gps.last_fix_age_ms, 0)} ms`) + (extra ? " · " + extra : "");
+    if (refused) g.classList.add("warn");
+    g.title = v.gps.last_refusal || "";
   }
   if (v.paused) {
     text("control-state", `Drops paused from frame set ${v.paused.from_seq} by ${v.paused.client}: decisions are still made and logged.`);

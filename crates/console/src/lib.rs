@@ -10,10 +10,15 @@
 //!   does not take a write for [`ConsoleConfig::stall_timeout`], is dropped.
 //! - Frames are kept decoded, one per camera, and drawn and JPEG-encoded only when a page
 //!   asks for them: at most at the page's own rate, on the console's thread pool.
+//! - Every route answers only requests addressed to the console by a name it knows (the
+//!   bound address, `localhost`, `127.0.0.1`, `[::1]`, [`ConsoleConfig::hosts`]); any other
+//!   `Host` gets 421 Misdirected Request, so a page elsewhere cannot read the console
+//!   through DNS rebinding.
 //! - The crew can pause and resume actuation, and nothing else, through [`Controls`]; both
 //!   need the run's token (`Authorization: Bearer …`). Without it the page is read-only.
 
 mod frames;
+mod host;
 pub mod metrics;
 mod nice;
 mod server;
@@ -21,6 +26,7 @@ mod stall;
 mod view;
 
 pub use frames::LiveFrame;
+pub use host::host_name;
 pub use view::{GpsView, TrackPoint};
 
 use rgs_survey::{ControlAction, ControlRecord, DecisionRecord};
@@ -43,6 +49,9 @@ pub enum ConsoleError {
     /// The console's thread or runtime could not start.
     #[error("console: cannot start its server: {0}")]
     Start(String),
+    /// A host name to answer to is not a name or an address.
+    #[error("console: {0}")]
+    Host(String),
     /// The control token is unusable.
     #[error(
         "console: the control token must be 16 to 128 visible ASCII characters (got {len} characters)"
@@ -90,6 +99,10 @@ pub struct ConsoleConfig {
     pub track_points: usize,
     /// A client whose socket takes no write for this long is dropped.
     pub stall_timeout: Duration,
+    /// Host names the console answers to besides its address, `localhost`, `127.0.0.1`
+    /// and `[::1]` (`rgs run --serve-host NAME`; `NAME` or `NAME:PORT`, the port is not
+    /// compared).
+    pub hosts: Vec<String>,
 }
 
 impl ConsoleConfig {
@@ -105,6 +118,7 @@ impl ConsoleConfig {
             budget_ms: None,
             track_points: 500,
             stall_timeout: Duration::from_secs(5),
+            hosts: Vec::new(),
         }
     }
 }
@@ -123,6 +137,7 @@ pub struct Published {
 /// State shared by the loop and the server.
 struct Shared {
     cfg: ConsoleConfig,
+    hosts: host::AllowedHosts,
     view: Mutex<view::Live>,
     frames: Mutex<frames::Latest>,
     metrics: metrics::Metrics,
@@ -167,6 +182,7 @@ impl Console {
         listener
             .set_nonblocking(true)
             .map_err(|e| ConsoleError::Start(e.to_string()))?;
+        let hosts = host::AllowedHosts::new(addr, &cfg.hosts)?;
         let (events, _) = tokio::sync::broadcast::channel(CHANNEL_DEPTH);
         let shared = Arc::new(Shared {
             view: Mutex::new(view::Live::new(&cfg)),
@@ -174,6 +190,7 @@ impl Console {
             metrics: metrics::Metrics::new(),
             events,
             controls,
+            hosts,
             cfg,
         });
         let (stop, stopped) = tokio::sync::oneshot::channel();

@@ -28,6 +28,11 @@ struct CauseLabels {
 }
 
 #[derive(Clone, Debug, Hash, PartialEq, Eq, EncodeLabelSet)]
+struct ReasonLabels {
+    reason: &'static str,
+}
+
+#[derive(Clone, Debug, Hash, PartialEq, Eq, EncodeLabelSet)]
 struct StageLabels {
     stage: &'static str,
 }
@@ -73,12 +78,16 @@ pub struct Metrics {
     stage: Family<StageLabels, Histogram>,
     gps_lost: Gauge,
     gps_fix_age: Gauge<f64, AtomicU64>,
+    gps_refused: Family<ReasonLabels, Counter>,
+    gps_restarts: Counter,
     /// Pages connected to the event stream.
     pub(crate) clients: Gauge,
     /// Clients dropped for falling behind or stalling.
     pub(crate) clients_dropped: Counter,
     /// Controls refused for a missing or wrong token.
     pub(crate) controls_refused: Counter,
+    /// Requests refused for a Host the console does not answer to.
+    pub(crate) hosts_refused: Counter,
 }
 
 impl std::fmt::Debug for Metrics {
@@ -108,9 +117,12 @@ impl Metrics {
             stage: Family::new_with_constructor(|| Histogram::new(latency_buckets())),
             gps_lost: Gauge::default(),
             gps_fix_age: Gauge::default(),
+            gps_refused: Family::default(),
+            gps_restarts: Counter::default(),
             clients: Gauge::default(),
             clients_dropped: Counter::default(),
             controls_refused: Counter::default(),
+            hosts_refused: Counter::default(),
             registry: Registry::default(),
         };
         registry.register(
@@ -160,6 +172,16 @@ impl Metrics {
             m.gps_fix_age.clone(),
         );
         registry.register(
+            "gps_refused",
+            "GPS fixes and datagrams refused, by reason (implausible: out of reach at gps.max_speed_mps; out-of-order; future: ahead of this machine's clock; foreign-sender: a datagram from a sender not in gps.nmea_udp.senders)",
+            m.gps_refused.clone(),
+        );
+        registry.register(
+            "gps_track_restarts",
+            "Times the GPS track started again from refused fixes that agreed with each other",
+            m.gps_restarts.clone(),
+        );
+        registry.register(
             "console_clients",
             "Pages connected to the live console",
             m.clients.clone(),
@@ -173,6 +195,11 @@ impl Metrics {
             "console_controls_refused",
             "Crew controls refused for a missing or wrong token",
             m.controls_refused.clone(),
+        );
+        registry.register(
+            "console_hosts_refused",
+            "Requests refused (421) for a Host the console does not answer to",
+            m.hosts_refused.clone(),
         );
         Metrics { registry, ..m }
     }
@@ -233,6 +260,18 @@ impl Metrics {
         self.gps_lost.set(i64::from(g.lost));
         self.gps_fix_age
             .set(g.last_fix_age_ms.map_or(f64::NAN, |ms| ms / 1e3));
+        // The source's counts are totals: the counters catch up with them.
+        for (reason, total) in [
+            ("implausible", g.implausible),
+            ("out-of-order", g.out_of_order),
+            ("future", g.future),
+            ("foreign-sender", g.foreign_datagrams),
+        ] {
+            let c = self.gps_refused.get_or_create(&ReasonLabels { reason });
+            c.inc_by(total.saturating_sub(c.get()));
+        }
+        self.gps_restarts
+            .inc_by(g.restarts.saturating_sub(self.gps_restarts.get()));
     }
 
     /// The text format.

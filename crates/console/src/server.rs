@@ -77,6 +77,11 @@ fn router(shared: Arc<Shared>) -> Router {
         .route("/metrics", get(metrics))
         .route("/healthz", get(healthz))
         .layer(DefaultBodyLimit::max(4096))
+        // Outermost: no route (nor the 404 of no route) answers a foreign Host.
+        .layer(axum::middleware::from_fn_with_state(
+            shared.clone(),
+            crate::host::check,
+        ))
         .with_state(shared)
 }
 
@@ -108,7 +113,7 @@ fn json(status: StatusCode, body: String) -> Response {
         .into_response()
 }
 
-fn error(status: StatusCode, message: &str) -> Response {
+pub(crate) fn error(status: StatusCode, message: &str) -> Response {
     json(status, serde_json::json!({ "error": message }).to_string())
 }
 

@@ -32,7 +32,7 @@ pub struct TrackPoint {
 }
 
 /// The boat's GPS as the page shows it.
-#[derive(Debug, Clone, Serialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, PartialEq, Default)]
 pub struct GpsView {
     /// No fix within the profile's limit.
     pub lost: bool,
@@ -42,6 +42,18 @@ pub struct GpsView {
     pub sentences_ok: u64,
     /// Sentences refused for a bad checksum.
     pub bad_checksum: u64,
+    /// Fixes refused as out of reach of the track at the profile's `gps.max_speed_mps`.
+    pub implausible: u64,
+    /// Fixes refused as older than the newest fix.
+    pub out_of_order: u64,
+    /// Fixes refused as dated ahead of this machine's clock.
+    pub future: u64,
+    /// Times the track started again from refused fixes that agreed with each other.
+    pub restarts: u64,
+    /// Datagrams dropped for coming from a sender not in `gps.nmea_udp.senders`.
+    pub foreign_datagrams: u64,
+    /// The last refused fix, and why, in words.
+    pub last_refusal: Option<String>,
 }
 
 #[derive(Debug, Clone, Serialize, Default)]

@@ -71,6 +71,7 @@ fn record(seq: u64, reason: &str) -> DecisionRecord {
         fail_safe_cause: None,
         provider: Some("cpu".into()),
         hashes: Hashes::default(),
+        runtime: None,
         latency_ms: StageLatency {
             inference: 12.0,
             total: 20.0,
@@ -105,7 +106,7 @@ fn http(
         .unwrap_or_default();
     write!(
         s,
-        "{method} {path} HTTP/1.1\r\nHost: x\r\nConnection: close\r\n{auth}Content-Length: {}\r\n\r\n{body}",
+        "{method} {path} HTTP/1.1\r\nHost: localhost\r\nConnection: close\r\n{auth}Content-Length: {}\r\n\r\n{body}",
         body.len()
     )
     .expect("write");
@@ -203,13 +204,21 @@ fn a_client_that_stops_reading_is_dropped_and_the_others_get_every_update() {
     let addr = console.local_addr();
     // A page that never reads.
     let mut stalled = TcpStream::connect(addr).expect("connect");
-    write!(stalled, "GET /api/events HTTP/1.1\r\nHost: x\r\n\r\n").expect("request");
+    write!(
+        stalled,
+        "GET /api/events HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n"
+    )
+    .expect("request");
     // A page that reads everything.
     let mut reading = TcpStream::connect(addr).expect("connect");
     reading
         .set_read_timeout(Some(Duration::from_secs(20)))
         .expect("timeout");
-    write!(reading, "GET /api/events HTTP/1.1\r\nHost: x\r\n\r\n").expect("request");
+    write!(
+        reading,
+        "GET /api/events HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n"
+    )
+    .expect("request");
     let reader = std::thread::spawn(move || {
         let mut last = None;
         for line in BufReader::new(reading).lines() {
@@ -261,4 +270,123 @@ fn a_client_that_stops_reading_is_dropped_and_the_others_get_every_update() {
     let (_, health) = http(addr, "GET", "/healthz", None, "");
     assert!(health.contains("\"frame_sets\":400"), "{health}");
     drop(stalled.flush());
+}
+
+/// A raw request with the Host header given (`None`: no Host line), HTTP/1.1 or 1.0.
+fn with_host(addr: SocketAddr, version: &str, method: &str, path: &str, host: Option<&str>) -> u16 {
+    let mut s = TcpStream::connect(addr).expect("connect");
+    s.set_read_timeout(Some(Duration::from_secs(10)))
+        .expect("timeout");
+    let host = host.map(|h| format!("Host: {h}\r\n")).unwrap_or_default();
+    let body = r#"{"action":"pause"}"#;
+    write!(
+        s,
+        "{method} {path} {version}\r\n{host}Connection: close\r\nAuthorization: Bearer {TOKEN}\r\nContent-Length: {}\r\n\r\n{}",
+        if method == "POST" { body.len() } else { 0 },
+        if method == "POST" { body } else { "" }
+    )
+    .expect("write");
+    // The status line is enough (the event stream never ends).
+    let mut line = String::new();
+    let _ = BufReader::new(s).read_line(&mut line);
+    line.split_whitespace()
+        .nth(1)
+        .and_then(|c| c.parse().ok())
+        .unwrap_or(0)
+}
+
+#[test]
+fn every_route_answers_only_the_hosts_it_knows() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let (log, _) = DecisionLog::open(&tmp.path().join("decisions.jsonl"), false).expect("log");
+    let controls = Arc::new(LogControls(Mutex::new((log, None))));
+    let mut cfg = ConsoleConfig::new("127.0.0.1:0".parse().expect("addr"), TOKEN.into());
+    cfg.cameras = vec!["down".into()];
+    cfg.hosts = vec!["boat.local".into()];
+    let console = Console::start(cfg, controls).expect("console starts");
+    let addr = console.local_addr();
+    let port = addr.port();
+    console.publish(&record(0, "first"), Published::default());
+    let routes = [
+        ("GET", "/"),
+        ("GET", "/app.js"),
+        ("GET", "/style.css"),
+        ("GET", "/api/state"),
+        ("GET", "/api/events"),
+        ("GET", "/api/frame/down"),
+        ("POST", "/api/control"),
+        ("GET", "/metrics"),
+        ("GET", "/healthz"),
+        ("GET", "/no-such-route"),
+    ];
+    let foreign = [
+        Some("evil.example".to_string()),
+        Some(format!("evil.example:{port}")),
+        Some(format!("localhost.evil.example:{port}")),
+        Some(format!("127.0.0.2:{port}")),
+        Some(format!("boat.local.evil.example:{port}")),
+        Some(String::new()),
+        None,
+    ];
+    let known = [
+        addr.to_string(),
+        "127.0.0.1".to_string(),
+        format!("localhost:{port}"),
+        "localhost".to_string(),
+        format!("[::1]:{port}"),
+        format!("BOAT.local:{port}"),
+    ];
+    let mut refused = 0;
+    for (method, path) in routes {
+        for host in &foreign {
+            let code = with_host(addr, "HTTP/1.1", method, path, host.as_deref());
+            assert_eq!(code, 421, "{method} {path} with Host {host:?}");
+            refused += 1;
+        }
+        // A request in absolute form is judged by its authority.
+        let code = with_host(
+            addr,
+            "HTTP/1.1",
+            method,
+            &format!("http://evil.example:{port}{path}"),
+            Some(&addr.to_string()),
+        );
+        assert_eq!(code, 421, "{method} absolute-form {path}");
+        refused += 1;
+        for host in &known {
+            let code = with_host(addr, "HTTP/1.1", method, path, Some(host));
+            assert!(
+                code != 421 && code != 0,
+                "{method} {path} with Host {host}: {code}"
+            );
+        }
+    }
+    // What each route answers a known host, for the record.
+    let host = format!("boat.local:{port}");
+    assert_eq!(
+        with_host(addr, "HTTP/1.1", "GET", "/api/state", Some(&host)),
+        200
+    );
+    assert_eq!(
+        with_host(addr, "HTTP/1.1", "GET", "/no-such-route", Some(&host)),
+        404
+    );
+    // An HTTP/1.0 client without a Host is no browser: answered.
+    assert_eq!(with_host(addr, "HTTP/1.0", "GET", "/healthz", None), 200);
+    let (_, metrics) = http(addr, "GET", "/metrics", None, "");
+    assert!(
+        metrics.contains(&format!("rgs_console_hosts_refused_total {refused}")),
+        "{metrics}"
+    );
+}
+
+#[test]
+fn a_bad_host_name_is_refused_at_start() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let (log, _) = DecisionLog::open(&tmp.path().join("decisions.jsonl"), false).expect("log");
+    let controls = Arc::new(LogControls(Mutex::new((log, None))));
+    let mut cfg = ConsoleConfig::new("127.0.0.1:0".parse().expect("addr"), TOKEN.into());
+    cfg.hosts = vec!["boat local".into()];
+    let err = Console::start(cfg, controls).expect_err("refused");
+    assert!(err.to_string().contains("`boat local`"), "{err}");
 }

@@ -1,7 +1,9 @@
 //! From received lines to fixes on the track, counting what was refused and why.
 
+use crate::gate::{Gate, Refusal, Verdict};
 use crate::sentence::{DAY_MS, Sentence, SentenceError, parse_sentence};
 use crate::track::{Fix, SharedTrack};
+use std::net::SocketAddr;
 use std::sync::{Arc, Mutex, PoisonError};
 
 /// The last fix a source added.
@@ -32,15 +34,43 @@ pub struct GpsStatus {
     pub bad_checksum: u64,
     /// Lines refused for another reason (not NMEA, too long, fields that do not parse).
     pub rejected: u64,
+    /// Fixes refused as out of reach of the track at `max_speed_mps` ([`Refusal::Implausible`]).
+    pub implausible: u64,
+    /// Fixes refused as older than the newest on the track ([`Refusal::OutOfOrder`]).
+    pub out_of_order: u64,
+    /// Fixes refused as dated ahead of this machine's clock ([`Refusal::Future`]).
+    pub future: u64,
+    /// Times the track started again from refused fixes that agreed with each other (see
+    /// [`crate::Gate`]).
+    pub restarts: u64,
+    /// Datagrams dropped for coming from a sender not in `gps.nmea_udp.senders`.
+    pub foreign_datagrams: u64,
+    /// The last fix refused, and why.
+    pub last_refusal: Option<Refusal>,
+    /// The last fix refused as implausible (a jump).
+    pub last_implausible: Option<Refusal>,
+    /// The last fix refused as out of order.
+    pub last_out_of_order: Option<Refusal>,
+    /// The last fix refused as from the future.
+    pub last_future: Option<Refusal>,
+    /// The sender of the last datagram dropped as foreign.
+    pub last_foreign: Option<SocketAddr>,
     /// The last fix added.
     pub last_fix: Option<LastFix>,
     /// The last thing that went wrong (a refused sentence, or the source's I/O error).
     pub last_error: Option<String>,
     /// The source's `max_fix_age_ms`.
     pub max_fix_age_ms: u64,
+    /// The source's `max_speed_mps`.
+    pub max_speed_mps: f64,
 }
 
 impl GpsStatus {
+    /// Fixes refused, for any reason ([`Refusal`]).
+    pub fn refused(&self) -> u64 {
+        self.implausible + self.out_of_order + self.future
+    }
+
     /// Whether the GPS counts as lost at `now_ms` (this machine's clock, ms since the Unix
     /// epoch): no fix received for more than `max_fix_age_ms`, or none ever.
     pub fn lost(&self, now_ms: i64) -> bool {
@@ -74,16 +104,21 @@ impl Decoder {
     }
 
     /// The fix a sentence gives, received at `received_ms` (wall clock, ms since the Unix
-    /// epoch); `None` when it gives none.
+    /// epoch); `None` when it gives none. An `RMC` with a date dates the `GGA`s after it
+    /// ([`Decoder::decode`] and [`Decoder::note`] in one).
     pub fn fix(&mut self, sentence: &Sentence, received_ms: i64) -> Option<Fix> {
+        let fix = self.decode(sentence, received_ms)?;
+        self.note(sentence, &fix);
+        Some(fix)
+    }
+
+    /// The fix a sentence gives, without taking its date for later `GGA`s.
+    pub fn decode(&self, sentence: &Sentence, received_ms: i64) -> Option<Fix> {
         let (time_ms, (lat, lon)) = match sentence {
             Sentence::Rmc(r) if r.valid => {
                 let pos = r.position?;
                 match r.time_ms() {
-                    Some(t) => {
-                        self.last_rmc = Some((t, received_ms));
-                        (t, pos)
-                    }
+                    Some(t) => (t, pos),
                     None => (self.date_time_of_day(r.time_of_day_ms?, received_ms), pos),
                 }
             }
@@ -105,6 +140,16 @@ impl Decoder {
         })
     }
 
+    /// Takes the date of an `RMC` whose fix went onto the track for the `GGA`s after it (a
+    /// refused `RMC` dates nothing).
+    pub fn note(&mut self, sentence: &Sentence, fix: &Fix) {
+        if let Sentence::Rmc(r) = sentence
+            && r.time_ms().is_some()
+        {
+            self.last_rmc = Some((fix.time_ms, fix.received_ms));
+        }
+    }
+
     /// A time of day on the day that puts it nearest the reference instant.
     fn date_time_of_day(&self, time_of_day_ms: i64, received_ms: i64) -> i64 {
         let reference = match self.last_rmc {
@@ -122,23 +167,45 @@ impl Decoder {
     }
 }
 
+/// What became of a line's fix.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Taken {
+    /// Added to the track.
+    Fix(Fix),
+    /// Added, the track starting again from it and the refused fixes that agreed with it.
+    Restarted(Fix),
+    /// Refused by the [`Gate`].
+    Refused(Refusal),
+    /// The sentence gives no fix.
+    NoFix,
+}
+
 /// Lines in, fixes onto a [`SharedTrack`], counts into a [`GpsStatus`]: what a source
 /// thread runs, and what a test or a replay of a log can drive by hand.
 #[derive(Debug)]
 pub struct NmeaFeed {
     decoder: Decoder,
+    gate: Gate,
     track: SharedTrack,
     status: Arc<Mutex<GpsStatus>>,
 }
 
 impl NmeaFeed {
-    /// A feed onto an empty track with this limit.
+    /// A feed onto an empty track with this limit, for a boat no faster than the profile's
+    /// default `max_speed_mps` (10 m/s).
     pub fn new(max_fix_age_ms: u32) -> NmeaFeed {
+        NmeaFeed::with_max_speed(max_fix_age_ms, rgs_profile::MaxSpeedMps::DEFAULT.get())
+    }
+
+    /// A feed onto an empty track with these limits.
+    pub fn with_max_speed(max_fix_age_ms: u32, max_speed_mps: f64) -> NmeaFeed {
         NmeaFeed {
             decoder: Decoder::new(),
+            gate: Gate::new(max_speed_mps),
             track: SharedTrack::new(max_fix_age_ms),
             status: Arc::new(Mutex::new(GpsStatus {
                 max_fix_age_ms: u64::from(max_fix_age_ms),
+                max_speed_mps,
                 ..GpsStatus::default()
             })),
         }
@@ -163,30 +230,80 @@ impl NmeaFeed {
     }
 
     /// One line (one sentence), received at `received_ms`. Returns the fix it added, if
-    /// any; a refused sentence is counted and its error returned.
+    /// any; a refused sentence is counted and its error returned; a fix refused by the
+    /// [`Gate`] is counted and gives `Ok(None)` (see [`NmeaFeed::take`]).
     pub fn line(&mut self, line: &str, received_ms: i64) -> Result<Option<Fix>, SentenceError> {
+        self.take(line, received_ms).map(|t| match t {
+            Taken::Fix(f) | Taken::Restarted(f) => Some(f),
+            Taken::Refused(_) | Taken::NoFix => None,
+        })
+    }
+
+    /// One line, as [`NmeaFeed::line`], saying what became of its fix.
+    pub fn take(&mut self, line: &str, received_ms: i64) -> Result<Taken, SentenceError> {
         let parsed = parse_sentence(line);
-        let fix = match &parsed {
-            Ok(s) => self.decoder.fix(s, received_ms),
-            Err(_) => None,
+        let taken = match &parsed {
+            Ok(s) => match self.decoder.decode(s, received_ms) {
+                None => Taken::NoFix,
+                Some(f) => {
+                    let gate = &mut self.gate;
+                    let taken = self.track.with_mut(|t| match gate.judge(t, f) {
+                        Verdict::Take => {
+                            t.push(f);
+                            Taken::Fix(f)
+                        }
+                        Verdict::Restart(fixes) => {
+                            t.restart(fixes);
+                            Taken::Restarted(f)
+                        }
+                        Verdict::Refuse(r) => Taken::Refused(r),
+                    });
+                    if matches!(taken, Taken::Fix(_) | Taken::Restarted(_)) {
+                        self.decoder.note(s, &f);
+                    }
+                    taken
+                }
+            },
+            Err(_) => Taken::NoFix,
         };
-        if let Some(f) = fix {
-            self.track.push(f);
-        }
         let mut st = self.lock_status();
         match &parsed {
             Ok(s) => {
                 st.sentences_ok += 1;
-                if let Some(f) = fix {
-                    st.fixes += 1;
-                    st.last_fix = Some(LastFix {
-                        time_ms: f.time_ms,
-                        lat: f.lat,
-                        lon: f.lon,
-                        received_ms,
-                    });
-                } else if matches!(s, Sentence::Gga(_) | Sentence::Rmc(_)) {
-                    st.no_fix += 1;
+                match taken {
+                    Taken::Fix(f) | Taken::Restarted(f) => {
+                        st.fixes += 1;
+                        st.restarts += u64::from(matches!(taken, Taken::Restarted(_)));
+                        st.last_fix = Some(LastFix {
+                            time_ms: f.time_ms,
+                            lat: f.lat,
+                            lon: f.lon,
+                            received_ms,
+                        });
+                    }
+                    Taken::Refused(r) => {
+                        match r {
+                            Refusal::Future { .. } => {
+                                st.future += 1;
+                                st.last_future = Some(r);
+                            }
+                            Refusal::OutOfOrder { .. } => {
+                                st.out_of_order += 1;
+                                st.last_out_of_order = Some(r);
+                            }
+                            Refusal::Implausible { .. } => {
+                                st.implausible += 1;
+                                st.last_implausible = Some(r);
+                            }
+                        }
+                        st.last_refusal = Some(r);
+                        st.last_error = Some(r.to_string());
+                    }
+                    Taken::NoFix => {
+                        if matches!(s, Sentence::Gga(_) | Sentence::Rmc(_)) {
+                            st.no_fix += 1;
+                        }
+                    }
                 }
             }
             Err(e) => {
@@ -199,7 +316,7 @@ impl NmeaFeed {
             }
         }
         drop(st);
-        parsed.map(|_| fix)
+        parsed.map(|_| taken)
     }
 
     /// The lines of a chunk of text (a datagram: one or more sentences), each as
@@ -210,10 +327,22 @@ impl NmeaFeed {
             if line.trim().is_empty() {
                 continue;
             }
-            if let Err(e) = self.line(line, received_ms) {
-                tracing::debug!(error = %e, "NMEA sentence refused");
+            match self.take(line, received_ms) {
+                Err(e) => tracing::debug!(error = %e, "NMEA sentence refused"),
+                Ok(Taken::Refused(r)) => tracing::debug!(refusal = %r, "GPS fix refused"),
+                Ok(Taken::Restarted(f)) => {
+                    tracing::debug!(time_ms = f.time_ms, "GPS track started again")
+                }
+                Ok(_) => {}
             }
         }
+    }
+
+    /// Counts a datagram dropped for coming from a sender not allowed.
+    pub(crate) fn foreign(&mut self, from: SocketAddr) {
+        let mut st = self.lock_status();
+        st.foreign_datagrams += 1;
+        st.last_foreign = Some(from);
     }
 
     /// Counts a line dropped for being longer than `max` bytes.

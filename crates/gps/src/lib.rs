@@ -30,6 +30,14 @@
 //! - Fix times are UTC, ms since the Unix epoch: `RMC` gives date and time; `GGA` gives the
 //!   time of day, dated by the latest `RMC` (else by this machine's clock), across
 //!   midnight to the nearer day ([`Decoder`]).
+//! - A fix is judged before it goes on the track ([`Gate`]): one dated ahead of this
+//!   machine's clock, older than the newest fix, or out of reach of the track at the
+//!   profile's `gps.max_speed_mps` is refused and counted ([`GpsStatus::implausible`],
+//!   [`GpsStatus::out_of_order`], [`GpsStatus::future`]), and the track keeps its fixes.
+//!   Refused fixes that agree with each other for 10 s, with nothing taken meanwhile,
+//!   start the track again.
+//! - A `nmea_udp` source with `senders` reads datagrams from those addresses only; the
+//!   others are dropped and counted ([`GpsStatus::foreign_datagrams`]).
 //! - [`FixTrack::at`] interpolates between the two fixes around a time and refuses
 //!   ([`NoFix::TooOld`]) when the nearest fix is more than `max_fix_age_ms` away.
 //! - A source thread that fails (the socket, a serial adapter unplugged) logs the error
@@ -37,12 +45,17 @@
 //!   [`GpsSource`] is dropped.
 
 mod feed;
+mod gate;
 mod sentence;
 mod source;
 mod track;
 mod tty;
 
-pub use feed::{Decoder, GpsStatus, LastFix, NmeaFeed};
+pub use feed::{Decoder, GpsStatus, LastFix, NmeaFeed, Taken};
+pub use gate::{
+    FUTURE_TOLERANCE_MS, Gate, POSITION_SCATTER_M, REACQUIRE_FIXES, REACQUIRE_MS, Refusal, Verdict,
+    distance_m, reach_m,
+};
 pub use sentence::{Gga, MAX_SENTENCE_LEN, Rmc, Sentence, SentenceError, checksum, parse_sentence};
 pub use source::{GpsError, GpsSource, now_ms};
 pub use track::{Fix, FixTrack, Located, NoFix, SharedTrack};

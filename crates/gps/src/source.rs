@@ -87,40 +87,73 @@ impl GpsSource {
     /// a serial port opened and set, before this returns (an error here is the
     /// configuration's); later errors are logged and retried by the thread.
     pub fn start(gps: &rgs_profile::Gps) -> Result<GpsSource, GpsError> {
-        let max_age = gps.max_fix_age_ms.get();
+        let feed = NmeaFeed::with_max_speed(gps.max_fix_age_ms.get(), gps.max_speed_mps.get());
         match &gps.input {
-            rgs_profile::GpsInput::NmeaUdp(addr) => GpsSource::udp(addr.as_str(), max_age),
+            rgs_profile::GpsInput::NmeaUdp(udp) => GpsSource::udp_feed(udp, feed),
             rgs_profile::GpsInput::NmeaSerial(s) => {
-                GpsSource::serial(s.device.as_path(), s.baud.get(), max_age)
+                GpsSource::serial_feed(s.device.as_path(), s.baud.get(), feed)
             }
         }
     }
 
-    /// NMEA datagrams on a UDP socket bound to `addr` (`host:port`; port 0 picks a free
-    /// one, see [`GpsSource::local_addr`]).
+    /// NMEA datagrams from any sender on a UDP socket bound to `addr` (`host:port`; port 0
+    /// picks a free one, see [`GpsSource::local_addr`]), the profile's default
+    /// `max_speed_mps`.
     pub fn udp(addr: &str, max_fix_age_ms: u32) -> Result<GpsSource, GpsError> {
+        GpsSource::udp_with(addr, None, NmeaFeed::new(max_fix_age_ms))
+    }
+
+    fn udp_feed(udp: &rgs_profile::NmeaUdp, feed: NmeaFeed) -> Result<GpsSource, GpsError> {
+        GpsSource::udp_with(udp.listen.as_str(), udp.senders.clone(), feed)
+    }
+
+    /// NMEA datagrams on a UDP socket bound to `addr` into `feed`, from the `senders` only
+    /// (`None`: any); a datagram from another address is dropped and counted
+    /// ([`GpsStatus::foreign_datagrams`]).
+    pub fn udp_with(
+        addr: &str,
+        senders: Option<Vec<rgs_profile::SenderAddr>>,
+        feed: NmeaFeed,
+    ) -> Result<GpsSource, GpsError> {
         let target = resolve(addr)?;
         let sock = bind(target).map_err(|source| GpsError::Bind {
             addr: addr.to_string(),
             source,
         })?;
         let local = sock.local_addr().ok();
-        let feed = NmeaFeed::new(max_fix_age_ms);
-        let describe = format!("udp {}", local.unwrap_or(target));
+        let describe = match &senders {
+            None => format!("udp {}", local.unwrap_or(target)),
+            Some(s) => format!(
+                "udp {} from {}",
+                local.unwrap_or(target),
+                s.iter()
+                    .map(ToString::to_string)
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ),
+        };
         GpsSource::spawn(feed, describe, local, move |feed, stop, describe| {
-            run_udp(sock, target, feed, stop, describe)
+            let accepts = |from: SocketAddr| {
+                senders
+                    .as_ref()
+                    .is_none_or(|s| s.iter().any(|a| a.matches(from)))
+            };
+            run_udp(sock, target, &accepts, feed, stop, describe)
         })
     }
 
-    /// NMEA lines from a serial port at `baud`.
+    /// NMEA lines from a serial port at `baud`, the profile's default `max_speed_mps`.
     pub fn serial(device: &Path, baud: u32, max_fix_age_ms: u32) -> Result<GpsSource, GpsError> {
+        GpsSource::serial_feed(device, baud, NmeaFeed::new(max_fix_age_ms))
+    }
+
+    fn serial_feed(device: &Path, baud: u32, feed: NmeaFeed) -> Result<GpsSource, GpsError> {
         let speed = tty::speed(baud).ok_or(GpsError::Baud { baud })?;
         let port = tty::open_raw(device, speed).map_err(|source| GpsError::Open {
             device: device.to_path_buf(),
             baud,
             source,
         })?;
-        let feed = NmeaFeed::new(max_fix_age_ms);
         let describe = format!("serial {} at {baud} baud", device.display());
         let device = device.to_path_buf();
         GpsSource::spawn(feed, describe, None, move |feed, stop, describe| {
@@ -228,7 +261,14 @@ fn pause(wait: Duration, stop: &AtomicBool) -> bool {
     !stop.load(Ordering::Relaxed)
 }
 
-fn run_udp(sock: UdpSocket, addr: SocketAddr, feed: &mut NmeaFeed, stop: &AtomicBool, what: &str) {
+fn run_udp(
+    sock: UdpSocket,
+    addr: SocketAddr,
+    accepts: &dyn Fn(SocketAddr) -> bool,
+    feed: &mut NmeaFeed,
+    stop: &AtomicBool,
+    what: &str,
+) {
     let mut sock = Some(sock);
     let mut retry = RETRY_FIRST;
     let mut buf = vec![0u8; 65_536];
@@ -252,6 +292,7 @@ fn run_udp(sock: UdpSocket, addr: SocketAddr, feed: &mut NmeaFeed, stop: &Atomic
             continue;
         };
         match s.recv_from(&mut buf) {
+            Ok((_, from)) if !accepts(from) => feed.foreign(from),
             Ok((n, _)) => {
                 let text = String::from_utf8_lossy(&buf[..n]);
                 feed.text(&text, now_ms());

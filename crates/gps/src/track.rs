@@ -92,19 +92,20 @@ impl FixTrack {
     }
 
     /// The fixes, oldest first.
-    pub fn fixes(&self) -> impl Iterator<Item = &Fix> {
+    pub fn fixes(&self) -> impl DoubleEndedIterator<Item = &Fix> + ExactSizeIterator {
         self.fixes.iter()
     }
 
     /// Adds a fix in time order. A fix at the time of one held replaces it (`GGA` and
     /// `RMC` of one epoch give one fix). A fix more than [`FixTrack::SPAN_MS`] before the
-    /// newest means the receiver's clock went back (a restart, a replayed log): the track
-    /// starts again from it. The oldest fixes go when the span or the capacity is passed.
-    pub fn push(&mut self, fix: Fix) {
+    /// newest is not kept (it would be the first to go); nothing else is dropped for it.
+    /// The oldest fixes go when the span or the capacity is passed. Returns whether the
+    /// fix was kept. (What a source feeds is judged first: see [`crate::Gate`].)
+    pub fn push(&mut self, fix: Fix) -> bool {
         if let Some(newest) = self.newest()
             && fix.time_ms < newest.time_ms - Self::SPAN_MS
         {
-            self.fixes.clear();
+            return false;
         }
         let at = self.fixes.partition_point(|f| f.time_ms < fix.time_ms);
         match self.fixes.get_mut(at) {
@@ -119,6 +120,15 @@ impl FixTrack {
                 .is_some_and(|f| f.time_ms < newest - Self::SPAN_MS)
         {
             self.fixes.pop_front();
+        }
+        true
+    }
+
+    /// Starts the track again from `fixes` (the old fixes go).
+    pub fn restart(&mut self, fixes: impl IntoIterator<Item = Fix>) {
+        self.fixes.clear();
+        for f in fixes {
+            self.push(f);
         }
     }
 
@@ -209,8 +219,8 @@ impl SharedTrack {
     }
 
     /// [`FixTrack::push`].
-    pub fn push(&self, fix: Fix) {
-        self.with_mut(|t| t.push(fix));
+    pub fn push(&self, fix: Fix) -> bool {
+        self.with_mut(|t| t.push(fix))
     }
 
     /// Runs `f` on the track (a copy of it: `with(Clone::clone)`).
@@ -218,7 +228,7 @@ impl SharedTrack {
         f(&self.0.lock().unwrap_or_else(PoisonError::into_inner))
     }
 
-    fn with_mut<R>(&self, f: impl FnOnce(&mut FixTrack) -> R) -> R {
+    pub(crate) fn with_mut<R>(&self, f: impl FnOnce(&mut FixTrack) -> R) -> R {
         f(&mut self.0.lock().unwrap_or_else(PoisonError::into_inner))
     }
 }

@@ -117,14 +117,21 @@ fn gga_takes_the_date_of_the_latest_rmc_across_midnight() {
         .line(&gga("GP", midnight + 200, 1.0, 2.0, 1), wall + 300)
         .expect("gga");
     assert_eq!(f.map(|f| f.time_ms), Some(midnight + 200), "the next day");
-    let f = feed
-        .line(&gga("GP", midnight - 50, 1.0, 2.0, 1), wall + 350)
-        .expect("gga");
+    // A late one is dated the day before (and, older than the newest fix, not taken).
+    let late = parse_sentence(&gga("GP", midnight - 50, 1.0, 2.0, 1)).expect("gga");
+    let mut decoder = rgs_gps::Decoder::new();
+    let first = parse_sentence(&rmc("GP", midnight - 100, 1.0, 2.0, 'A')).expect("rmc");
+    assert!(decoder.fix(&first, wall).is_some());
     assert_eq!(
-        f.map(|f| f.time_ms),
+        decoder.decode(&late, wall + 350).map(|f| f.time_ms),
         Some(midnight - 50),
         "a late one, the day before"
     );
+    let f = feed
+        .line(&gga("GP", midnight - 50, 1.0, 2.0, 1), wall + 350)
+        .expect("gga");
+    assert_eq!(f, None);
+    assert_eq!(feed.status().out_of_order, 1);
 }
 
 #[test]

@@ -74,7 +74,10 @@ fn wait_for(source: &GpsSource, what: &str, ok: impl Fn(&rgs_gps::GpsStatus) -> 
 
 #[test]
 fn replayed_stream_with_bad_checksums_and_a_dropout() {
-    let source = GpsSource::udp("127.0.0.1:0", MAX_AGE_MS).expect("binds");
+    // The stream's boat makes about 24 m/s (a fast track, for interpolation to show): the
+    // speed limit is set above it.
+    let feed = rgs_gps::NmeaFeed::with_max_speed(MAX_AGE_MS, 50.0);
+    let source = GpsSource::udp_with("127.0.0.1:0", None, feed).expect("binds");
     let target = source.local_addr().expect("a bound address");
     assert_eq!(source.status().fixes, 0);
     assert_eq!(source.at(T0), Err(NoFix::Empty));

@@ -85,6 +85,8 @@ fn serial_source_on_a_pty_survives_an_unplug() {
             baud: BaudRate::try_from(4800).expect("standard"),
         }),
         max_fix_age_ms: FixAgeMs::try_from(2000).expect("in range"),
+        // The stream's boat makes about 74 m/s (steps that show in a 5-decimal position).
+        max_speed_mps: rgs_profile::MaxSpeedMps::try_from(100.0).expect("in range"),
     };
     let source = GpsSource::start(&gps).expect("opens the pty");
     assert!(
@@ -130,7 +132,8 @@ fn serial_source_on_a_pty_survives_an_unplug() {
     let mut pty = openpty();
     link(&pty.path, &device);
     let t = T0 + 60_000;
-    let again = format!("{}\r\n", rmc("GN", t, 48.2, 11.6, 'A'));
+    // A minute later, 2.6 km on (within reach at the limit).
+    let again = format!("{}\r\n", rmc("GN", t, 48.12, 11.52, 'A'));
     let start = Instant::now();
     // Until the source has the new port open, what is written may be flushed on open:
     // keep sending, as a GPS does.
@@ -143,6 +146,6 @@ fn serial_source_on_a_pty_survives_an_unplug() {
         pty.master.write_all(again.as_bytes()).expect("write");
         std::thread::sleep(Duration::from_millis(100));
     }
-    assert!(source.at(t).is_ok_and(|p| (p.lat - 48.2).abs() < 1e-9));
+    assert!(source.at(t).is_ok_and(|p| (p.lat - 48.12).abs() < 1e-9));
     drop(source);
 }

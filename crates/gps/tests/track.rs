@@ -103,8 +103,14 @@ fn bounded_by_span_and_capacity() {
     }
     let oldest = t.fixes().next().map(|f| f.time_ms);
     assert_eq!(oldest, Some(699_000 - FixTrack::SPAN_MS));
-    // The receiver's clock goes back by more than the span: the track starts again.
-    t.push(fix(5_000, 9.0, 9.0));
+    // A fix from before the span is not kept, and the track keeps what it had (a fix dated
+    // back by a spoofer or a reset receiver never empties it).
+    let len = t.len();
+    assert!(!t.push(fix(5_000, 9.0, 9.0)));
+    assert_eq!(t.len(), len);
+    assert!(t.at(699_000).is_ok_and(|p| p.lat == 0.0));
+    // Starting again is explicit.
+    t.restart([fix(5_000, 9.0, 9.0)]);
     assert_eq!(t.len(), 1);
     assert!(t.at(5_000).is_ok_and(|p| p.lat == 9.0));
 }

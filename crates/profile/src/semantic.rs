@@ -170,6 +170,21 @@ impl Checker<'_> {
                 ),
             );
         }
+        // The GPS refuses fixes faster than its maximum: at or below the survey speed it
+        // would refuse the boat's own track.
+        if let Some(g) = &p.gps
+            && g.max_speed_mps.get() <= v.speed_mps.get()
+        {
+            self.error(
+                "gps-max-speed-below-survey-speed",
+                "gps.max_speed_mps",
+                format!(
+                    "the GPS would refuse fixes faster than {} m/s, but the boat surveys at {} m/s (`vessel.speed_mps`): give a maximum well above the survey speed (default 10)",
+                    g.max_speed_mps.get(),
+                    v.speed_mps.get()
+                ),
+            );
+        }
     }
 
     fn providers(&mut self, p: &Profile) {

@@ -22,6 +22,9 @@ pub struct ServeOptions {
     pub token: String,
     /// The token came from [`TOKEN_ENV`] (it is then not printed).
     pub token_from_env: bool,
+    /// Host names the console answers to besides its address and localhost
+    /// (`--serve-host`).
+    pub hosts: Vec<String>,
 }
 
 impl ServeOptions {
@@ -106,6 +109,7 @@ pub fn config(plan: &RunPlan, serve: &ServeOptions) -> ConsoleConfig {
     cfg.cameras = p.cameras.iter().map(|c| c.id.to_string()).collect();
     cfg.alpha = p.decision.alpha.map(|a| a.get());
     cfg.budget_ms = plan.budget_ms();
+    cfg.hosts = serve.hosts.clone();
     cfg
 }
 

@@ -2,17 +2,71 @@
 //! the fix nearest the set's time, interpolated between fixes, refused when further away than
 //! `max_fix_age_ms`. Without a fresh fix the set keeps its frames' EXIF position, if any, and
 //! the dispensers fall back to time x speed as they do without GPS. Losing and regaining the
-//! GPS are logged once each.
+//! GPS are logged once each; fixes the source refused (a jump beyond `gps.max_speed_mps`, out
+//! of order, from the future) and datagrams from senders not allowed are logged with what
+//! was refused, at most one line of each kind per [`REPORT_EVERY`], with the count since the
+//! last line, so a flood of spoofed sentences cannot flood the log.
 
 use super::record::SetInfo;
-use rgs_gps::GpsSource;
+use rgs_gps::{GpsSource, GpsStatus, Refusal};
 use rgs_survey::{FixSource, Gps, GpsFix};
+use std::time::{Duration, Instant};
+
+/// The shortest time between two log lines about refused fixes of one kind.
+pub const REPORT_EVERY: Duration = Duration::from_secs(10);
+
+/// The kinds of refusal reported, each on its own line.
+#[derive(Debug, Clone, Copy)]
+enum Kind {
+    Jump,
+    OutOfOrder,
+    Future,
+    Foreign,
+    Restart,
+}
+
+impl Kind {
+    const ALL: [Kind; 5] = [
+        Kind::Jump,
+        Kind::OutOfOrder,
+        Kind::Future,
+        Kind::Foreign,
+        Kind::Restart,
+    ];
+
+    fn count(self, s: &GpsStatus) -> u64 {
+        match self {
+            Kind::Jump => s.implausible,
+            Kind::OutOfOrder => s.out_of_order,
+            Kind::Future => s.future,
+            Kind::Foreign => s.foreign_datagrams,
+            Kind::Restart => s.restarts,
+        }
+    }
+
+    fn last(self, s: &GpsStatus) -> Option<Refusal> {
+        match self {
+            Kind::Jump => s.last_implausible,
+            Kind::OutOfOrder => s.last_out_of_order,
+            Kind::Future => s.last_future,
+            Kind::Foreign | Kind::Restart => None,
+        }
+    }
+}
+
+/// What was last logged of one kind.
+#[derive(Debug, Default, Clone, Copy)]
+struct Reported {
+    count: u64,
+    at: Option<Instant>,
+}
 
 /// The run's GPS and whether it is lost.
 #[derive(Debug)]
 pub struct Position {
     source: GpsSource,
     lost: Option<bool>,
+    reported: [Reported; 5],
 }
 
 impl Position {
@@ -20,12 +74,21 @@ impl Position {
     /// a taken port or a missing device stops the run before its first frame set).
     pub fn start(gps: &rgs_profile::Gps) -> Result<Position, rgs_gps::GpsError> {
         let source = GpsSource::start(gps)?;
-        tracing::info!(source = source.describe(), "GPS position source started");
-        Ok(Position { source, lost: None })
+        tracing::info!(
+            source = source.describe(),
+            max_speed_mps = gps.max_speed_mps.get(),
+            "GPS position source started"
+        );
+        Ok(Position {
+            source,
+            lost: None,
+            reported: [Reported::default(); 5],
+        })
     }
 
     /// Gives the set the boat's position at its time (its frames' time, else now).
     pub fn locate(&mut self, info: &mut SetInfo) {
+        self.report(info.seq);
         let t = info.timestamp_ms.unwrap_or_else(rgs_gps::now_ms);
         match self.source.at(t) {
             Ok(at) => {
@@ -61,6 +124,60 @@ impl Position {
         }
     }
 
+    /// Logs what the source refused since the last line of each kind, rate-limited.
+    fn report(&mut self, seq: u64) {
+        let s = self.source.status();
+        for (kind, done) in Kind::ALL.into_iter().zip(&mut self.reported) {
+            let total = kind.count(&s);
+            let new = total.saturating_sub(done.count);
+            if new == 0 || done.at.is_some_and(|t| t.elapsed() < REPORT_EVERY) {
+                continue;
+            }
+            *done = Reported {
+                count: total,
+                at: Some(Instant::now()),
+            };
+            let what = kind
+                .last(&s)
+                .map_or_else(String::new, |r| format!(": the last, {r}"));
+            match kind {
+                Kind::Jump => tracing::warn!(
+                    seq,
+                    refused = new,
+                    total,
+                    "GPS jump refused: {new} fixes out of reach of the track at gps.max_speed_mps {} m/s{what}",
+                    s.max_speed_mps
+                ),
+                Kind::OutOfOrder => tracing::warn!(
+                    seq,
+                    refused = new,
+                    total,
+                    "GPS fixes out of time order refused: {new}{what}"
+                ),
+                Kind::Future => tracing::warn!(
+                    seq,
+                    refused = new,
+                    total,
+                    "GPS fixes from the future refused: {new}{what}"
+                ),
+                Kind::Foreign => tracing::warn!(
+                    seq,
+                    dropped = new,
+                    total,
+                    "GPS datagrams from senders not in gps.nmea_udp.senders dropped: {new} (the last from {})",
+                    s.last_foreign
+                        .map_or_else(|| "?".to_string(), |a| a.to_string())
+                ),
+                Kind::Restart => tracing::warn!(
+                    seq,
+                    total,
+                    "GPS track started again from fixes that agreed with each other for {} s while the old track heard nothing",
+                    rgs_gps::REACQUIRE_MS / 1000
+                ),
+            }
+        }
+    }
+
     /// The GPS as the live console shows it.
     pub fn view(&self) -> rgs_console::GpsView {
         let s = self.source.status();
@@ -70,6 +187,12 @@ impl Position {
             last_fix_age_ms: s.last_fix.map(|f| now.saturating_sub(f.received_ms) as f64),
             sentences_ok: s.sentences_ok,
             bad_checksum: s.bad_checksum,
+            implausible: s.implausible,
+            out_of_order: s.out_of_order,
+            future: s.future,
+            restarts: s.restarts,
+            foreign_datagrams: s.foreign_datagrams,
+            last_refusal: s.last_refusal.map(|r| r.to_string()),
         }
     }
 }
