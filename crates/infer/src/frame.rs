@@ -82,15 +82,11 @@ fn sniff(bytes: &[u8]) -> Result<Format, FrameError> {
         Ok(image::ImageFormat::Jpeg) => Ok(Format::Jpeg),
         Ok(image::ImageFormat::Png) => Ok(Format::Png),
         Ok(image::ImageFormat::Tiff) => Ok(Format::Tiff),
-        _ => {
-            let magic = bytes
-                .iter()
-                .take(8)
-                .map(|b| format!("{b:02x}"))
-                .collect::<Vec<_>>()
-                .join(" ");
-            Err(FrameError::UnknownFormat { magic })
-        }
+        // The message names the size only: an error record never carries a file's bytes
+        // (a link to a system file must not leak its first bytes into a log).
+        _ => Err(FrameError::UnknownFormat {
+            bytes: bytes.len() as u64,
+        }),
     }
 }
 

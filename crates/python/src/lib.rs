@@ -10,6 +10,7 @@
 //! on Ray Data.
 
 mod analysis;
+mod archive;
 mod errors;
 mod log;
 mod plan;
@@ -30,5 +31,6 @@ fn _rgs(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(log::read_log, m)?)?;
     m.add_function(wrap_pyfunction!(log::replay, m)?)?;
     m.add_function(wrap_pyfunction!(log::eval_decisions, m)?)?;
+    m.add_function(wrap_pyfunction!(archive::survey_folder, m)?)?;
     Ok(())
 }

@@ -2,20 +2,21 @@
 //! model and the policies are loaded on first use and kept for the plan's life.
 
 use crate::analysis::{Analysis, Decision};
+use crate::archive;
 use crate::errors::{FrameError, chain, profile_error, rgs_err};
 use numpy::{PyReadonlyArray1, PyReadonlyArray3, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 use pyo3::pybacked::PyBackedBytes;
-use pyo3::types::{PyDict, PyList};
+use pyo3::types::{PyBytes, PyDict, PyList};
 use rgs::batch::{ArchivedFrame, decide_survey};
 use rgs::decide::Policies;
 use rgs::plan::{PlanError, RunPlan};
 use rgs::run::analyse::{CameraResult, analyse_frame, assemble};
 use rgs::run::survey_loop::camera_sides;
 use rgs_profile::ProfileInput;
-use rgs_survey::frames::{self, Frame, Payload};
+use rgs_survey::frames::{Frame, Payload};
 use rgs_survey::{Gps, StageLatency};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::Mutex;
 
 /// A checked profile ready to run: `analyze` frames, `decide` frame sets, re-decide a
@@ -120,7 +121,12 @@ enum Image {
     },
 }
 
-fn image_arg(image: &Bound<'_, PyAny>) -> PyResult<Image> {
+/// `image` as `analyze` takes it. An array is checked from its shape alone (H x W x 3, at
+/// most `max_pixels` pixels) before any of its bytes is copied, and read in its logical
+/// (C) order whatever its memory order or strides: a C-contiguous array is copied as it
+/// lies, any other (Fortran order, negative strides, a slice, a broadcast view) element by
+/// element through its strides.
+fn image_arg(image: &Bound<'_, PyAny>, max_pixels: u64, name: &str) -> PyResult<Image> {
     if let Ok(b) = image.extract::<PyBackedBytes>() {
         return Ok(Image::Bytes(b));
     }
@@ -132,19 +138,30 @@ fn image_arg(image: &Bound<'_, PyAny>) -> PyResult<Image> {
                 shape[0], shape[1], shape[2]
             )));
         }
-        let (h, w) = (shape[0], shape[1]);
-        let rgb = match a.as_slice() {
-            Ok(s) => s.to_vec(),
-            Err(_) => a.as_array().iter().copied().collect(),
-        };
-        let dim = |n: usize| {
+        let (h, w) = (shape[0] as u64, shape[1] as u64);
+        let pixels = h.saturating_mul(w);
+        if pixels > max_pixels {
+            let e = rgs_infer::FrameError::TooManyPixels {
+                width: w,
+                height: h,
+                pixels,
+                max: max_pixels,
+            };
+            return Err(FrameError::new_err(format!("frame {name}: {e}")));
+        }
+        let dim = |n: u64| {
             u32::try_from(n).map_err(|_| pyo3::exceptions::PyValueError::new_err("image too large"))
         };
-        return Ok(Image::Rgb {
-            width: dim(w)?,
-            height: dim(h)?,
-            rgb,
-        });
+        let (width, height) = (dim(w)?, dim(h)?);
+        let rgb = if a.is_c_contiguous() {
+            a.as_slice()
+                .map_err(|e| pyo3::exceptions::PyValueError::new_err(e.to_string()))?
+                .to_vec()
+        } else {
+            // ndarray iterates in logical order through the strides (negative ones too).
+            a.as_array().iter().copied().collect()
+        };
+        return Ok(Image::Rgb { width, height, rgb });
     }
     if let Ok(p) = image.extract::<PathBuf>() {
         return Ok(Image::Path(p));
@@ -311,7 +328,9 @@ impl Plan {
         camera: Option<String>,
         name: Option<String>,
     ) -> PyResult<Analysis> {
-        let image = image_arg(image)?;
+        let max_pixels = self.plan.inference.max_pixels;
+        let array_name = name.clone().unwrap_or_else(|| "<array>".to_string());
+        let image = image_arg(image, max_pixels, &array_name)?;
         let cam = camera.clone().unwrap_or_default();
         let (source, payload) = match image {
             Image::Path(p) => {
@@ -326,7 +345,7 @@ impl Plan {
                 },
             ),
             Image::Rgb { width, height, rgb } => (
-                name.unwrap_or_else(|| "<array>".to_string()),
+                array_name,
                 Payload::Raw {
                     width,
                     height,
@@ -459,9 +478,15 @@ impl Plan {
     /// camera id, or the frames themselves when the profile has one camera and the folder
     /// has no such sub-folder. Each row: `camera`, `source`, `path` (what to read),
     /// `timestamp_ms`, `lat`, `lon`, `refused` (an entry refused before reading) and `error`.
-    fn scan(&self, py: Python<'_>, folder: PathBuf) -> PyResult<Py<PyAny>> {
+    ///
+    /// With `root` (the archive the folder is an entry of), the survey folder and its
+    /// camera sub-folders are judged as entries too: a symbolic link among them is one
+    /// refused row per camera (`rgs run`'s refusal of a link) unless the cameras'
+    /// `symlinks: within-folder` allows it and it stays inside `root`.
+    #[pyo3(signature = (folder, root=None))]
+    fn scan(&self, py: Python<'_>, folder: PathBuf, root: Option<PathBuf>) -> PyResult<Py<PyAny>> {
         let listed = py
-            .detach(|| scan_survey(&self.plan, &folder))
+            .detach(|| archive::scan_survey(&self.plan, &folder, root.as_deref()))
             .map_err(crate::errors::RgsError::new_err)?;
         let out = PyList::empty(py);
         for f in listed {
@@ -487,6 +512,54 @@ impl Plan {
         Ok(out.into_any().unbind())
     }
 
+    /// A frame file's bytes, read by the runtime's frame reader as `rgs run` reads them:
+    /// with `root` (a manifest's folder), `path` is judged as an entry of that folder
+    /// (`lstat` first; a symbolic link refused unless the `camera`'s `symlinks:
+    /// within-folder` allows it and its target stays inside `root`; a regular file of at
+    /// most `max_frame_bytes`, refused on its size before a byte is read); without, `path`
+    /// is one a listing (`scan`) accepted, opened without following a link and checked
+    /// again. Raises `rgs.FrameError` with the message `rgs run` writes in the frame's
+    /// error record (`frame SOURCE: why`, `source` defaulting to the path) and `refused`
+    /// (true when the entry was refused before it was read).
+    #[pyo3(signature = (path, root=None, camera=None, source=None))]
+    fn read_frame<'py>(
+        &self,
+        py: Python<'py>,
+        path: PathBuf,
+        root: Option<PathBuf>,
+        camera: Option<String>,
+        source: Option<String>,
+    ) -> PyResult<Bound<'py, PyBytes>> {
+        let opts = archive::options(&self.plan, camera.as_deref())?;
+        let mut buf = Vec::new();
+        let read = py.detach(|| archive::read_frame(&path, root.as_deref(), &opts, &mut buf));
+        match read {
+            Ok(()) => Ok(PyBytes::new(py, &buf)),
+            Err(why) => {
+                let source = source.unwrap_or_else(|| path.display().to_string());
+                Err(archive::frame_error(py, &source, &why))
+            }
+        }
+    }
+
+    /// Checks an object-store entry from its metadata, before any byte is read, by the
+    /// rules (and in the words) of a file entry: `kind` is pyarrow's `FileType` name
+    /// (`File`, `Directory`, `NotFound`, ...), `size` its size. Raises `rgs.FrameError`
+    /// (`refused` true) as `read_frame` does.
+    #[pyo3(signature = (source, kind, size))]
+    fn check_object(
+        &self,
+        py: Python<'_>,
+        source: &str,
+        kind: &str,
+        size: Option<u64>,
+    ) -> PyResult<()> {
+        match archive::check_object(kind, size, self.max_frame_bytes()) {
+            None => Ok(()),
+            Some(why) => Err(archive::frame_error(py, source, &why)),
+        }
+    }
+
     fn __repr__(&self) -> String {
         format!(
             "<rgs.Plan {} ({}, {} level, cameras {})>",
@@ -496,37 +569,6 @@ impl Plan {
             self.camera_ids().join(", ")
         )
     }
-}
-
-fn scan_survey(plan: &RunPlan, folder: &Path) -> Result<Vec<Frame>, String> {
-    let mut out = Vec::new();
-    let cams = &plan.profile.cameras;
-    let has_sub = cams.iter().any(|c| folder.join(c.id.as_str()).is_dir());
-    for cam in cams {
-        let dir = if has_sub {
-            folder.join(cam.id.as_str())
-        } else if cams.len() == 1 {
-            folder.to_path_buf()
-        } else {
-            return Err(format!(
-                "{}: a survey folder for a profile with several cameras needs one sub-folder per camera ({})",
-                folder.display(),
-                cams.iter()
-                    .map(|c| c.id.to_string())
-                    .collect::<Vec<_>>()
-                    .join(", ")
-            ));
-        };
-        if !dir.is_dir() {
-            continue;
-        }
-        let o = rgs::run::sources::folder_options(plan, cam);
-        out.extend(
-            frames::folder(cam.id.as_str(), &dir, &o)
-                .map_err(|e| format!("camera `{}`: {}", cam.id, chain(&e)))?,
-        );
-    }
-    Ok(out)
 }
 
 /// A serde value as a Python object (through JSON, exactly as the log writes it).

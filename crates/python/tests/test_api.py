@@ -204,3 +204,154 @@ def test_path_bytes_and_array_give_rgs_analyzes_probabilities(moorea, rgs_bin, t
     for image in (png, png.read_bytes(), np.asarray(Image.open(png))):
         got = plan.analyze(image).probs
         assert np.array_equal(got, want), type(image)
+
+
+def _noise(h: int = 512, w: int = 896) -> np.ndarray:
+    return np.random.default_rng(25).integers(0, 256, (h, w, 3), dtype=np.uint8)
+
+
+def test_an_array_in_any_memory_order_is_read_as_its_c_ordered_copy():
+    plan = rgs.load(PROFILE)
+    rgb = _noise()
+    want = plan.analyze(np.ascontiguousarray(rgb)).probs
+    fortran = np.asfortranarray(rgb)
+    assert fortran.flags.f_contiguous and not fortran.flags.c_contiguous
+    assert np.array_equal(plan.analyze(fortran).probs, want), "Fortran order: bit for bit as its C copy"
+    # A strided view into a larger array (not contiguous at all).
+    big = np.zeros((rgb.shape[0] * 2, rgb.shape[1] * 2, 3), np.uint8)
+    big[::2, ::2] = rgb
+    view = big[::2, ::2]
+    assert not view.flags.c_contiguous and not view.flags.f_contiguous
+    assert np.array_equal(plan.analyze(view).probs, want)
+    # Negative strides (a flipped frame, channels reversed): as their C-ordered copies.
+    for v in (rgb[::-1, ::-1], rgb[:, :, ::-1], np.asfortranarray(rgb)[::-1]):
+        assert any(s < 0 for s in v.strides)
+        got = plan.analyze(v).probs
+        assert np.array_equal(got, plan.analyze(np.ascontiguousarray(v)).probs), v.strides
+
+
+BROADCAST_CHILD = r"""
+import os, resource, sys
+import numpy as np
+import rgs
+
+plan = rgs.load(sys.argv[1])
+vm = next(int(l.split()[1]) * 1024 for l in open("/proc/self/status") if l.startswith("VmSize:"))
+limit = vm + (384 << 20)  # what the process holds now, and 384 MiB more
+resource.setrlimit(resource.RLIMIT_AS, (limit, resource.getrlimit(resource.RLIMIT_AS)[1]))
+try:
+    np.ones(1 << 30, np.uint8)  # the limit bites: 1 GiB cannot be had
+    print("CONTROL-ALLOCATED")
+except MemoryError:
+    print("CONTROL-REFUSED")
+view = np.broadcast_to(np.zeros((1, 1, 3), np.uint8), (60000, 60000, 3))  # 10.8 GB, none allocated
+try:
+    plan.analyze(view, name="huge")
+except rgs.FrameError as e:
+    print("REFUSED", e)
+"""
+
+
+def test_a_broadcast_view_over_the_pixel_limit_is_refused_before_any_copy():
+    import subprocess
+    import sys
+
+    # A child process whose address space is bounded a few hundred MiB above what it holds
+    # after loading the plan: a copy of the 10.8 GB view would fail (and abort it).
+    r = subprocess.run([sys.executable, "-c", BROADCAST_CHILD, str(PROFILE)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "CONTROL-REFUSED" in r.stdout, r.stdout
+    line = next((l for l in r.stdout.splitlines() if l.startswith("REFUSED")), "")
+    assert "frame huge: the image is 60000 x 60000 = 3600000000 pixels" in line, r.stdout + r.stderr
+    assert "max_pixels" in line and "refused before decoding" in line
+
+
+def test_read_log_refuses_what_is_not_a_regular_file(tmp_path):
+    for p in ("/dev/zero", tmp_path):
+        with pytest.raises(rgs.RgsError, match="not a regular file") as e:
+            rgs.read_log(p)
+        assert str(p) in str(e.value)
+    fifo = tmp_path / "log.fifo"
+    os.mkfifo(fifo)
+    # Refused at once (opened without blocking on a writer that never comes).
+    with pytest.raises(rgs.RgsError, match="a FIFO, not a regular file") as e:
+        rgs.read_log(fifo)
+    assert str(fifo) in str(e.value)
+
+
+def test_read_log_bounds_a_line_as_rgs_replay_does(tmp_path, surveys, rgs_bin):
+    import subprocess
+
+    _, logs = surveys
+    good = open(logs["s1-demo"], "rb").read()
+    log = tmp_path / "long.jsonl"
+    with open(log, "wb") as fh:
+        fh.write(good.splitlines(keepends=True)[0])
+        fh.write(b"x" * (17 << 20) + b"\n")  # 17 MiB: over the 16 MiB bound
+    it = iter(rgs.read_log(log))
+    assert next(it)["seq"] == 0
+    with pytest.raises(rgs.RgsError, match=r"long\.jsonl:2: not a valid record \(a line longer than 16777216 bytes\)"):
+        next(it)
+    r = subprocess.run(
+        [str(rgs_bin), "replay", str(log), "--profile", str(PROFILE), "--out", str(tmp_path / "re.jsonl"),
+         "--progress", "never"],
+        capture_output=True, text=True,
+    )
+    assert r.returncode != 0 and "a line longer than 16777216 bytes" in r.stderr, r.stderr
+
+
+def test_survey_folder_names_are_one_component_each():
+    names = {i: rgs.survey_folder(i) for i in [".", "..", "a/b", "a_b", "a b", "a%2Fb", "x" * 300]}
+    assert names["."] == "%2E" and names[".."] == "%2E%2E" and names["a_b"] == "a_b"
+    assert len(set(names.values())) == len(names)
+    assert all("/" not in n and n not in (".", "..") and len(n.encode()) <= 160 for n in names.values())
+    with pytest.raises(ValueError, match="an empty survey id"):
+        rgs.survey_folder("")
+
+
+def test_read_frame_refuses_what_rgs_run_refuses(tmp_path):
+    plan = rgs.load(PROFILE)
+    folder = tmp_path / "in"
+    folder.mkdir()
+    frame = folder / "a.jpg"
+    Image.fromarray(_noise(64, 64)).save(frame)
+    assert plan.read_frame(frame, root=folder) == frame.read_bytes()
+    assert plan.read_frame(frame) == frame.read_bytes()
+    outside = tmp_path / "outside.jpg"
+    outside.write_bytes(frame.read_bytes())
+    passwd = open("/etc/passwd", "rb").read()
+    os.symlink("/etc/passwd", folder / "passwd.jpg")
+    os.symlink(outside, folder / "outside.jpg")
+    for name in ("passwd.jpg", "outside.jpg"):
+        p = folder / name
+        for root in (folder, None):
+            with pytest.raises(rgs.FrameError) as e:
+                plan.read_frame(p, root=root)
+            assert str(e.value) == f"frame {p}: refused: a symbolic link (not followed; frames must be regular files)"
+            assert e.value.refused
+            assert passwd[:16].decode(errors="replace") not in str(e.value)
+    big = folder / "big.jpg"
+    with open(big, "wb") as fh:
+        fh.truncate(plan.max_frame_bytes + 1)  # sparse: its size says enough
+    with pytest.raises(rgs.FrameError, match=r"refused: \d+ bytes, more than the limit .*; not read") as e:
+        plan.read_frame(big, root=folder, source="big")
+    assert str(e.value).startswith("frame big: ")
+    os.mkfifo(folder / "fifo.jpg")
+    with pytest.raises(rgs.FrameError, match="refused: a FIFO, not a regular file"):
+        plan.read_frame(folder / "fifo.jpg", root=folder)
+    # An object-store entry, judged from its metadata by the same rules and words.
+    with pytest.raises(rgs.FrameError, match=r"^frame s3://b/k: refused: a directory, not a regular file$"):
+        plan.check_object("s3://b/k", "Directory", None)
+    with pytest.raises(rgs.FrameError, match="more than the limit"):
+        plan.check_object("s3://b/k", "File", plan.max_frame_bytes + 1)
+    plan.check_object("s3://b/k", "File", 10)
+
+
+def test_a_file_that_is_no_image_is_named_by_its_size_not_its_bytes():
+    plan = rgs.load(PROFILE)
+    data = open("/etc/passwd", "rb").read()
+    with pytest.raises(rgs.FrameError) as e:
+        plan.analyze(data, name="p.jpg")
+    msg = str(e.value)
+    assert f"frame p.jpg: not a JPEG, PNG or TIFF image ({len(data)} bytes" in msg, msg
+    assert " ".join(f"{b:02x}" for b in data[:8]) not in msg and data[:8].decode() not in msg

@@ -35,6 +35,7 @@ from ._rgs import (  # noqa: F401  (re-exported)
     RgsError,
     __version__,
     eval_decisions,
+    survey_folder,
 )
 
 __all__ = [
@@ -51,6 +52,7 @@ __all__ = [
     "onnxruntime_library",
     "read_log",
     "replay",
+    "survey_folder",
 ]
 
 _log = logging.getLogger("rgs")
@@ -197,7 +199,10 @@ class Log:
 
 
 def read_log(path: "str | os.PathLike[str]") -> Log:
-    """The records of a decision log written by ``rgs run``, ``rgs replay`` or ``rgs-batch``."""
+    """The records of a decision log written by ``rgs run``, ``rgs replay`` or ``rgs-batch``.
+
+    Raises ``rgs.RgsError`` naming the path for anything that is not a regular file (a FIFO,
+    ``/dev/zero``, a directory), and for a line longer than ``rgs replay`` reads (16 MiB)."""
     return Log(path)
 
 

@@ -18,9 +18,23 @@ nowhere, and recorded by ``rgs run``'s own code (``Plan.decide_survey``) -> per 
 and ``summary.json`` (per survey and overall figures; the ``rgs eval decisions`` metrics
 when labels are given).
 
+Frames are read by the runtime's frame reader (``Plan.read_frame``), by the rules of
+``rgs run``: ``lstat`` first, the size limit before a byte is read, regular files only,
+symbolic links refused unless the camera's ``symlinks: within-folder`` allows them and they
+stay inside the manifest's folder (or the archive, for a survey folder that is a link).
+Object-store entries are checked from their metadata by the same rules before a byte is read.
+
+Each survey id is encoded into one folder name (``rgs.survey_folder``: injective, never
+``.``, ``..`` or empty, bounded in length; the original id stays in ``figures.json``, the
+``survey`` column of the tables and ``summary.json``). A survey is written into a temporary
+folder of this run (``surveys/.partial-<name>-<uuid>``) and renamed into place when
+complete; the job never deletes anything it did not create or rename aside in this run.
+
 A frame that cannot be read or analysed gets its error record (a fail-safe decision) and
 the job goes on; an actor lost mid-job is restarted by Ray and its batches retried; a
-re-run skips the surveys whose logs are complete (``--force`` re-does them).
+re-run skips the surveys whose logs are complete (``--force`` re-does them, replacing the
+old folder only once the new one is complete). A bad manifest is one message naming the
+file, row and column, exit status 2.
 """
 
 from __future__ import annotations
@@ -29,9 +43,11 @@ import argparse
 import json
 import os
 import shutil
+import stat
 import sys
 import threading
 import time
+import uuid
 from typing import Any, Optional
 
 import rgs
@@ -39,7 +55,13 @@ import rgs
 SURVEYS_DIR = "surveys"
 
 # Columns the job carries from reading to deciding.
-META = ["survey", "camera", "source", "uri", "timestamp_ms", "lat", "lon", "refused", "error"]
+# `root`: the folder a local entry is judged in (a manifest's folder), or None for a listed file.
+META = ["survey", "camera", "source", "uri", "root", "timestamp_ms", "lat", "lon", "refused", "error"]
+
+
+class InputError(Exception):
+    """A manifest or archive the job cannot take: one message naming the file, row and
+    column (``rgs-batch`` prints it and exits 2)."""
 
 
 def log(msg: str) -> None:
@@ -75,21 +97,92 @@ def _row_time(path: str, column: str, i: int, v: Any) -> Optional[int]:
         return _timestamp_ms(v)
     except (ValueError, TypeError, OverflowError) as e:
         # Row numbers as a spreadsheet shows them: the header is row 1.
-        raise SystemExit(
+        raise InputError(
             f"{path}: row {i + 2}, column `{column}`: {v!r} is not a time "
             f"(ms since the Unix epoch, or ISO 8601): {e}"
         )
 
 
-def read_manifest(path: str, plan: rgs.Plan):
-    """The manifest's rows as a DataFrame with the job's columns."""
+# A manifest is a table of paths: far larger than this is not one.
+MAX_MANIFEST_BYTES = 1 << 30
+
+
+def _manifest_text(path: str) -> str:
+    """A CSV manifest's text: a regular file (not a FIFO or device), UTF-8, no NUL bytes;
+    else an ``InputError`` naming the row and column of the first bad byte."""
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_NOCTTY", 0))
+    except OSError as e:
+        raise InputError(f"{path}: cannot be read: {e.strerror}")
+    with os.fdopen(fd, "rb") as fh:
+        st = os.fstat(fh.fileno())
+        if not stat.S_ISREG(st.st_mode):
+            raise InputError(f"{path}: not a regular file: a manifest is a CSV or Parquet file")
+        if st.st_size > MAX_MANIFEST_BYTES:
+            raise InputError(f"{path}: {st.st_size} bytes, more than a manifest's limit of {MAX_MANIFEST_BYTES}")
+        data = fh.read(MAX_MANIFEST_BYTES + 1)
+    if not data.strip():
+        raise InputError(f"{path}: the manifest is empty (it needs a header row `uri,survey,...` and a row per frame)")
+
+    def where(offset: int) -> str:
+        line_start = data.rfind(b"\n", 0, offset) + 1
+        row = data.count(b"\n", 0, offset) + 1
+        col = data.count(b",", line_start, offset) + 1
+        return f"row {row}, column {col}"
+
+    nul = data.find(b"\0")
+    try:
+        text = data.decode("utf-8")
+        bad = -1
+    except UnicodeDecodeError as e:
+        bad = e.start
+    if nul >= 0 and (bad < 0 or nul < bad):
+        raise InputError(f"{path}: {where(nul)}: a NUL byte (a CSV manifest is text; is it a binary file?)")
+    if bad >= 0:
+        raise InputError(f"{path}: {where(bad)}: not UTF-8 text (a CSV manifest is UTF-8; is it a binary file?)")
+    return text.lstrip("\ufeff")
+
+
+def _manifest_table(path: str):
+    """The manifest as a DataFrame of strings (CSV) or as stored (Parquet)."""
+    import io
+
     import pandas as pd
 
     if path.endswith(".parquet"):
-        df = pd.read_parquet(path)
-    else:
-        df = pd.read_csv(path, dtype={"survey": str, "camera": str})
-    cols = {c.lower(): c for c in df.columns}
+        try:
+            return pd.read_parquet(path)
+        except Exception as e:  # pyarrow's many error types: one message for all
+            raise InputError(f"{path}: not a readable Parquet manifest: {e}")
+    text = _manifest_text(path)
+    try:
+        # Everything as text, empty cells as "": nothing becomes "nan" or a float.
+        return pd.read_csv(io.StringIO(text), dtype=str, keep_default_na=False)
+    except pd.errors.EmptyDataError:
+        raise InputError(f"{path}: the manifest is empty (it needs a header row `uri,survey,...` and a row per frame)")
+    except pd.errors.ParserError as e:
+        import re
+
+        m = re.search(r"Expected (\d+) fields in line (\d+), saw (\d+)", str(e))
+        if m:
+            raise InputError(
+                f"{path}: row {m.group(2)}, column {int(m.group(1)) + 1}: {m.group(3)} fields "
+                f"where the header has {m.group(1)}"
+            )
+        raise InputError(f"{path}: not a CSV manifest: {e}")
+
+
+def _cell_missing(v: Any) -> bool:
+    return v is None or (isinstance(v, float) and v != v) or (isinstance(v, str) and not v.strip())
+
+
+def read_manifest(path: str, plan: rgs.Plan):
+    """The manifest's rows as a DataFrame with the job's columns (an ``InputError`` naming
+    the file, row and column for anything it cannot take)."""
+    import pandas as pd
+
+    df = _manifest_table(path)
+    cols = {str(c).strip().lower(): c for c in df.columns}
 
     def col(*names: str) -> Optional[str]:
         for n in names:
@@ -97,62 +190,96 @@ def read_manifest(path: str, plan: rgs.Plan):
                 return cols[n]
         return None
 
+    have = ", ".join(f"`{c}`" for c in df.columns) or "none"
     uri = col("uri", "frame", "path", "image")
     survey = col("survey", "survey_id")
-    if uri is None or survey is None:
-        raise SystemExit(
-            f"{path}: a manifest needs a `uri` and a `survey` column (it has {', '.join(df.columns)})"
-        )
+    for name, c in (("uri", uri), ("survey", survey)):
+        if c is None:
+            raise InputError(f"{path}: row 1 (the header): no `{name}` column (a manifest needs `uri` and `survey`; its columns: {have})")
+    if len(df) == 0:
+        raise InputError(f"{path}: the manifest has a header but no rows (no frame to analyse)")
     camera = col("camera", "camera_id")
     if camera is None and len(plan.cameras) != 1:
-        raise SystemExit(
-            f"{path}: the profile has cameras {', '.join(plan.cameras)}: the manifest needs a `camera` column"
+        raise InputError(
+            f"{path}: row 1 (the header): the profile has cameras {', '.join(plan.cameras)}: the manifest needs a `camera` column"
         )
     ts, lat, lon, label = col("timestamp_ms", "timestamp", "time"), col("lat", "latitude"), col("lon", "longitude"), col("label")
     base = os.path.dirname(os.path.abspath(path))
 
+    def cells(c: str, what: str, need: bool = True) -> list:
+        out = []
+        for i, v in enumerate(df[c]):
+            if _cell_missing(v):
+                if need:
+                    raise InputError(f"{path}: row {i + 2}, column `{c}`: an empty {what}")
+                out.append(None)
+            else:
+                out.append(v if isinstance(v, str) else str(v))
+        return out
+
+    def floats(c: str) -> list:
+        out = []
+        for i, v in enumerate(df[c]):
+            if _cell_missing(v):
+                out.append(None)
+                continue
+            try:
+                f = float(v)
+            except (TypeError, ValueError):
+                raise InputError(f"{path}: row {i + 2}, column `{c}`: {v!r} is not a number")
+            out.append(f if f == f else None)
+        return out
+
     def resolve(u: str) -> str:
-        u = str(u)
         if "://" in u or os.path.isabs(u):
             return u
         return os.path.join(base, u)
 
+    cams = cells(camera, "camera id") if camera else [plan.cameras[0]] * len(df)
+    for i, c in enumerate(cams):
+        if c not in plan.cameras:
+            raise InputError(
+                f"{path}: row {i + 2}, column `{camera}`: camera `{c}` is not one of the profile's ({', '.join(plan.cameras)})"
+            )
     out = pd.DataFrame(
         {
-            "survey": df[survey].astype(str),
-            "camera": df[camera].astype(str) if camera else plan.cameras[0],
-            "uri": [resolve(u) for u in df[uri]],
+            "survey": cells(survey, "survey id"),
+            "camera": cams,
+            "uri": [resolve(u) for u in cells(uri, "uri")],
             "timestamp_ms": [_row_time(path, ts, i, v) for i, v in enumerate(df[ts])] if ts else None,
-            "lat": df[lat].astype(float) if lat else None,
-            "lon": df[lon].astype(float) if lon else None,
+            "lat": floats(lat) if lat else None,
+            "lon": floats(lon) if lon else None,
             "refused": False,
             "error": None,
         }
     )
     out["source"] = out["uri"]
+    # Local entries are judged as entries of the manifest's folder (as a list file's are).
+    out["root"] = base
     if label:
         out["label"] = df[label].astype(str)
-    bad = sorted(set(out["camera"]) - set(plan.cameras))
-    if bad:
-        raise SystemExit(
-            f"{path}: camera(s) {', '.join(bad)} are not the profile's ({', '.join(plan.cameras)})"
-        )
     return out
 
 
+def _survey_id(name: str) -> str:
+    """A folder's name as a survey id (a name that is not UTF-8 keeps its bytes escaped)."""
+    return name.encode("utf-8", "surrogateescape").decode("utf-8", "backslashreplace")
+
+
 def scan_folders(root: str, plan: rgs.Plan):
-    """Every survey folder under ``root``, listed as ``rgs run`` lists it."""
+    """Every survey folder under ``root``, listed as ``rgs run`` lists it; a survey folder
+    (or camera sub-folder) that is a link is refused as ``rgs run`` refuses a link."""
     import pandas as pd
 
     rows = []
     for name in sorted(os.listdir(root)):
         d = os.path.join(root, name)
-        if not os.path.isdir(d):
+        if not (os.path.isdir(d) or os.path.islink(d)):
             continue
-        for f in plan.scan(d):
+        for f in plan.scan(d, root=root):
             rows.append(
                 {
-                    "survey": name,
+                    "survey": _survey_id(name),
                     "camera": f["camera"],
                     "source": f["source"],
                     "uri": f["path"] or f["source"],
@@ -161,55 +288,122 @@ def scan_folders(root: str, plan: rgs.Plan):
                     "lon": f["lon"],
                     "refused": f["refused"],
                     "error": f["error"],
+                    # listed (and so judged) already: read as `rgs run` reads a listed file
+                    "root": None,
                 }
             )
     if not rows:
-        raise SystemExit(f"{root}: no survey folder with frames in it")
+        raise InputError(f"{root}: no survey folder with frames in it")
     return pd.DataFrame(rows)
 
 
+def surveys_root(out: str) -> str:
+    return os.path.join(out, SURVEYS_DIR)
+
+
 def survey_dir(out: str, survey: str) -> str:
-    safe = "".join(c if c.isalnum() or c in "-_." else "_" for c in survey)
-    return os.path.join(out, SURVEYS_DIR, safe or "_")
+    """The survey's folder: one path component under ``--out/surveys/`` per id."""
+    return os.path.join(surveys_root(out), rgs.survey_folder(survey))
+
+
+def _is_real_dir(p: str) -> bool:
+    try:
+        return stat.S_ISDIR(os.lstat(p).st_mode)
+    except FileNotFoundError:
+        return False
 
 
 def complete(out: str, survey: str) -> bool:
+    """Whether the survey's folder holds a complete result of this survey (written last:
+    its ``figures.json``, naming the survey)."""
     d = survey_dir(out, survey)
-    return os.path.exists(os.path.join(d, "decisions.jsonl")) and os.path.exists(
-        os.path.join(d, "figures.json")
-    )
+    if not _is_real_dir(d) or not os.path.isfile(os.path.join(d, "decisions.jsonl")):
+        return False
+    try:
+        with open(os.path.join(d, "figures.json")) as fh:
+            return json.load(fh).get("survey") == survey
+    except (OSError, ValueError, AttributeError):
+        return False
+
+
+def publish(tmp: str, final: str) -> None:
+    """Moves a complete survey folder of this run into place. An earlier folder there
+    (incomplete, or complete and re-done with ``--force``) is first renamed aside (so it is
+    this run's to remove), then removed once the new one is in place; what is there and is
+    not a folder (a link, a file) is left alone and the survey fails."""
+    if os.path.lexists(final):
+        if not _is_real_dir(final):
+            raise OSError(f"{final} exists and is not a folder rgs-batch wrote: left alone")
+        aside = os.path.join(os.path.dirname(final), f".old-{os.path.basename(final)}-{uuid.uuid4().hex}")
+        os.rename(final, aside)
+        os.rename(tmp, final)
+        shutil.rmtree(aside)
+    else:
+        os.rename(tmp, final)
 
 
 # --- the Ray stages ---------------------------------------------------------------------
 
 
-def read_bytes(batch, max_bytes: int):
-    """Reads each frame's bytes (refusing, before reading, any larger than ``max_bytes``)."""
-    import pyarrow.fs as pafs
-
-    data, errors = [], []
-    for uri, source, err in zip(batch["uri"], batch["source"], batch["error"]):
+def read_bytes(batch, profile: str):
+    """Reads each frame's bytes by the runtime's frame reader (``Plan.read_frame``: the rules
+    of ``rgs run``), an object-store entry checked from its metadata first by the same rules."""
+    plan = _plan(profile)
+    data, errors, refused = [], [], []
+    for uri, source, camera, root, err, ref in zip(
+        batch["uri"], batch["source"], batch["camera"], batch["root"], batch["error"], batch["refused"]
+    ):
         if isinstance(err, str):
             data.append(b"")
             errors.append(err)
+            refused.append(bool(ref))
             continue
         try:
-            fs, path = pafs.FileSystem.from_uri(uri) if "://" in uri else (pafs.LocalFileSystem(), uri)
-            info = fs.get_file_info(path)
-            if info.type != pafs.FileType.File:
-                raise OSError("not a readable file" if info.type != pafs.FileType.NotFound else "no such file")
-            if info.size > max_bytes:
-                raise OSError(f"{info.size} bytes is over the profile's frame_limits.max_bytes ({max_bytes})")
-            with fs.open_input_stream(path) as f:
-                data.append(f.read(max_bytes + 1))
+            data.append(read_one(plan, uri, source, camera, root if isinstance(root, str) else None))
             errors.append(None)
-        except Exception as e:  # the frame gets its error record; the job goes on
+            refused.append(False)
+        except rgs.FrameError as e:  # the frame gets its error record; the job goes on
             data.append(b"")
-            errors.append(f"frame {source}: {e}")
+            errors.append(str(e))
+            refused.append(bool(getattr(e, "refused", False)))
+        except Exception as e:
+            data.append(b"")
+            errors.append(f"frame {source}: cannot be read: {e}")
+            refused.append(False)
     batch = batch.copy()
     batch["bytes"] = data
     batch["error"] = errors
+    batch["refused"] = refused
     return batch
+
+
+def read_one(plan: rgs.Plan, uri: str, source: str, camera: str, root: Optional[str]) -> bytes:
+    """One frame's bytes: a local path (or ``file://`` URI) through ``Plan.read_frame``;
+    another URI through pyarrow, refused from its metadata before a byte is read."""
+    if uri.startswith("file://"):
+        uri = uri[len("file://"):]
+    if "://" not in uri:
+        return plan.read_frame(uri, root=root, camera=camera, source=source)
+    import pyarrow.fs as pafs
+
+    fs, path = pafs.FileSystem.from_uri(uri)
+    info = fs.get_file_info(path)
+    plan.check_object(source, info.type.name, info.size)
+    with fs.open_input_stream(path) as f:
+        data = f.read(plan.max_frame_bytes + 1)
+    # What was read, not what the metadata said: an object that grew is refused too.
+    plan.check_object(source, "File", len(data))
+    return data
+
+
+_PLANS: dict[str, rgs.Plan] = {}
+
+
+def _plan(profile: str) -> rgs.Plan:
+    """One loaded plan per worker process for the read stage (the model is not loaded)."""
+    if profile not in _PLANS:
+        _PLANS[profile] = rgs.load(profile)
+    return _PLANS[profile]
 
 
 class Analyzer:
@@ -274,11 +468,15 @@ def decide_group(group, profile: str, out: str):
 
     survey = str(group["survey"].iloc[0])
     plan = rgs.load(profile)
-    d = survey_dir(out, survey)
-    os.makedirs(d, exist_ok=True)
+    final = survey_dir(out, survey)
+    # This run's own folder (os.mkdir fails rather than take one that exists); renamed
+    # into place when complete, so a folder at `final` is always a whole survey.
+    tmp = os.path.join(surveys_root(out), f".partial-{os.path.basename(final)}-{uuid.uuid4().hex}")
+    os.mkdir(tmp)
     frames = []
     for r in group.to_dict("records"):
         f = {k: r.get(k) for k in META + ["rows", "cols", "read_ms", "decode_ms", "preprocess_ms", "inference_ms"]}
+        f.pop("root", None)
         if isinstance(r.get("error"), str):
             f["error"] = r["error"]
         else:
@@ -290,21 +488,21 @@ def decide_group(group, profile: str, out: str):
             f["timestamp_ms"] = None
         frames.append(f)
     provider = str(group["provider"].iloc[0]) if "provider" in group else None
-    logp = os.path.join(d, "decisions.jsonl")
+    logp = os.path.join(tmp, "decisions.jsonl")
     figures = plan.decide_survey(frames, logp, provider)
     records = list(rgs.read_log(logp))
-    pq.write_table(rgs.records_table(records, {"survey": survey}), os.path.join(d, "records.parquet"))
+    pq.write_table(rgs.records_table(records, {"survey": survey}), os.path.join(tmp, "records.parquet"))
     figures.update(
         survey=survey,
+        folder=os.path.basename(final),
         frames=len(frames),
         frame_errors=sum(1 for f in frames if f["error"]),
-        log=logp,
+        log=os.path.join(final, "decisions.jsonl"),
     )
     # Written last: a survey is complete when its figures are.
-    tmp = os.path.join(d, "figures.json.partial")
-    with open(tmp, "w") as fh:
+    with open(os.path.join(tmp, "figures.json"), "w") as fh:
         json.dump(figures, fh, indent=2)
-    os.replace(tmp, os.path.join(d, "figures.json"))
+    publish(tmp, final)
     return pd.DataFrame([{"survey": survey, "figures": json.dumps(figures)}])
 
 
@@ -339,6 +537,29 @@ def report_progress(counter, total: int, started: float, every: float, stop) -> 
 
 
 def run(args) -> dict[str, Any]:
+    profile = os.path.abspath(args.profile)
+    try:
+        plan = rgs.load(profile)
+    except rgs.ProfileError as e:
+        print(e.report or str(e), file=sys.stderr)
+        raise SystemExit(2)
+    out = os.path.abspath(args.out)
+    inp = args.input
+    # The input is read whole before anything is written or Ray is started: a bad manifest
+    # is one message, and leaves --out as it was.
+    if os.path.isdir(inp):
+        df = scan_folders(inp, plan)
+    elif os.path.lexists(inp):
+        df = read_manifest(inp, plan)
+    else:
+        raise InputError(f"{inp}: no such manifest or folder")
+    os.makedirs(surveys_root(out), exist_ok=True)
+    surveys = sorted(df["survey"].unique())
+    todo = [s for s in surveys if args.force or not complete(out, s)]
+    skipped = [s for s in surveys if s not in todo]
+    if skipped:
+        log(f"{len(skipped)} survey(s) already complete, skipped: {', '.join(map(repr, skipped))}")
+
     # Inside a Ray job (`ray job submit`, a KubeRay RayJob) RAY_ADDRESS names the cluster.
     args.address = args.address or os.environ.get("RAY_ADDRESS")
     if args.address:
@@ -352,23 +573,6 @@ def run(args) -> dict[str, Any]:
             os.environ.setdefault("RAY_AUTH_MODE", "token")
     import ray
 
-    profile = os.path.abspath(args.profile)
-    try:
-        plan = rgs.load(profile)
-    except rgs.ProfileError as e:
-        print(e.report or str(e), file=sys.stderr)
-        raise SystemExit(2)
-    out = os.path.abspath(args.out)
-    os.makedirs(os.path.join(out, SURVEYS_DIR), exist_ok=True)
-    inp = args.input
-    df = scan_folders(inp, plan) if os.path.isdir(inp) else read_manifest(inp, plan)
-    surveys = sorted(df["survey"].unique())
-    todo = [s for s in surveys if args.force or not complete(out, s)]
-    skipped = [s for s in surveys if s not in todo]
-    if skipped:
-        log(f"{len(skipped)} survey(s) already complete, skipped: {', '.join(skipped)}")
-    for s in todo:
-        shutil.rmtree(survey_dir(out, s), ignore_errors=True)
     work = df[df["survey"].isin(todo)].reset_index(drop=True)
     started = time.monotonic()
     ray_start = 0.0
@@ -408,7 +612,7 @@ def run(args) -> dict[str, Any]:
             read_bytes,
             batch_format="pandas",
             batch_size=args.batch_size,
-            fn_kwargs={"max_bytes": plan.max_frame_bytes},
+            fn_kwargs={"profile": profile},
         )
         ds = ds.map_batches(
             Analyzer,
@@ -509,7 +713,11 @@ def parser() -> argparse.ArgumentParser:
 
 def main(argv: Optional[list[str]] = None) -> int:
     args = parser().parse_args(argv)
-    summary = run(args)
+    try:
+        summary = run(args)
+    except InputError as e:
+        print(f"rgs-batch: error: {e}", file=sys.stderr)
+        return 2
     o = summary["overall"]
     fps = summary["frames_per_second"]
     log(

@@ -230,6 +230,50 @@ fn resolve(path: &Path, folder: &Path, opts: &FolderOptions) -> Result<PathBuf, 
     Ok(target)
 }
 
+/// Reads the entry `path` of `folder` (a list's or a manifest's folder) into `buf`, by the
+/// rules a file source applies to its entries (see the module docs): `lstat` first, a
+/// symbolic link refused unless [`Symlinks::WithinFolder`] and its target stays inside
+/// `folder`, a regular file of at most `max_bytes`, then [`read_frame`] (opened without
+/// following a link, checked again on the opened file). Returns the path read.
+pub fn read_entry(
+    path: &Path,
+    folder: &Path,
+    opts: &FolderOptions,
+    buf: &mut Vec<u8>,
+) -> Result<PathBuf, Refusal> {
+    let target = resolve(path, folder, opts)?;
+    read_frame(&target, opts.max_bytes, buf)?;
+    Ok(target)
+}
+
+/// The folder to list for the entry `path` of `root` (an archive of survey folders, or a
+/// survey's camera sub-folder): a directory as it is; a symbolic link refused (without
+/// following it) unless `symlinks` is [`Symlinks::WithinFolder`] and its target, fully
+/// resolved, lies inside `root` (then the resolved target is listed). `None`: not a
+/// directory (nor a link to one inside `root`), so not a folder of frames.
+pub fn resolve_folder(
+    path: &Path,
+    root: &Path,
+    symlinks: Symlinks,
+) -> Result<Option<PathBuf>, Refusal> {
+    let md = std::fs::symlink_metadata(path).map_err(unreadable)?;
+    if !md.file_type().is_symlink() {
+        return Ok(md.is_dir().then(|| path.to_path_buf()));
+    }
+    if symlinks == Symlinks::Refuse {
+        return Err(Refusal::Symlink);
+    }
+    let target = std::fs::canonicalize(path).map_err(|e| Refusal::BrokenSymlink {
+        reason: e.to_string(),
+    })?;
+    let folder = std::fs::canonicalize(root).map_err(unreadable)?;
+    if !target.starts_with(&folder) {
+        return Err(Refusal::SymlinkOutside { target, folder });
+    }
+    let md = std::fs::symlink_metadata(&target).map_err(unreadable)?;
+    Ok(md.is_dir().then_some(target))
+}
+
 /// A frame for the entry `path` of `folder`: EXIF time and position from the first bytes
 /// of an accepted file, or the refusal.
 pub(super) fn file_frame(
@@ -352,6 +396,56 @@ mod tests {
             ),
             "{f:?}"
         );
+    }
+
+    #[test]
+    fn entries_and_folders_by_the_same_rules() {
+        let archive = tempfile::tempdir().expect("tempdir");
+        let outside = tempfile::tempdir().expect("tempdir");
+        let frame = outside.path().join("f.jpg");
+        std::fs::write(&frame, [0xFF, 0xD8, 0xFF, 0xD9]).expect("write");
+        let a = archive.path();
+        std::os::unix::fs::symlink(&frame, a.join("out.jpg")).expect("symlink");
+        std::os::unix::fs::symlink(outside.path(), a.join("survey")).expect("symlink");
+        std::fs::create_dir(a.join("real")).expect("mkdir");
+        std::fs::write(a.join("real").join("in.jpg"), [0xFF, 0xD8, 0xFF, 0xD9]).expect("write");
+        std::os::unix::fs::symlink(a.join("real"), a.join("inside")).expect("symlink");
+        let mut opts = FolderOptions::new(1 << 20);
+        let mut buf = Vec::new();
+        assert_eq!(
+            read_entry(&a.join("out.jpg"), a, &opts, &mut buf),
+            Err(Refusal::Symlink)
+        );
+        assert!(buf.is_empty());
+        assert_eq!(
+            resolve_folder(&a.join("survey"), a, opts.symlinks),
+            Err(Refusal::Symlink)
+        );
+        assert_eq!(
+            resolve_folder(&a.join("real"), a, opts.symlinks),
+            Ok(Some(a.join("real")))
+        );
+        assert_eq!(
+            resolve_folder(&a.join("real").join("in.jpg"), a, opts.symlinks),
+            Ok(None)
+        );
+        opts.symlinks = Symlinks::WithinFolder;
+        assert!(matches!(
+            read_entry(&a.join("out.jpg"), a, &opts, &mut buf),
+            Err(Refusal::SymlinkOutside { .. })
+        ));
+        assert!(matches!(
+            resolve_folder(&a.join("survey"), a, opts.symlinks),
+            Err(Refusal::SymlinkOutside { .. })
+        ));
+        let real = std::fs::canonicalize(a.join("real")).expect("canonical");
+        assert_eq!(
+            resolve_folder(&a.join("inside"), a, opts.symlinks),
+            Ok(Some(real.clone()))
+        );
+        let read = read_entry(&a.join("inside").join("in.jpg"), a, &opts, &mut buf);
+        assert_eq!(read, Ok(a.join("inside").join("in.jpg")));
+        assert_eq!(buf, [0xFF, 0xD8, 0xFF, 0xD9]);
     }
 
     #[test]
