@@ -178,12 +178,27 @@ pub fn inference_config(checked: &Checked) -> Option<rgs_infer::InferenceConfig>
             .iter()
             .map(|ep| provider_spec(ep, base))
             .collect(),
+        provider_fallback: match c.provider_fallback {
+            rgs_profile::ProviderFallback::Warn => rgs_infer::ProviderFallback::Warn,
+            rgs_profile::ProviderFallback::Refuse => rgs_infer::ProviderFallback::Refuse,
+        },
+        provider_fallback_at: key_at(checked, "classifier.provider_fallback")
+            .map(|at| format!("{at} (`classifier.provider_fallback`)")),
         threads: c.threads.map(|t| usize::from(t.get())).unwrap_or(0),
         max_pixels: c.frame_limits.max_pixels.get(),
         max_bytes: c.frame_limits.max_bytes.get(),
         dylib_path: None,
         dct_scaling: true,
     })
+}
+
+/// `FILE:LINE:COLUMN` of a key the profile writes (`None` when it does not write it).
+pub fn key_at(checked: &Checked, key: &str) -> Option<String> {
+    let pos = checked.loaded.document.positions.get(key)?;
+    Some(format!(
+        "{}:{}:{}",
+        checked.loaded.name, pos.line, pos.column
+    ))
 }
 
 fn provider_spec(ep: &ExecutionProvider, base: &Path) -> rgs_infer::ProviderSpec {
@@ -193,8 +208,8 @@ fn provider_spec(ep: &ExecutionProvider, base: &Path) -> rgs_infer::ProviderSpec
             let mut s = ProviderSpec::new(ProviderKind::TensorRt);
             s.device_id = o.device_id as i32;
             s.fp16 = o.fp16;
-            // rgs-infer keys engines by the model's sha256 below this directory: a new model
-            // never reuses an old engine.
+            // rgs-infer keys engines by the model's sha256 and the TensorRT version below
+            // this directory: a new model or TensorRT never reuses an old engine.
             s.engine_cache_dir = o.engine_cache_dir.as_ref().map(|d| d.resolve(base));
             s
         }

@@ -73,6 +73,19 @@ impl std::fmt::Display for ProviderKind {
     }
 }
 
+/// Whether a session may run on a later provider of the list than the first.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ProviderFallback {
+    /// The next provider that starts is used, with a warning naming the first one and why it
+    /// did not start.
+    #[default]
+    Warn,
+    /// Only the first provider is tried; when it does not start the engine is not built
+    /// ([`crate::InferError::ProviderRefused`]).
+    Refuse,
+}
+
 /// One entry of the execution-provider list, tried in order.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ProviderSpec {
@@ -82,7 +95,8 @@ pub struct ProviderSpec {
     pub device_id: i32,
     /// TensorRT FP16 kernels.
     pub fp16: bool,
-    /// TensorRT engine cache root; the engines go to `<dir>/<model sha256>/`.
+    /// TensorRT engine cache root; the engines go to
+    /// `<dir>/<model sha256>/<TensorRT version>/` ([`crate::providers::engine_cache_dir`]).
     pub engine_cache_dir: Option<PathBuf>,
 }
 
@@ -128,6 +142,13 @@ pub struct InferenceConfig {
     pub grid_cols: u32,
     /// Execution providers, tried in order; empty means `[cpu]`.
     pub providers: Vec<ProviderSpec>,
+    /// Whether a provider after the first may run the model.
+    #[serde(default)]
+    pub provider_fallback: ProviderFallback,
+    /// Where the fallback rule was set, for messages (`profile.yaml:31:3`
+    /// `classifier.provider_fallback`); `None` when it is the default.
+    #[serde(default)]
+    pub provider_fallback_at: Option<String>,
     /// ONNX Runtime intra-op threads; 0 lets ONNX Runtime choose (one per core).
     pub threads: usize,
     /// Decompression-bomb limit: most pixels a frame may declare.
@@ -158,6 +179,8 @@ impl InferenceConfig {
             grid_rows: 4,
             grid_cols: 7,
             providers: vec![ProviderSpec::new(ProviderKind::Cpu)],
+            provider_fallback: ProviderFallback::Warn,
+            provider_fallback_at: None,
             threads: 0,
             max_pixels: 64 * 1024 * 1024,
             max_bytes: 256 * 1024 * 1024,

@@ -26,8 +26,8 @@ pub enum FrameError {
         max: u64,
     },
     /// Neither JPEG, PNG nor TIFF.
-    #[error("not a JPEG, PNG or TIFF image (first bytes: {magic})")]
-    UnknownFormat { magic: String },
+    #[error("not a JPEG, PNG or TIFF image ({bytes} bytes without any of their signatures)")]
+    UnknownFormat { bytes: u64 },
     /// A format this runtime refuses on purpose (16-bit, CMYK, 12-bit JPEG, ...).
     #[error("unsupported image: {0}")]
     Unsupported(String),
@@ -76,6 +76,23 @@ pub enum InferError {
     NoProvider {
         path: PathBuf,
         attempts: Vec<String>,
+    },
+    /// The first execution provider did not start and the configuration forbids a fallback
+    /// (`classifier.provider_fallback: refuse`).
+    #[error(
+        "model {path}: execution provider `{provider}` did not start ({reason}), and {rule} forbids running on another provider{}",
+        .next.as_ref().map(|n| format!(" (the next in the list is `{n}`)")).unwrap_or_default()
+    )]
+    ProviderRefused {
+        path: PathBuf,
+        /// The first provider of the list.
+        provider: crate::ProviderKind,
+        /// Why it did not start.
+        reason: String,
+        /// The rule and where it was set: "`classifier.provider_fallback: refuse` at FILE:LINE:COL".
+        rule: String,
+        /// The provider a fallback would have tried next.
+        next: Option<crate::ProviderKind>,
     },
     /// A frame could not be turned into a tensor.
     #[error("frame {path}: {source}")]

@@ -16,10 +16,13 @@ pub mod error;
 pub mod frame;
 pub mod pipeline;
 pub mod preprocess;
+pub mod providers;
 pub mod python;
 pub mod runtime;
 
-pub use config::{InferenceConfig, Level, OutputKind, ProviderKind, ProviderSpec};
+pub use config::{
+    InferenceConfig, Level, OutputKind, ProviderFallback, ProviderKind, ProviderSpec,
+};
 pub use contract::{
     Finding, ModelInfo, Severity, TensorInfo, check_contract, describe, describe_bytes,
 };

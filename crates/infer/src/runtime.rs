@@ -1,7 +1,7 @@
 //! Locating and loading ONNX Runtime (`ort` with `load-dynamic`), the one process-wide
 //! environment, and sessions built over the execution-provider list with fallback.
 
-use crate::config::{InferenceConfig, ProviderKind, ProviderSpec};
+use crate::config::{InferenceConfig, ProviderFallback, ProviderKind, ProviderSpec};
 use crate::error::InferError;
 use ort::environment::Environment;
 use ort::ep::{self, ExecutionProvider};
@@ -115,21 +115,25 @@ fn load(path: &Path, source: DylibSource) -> Result<LoadedEnv, String> {
 /// The loaded library's version (from its file name, `libonnxruntime.so.X.Y.Z`, following
 /// links) and ONNX Runtime's build string.
 pub fn ort_version(path: &Path) -> String {
+    let version = ort_release(path).unwrap_or_else(|| "version unknown".to_string());
+    format!("{version} ({})", ort::info())
+}
+
+/// The library's release (`1.31.1`) from its file name, following links; `None` when the
+/// name does not carry one.
+pub fn ort_release(path: &Path) -> Option<String> {
     let real = std::fs::canonicalize(path).unwrap_or_else(|_| path.to_path_buf());
     let name = real
         .file_name()
         .map(|n| n.to_string_lossy().to_string())
         .unwrap_or_default();
-    let version = name
-        .split_once(".so.")
+    name.split_once(".so.")
         .map(|(_, v)| v.to_string())
         .or_else(|| {
             name.strip_prefix("libonnxruntime.")
                 .and_then(|v| v.strip_suffix(".dylib"))
                 .map(str::to_string)
         })
-        .unwrap_or_else(|| "version unknown".to_string());
-    format!("{version} ({})", ort::info())
 }
 
 /// Which execution providers the loaded ONNX Runtime build was compiled with.
@@ -170,8 +174,18 @@ impl std::fmt::Debug for BuiltSession {
     }
 }
 
+/// The rule text of a refusal: "`classifier.provider_fallback: refuse` at FILE:LINE:COL".
+fn refuse_rule(cfg: &InferenceConfig) -> String {
+    match &cfg.provider_fallback_at {
+        Some(at) => format!("`provider_fallback: refuse` at {at}"),
+        None => "`provider_fallback: refuse`".to_string(),
+    }
+}
+
 /// Builds the session, trying the configured providers in order; every failure is logged
-/// with its reason and the next one is tried.
+/// with its reason and the next one is tried. With [`ProviderFallback::Refuse`] only the
+/// first is tried; with [`ProviderFallback::Warn`] a session on a later provider than the
+/// first comes with a warning naming the first and why it did not start.
 pub(crate) fn build_session(
     env: &Environment,
     cfg: &InferenceConfig,
@@ -184,15 +198,29 @@ pub(crate) fn build_session(
     } else {
         &cfg.providers
     };
-    let mut attempts = Vec::new();
-    for spec in list {
+    let mut attempts: Vec<ProviderAttempt> = Vec::new();
+    for (i, spec) in list.iter().enumerate() {
         match try_provider(env, cfg, spec, model, model_sha256) {
             Ok(session) => {
                 attempts.push(ProviderAttempt {
                     provider: spec.kind,
                     failure: None,
                 });
-                tracing::info!(provider = %spec.kind, model = %cfg.model_path.display(), "execution provider in use");
+                if i > 0 {
+                    let failed: Vec<String> = attempts
+                        .iter()
+                        .filter_map(|a| Some(format!("{}: {}", a.provider, a.failure.as_ref()?)))
+                        .collect();
+                    tracing::warn!(
+                        model = %cfg.model_path.display(),
+                        "execution provider fallback: the model runs on `{}`, not on the preferred `{}` ({}); `provider_fallback: warn` allows it (`refuse` would stop instead)",
+                        spec.kind,
+                        list[0].kind,
+                        failed.join("; ")
+                    );
+                } else {
+                    tracing::info!(provider = %spec.kind, model = %cfg.model_path.display(), "execution provider in use");
+                }
                 return Ok(BuiltSession {
                     session,
                     provider: spec.kind,
@@ -200,7 +228,16 @@ pub(crate) fn build_session(
                 });
             }
             Err(reason) => {
-                tracing::warn!(provider = %spec.kind, %reason, "execution provider failed; trying the next one");
+                if cfg.provider_fallback == ProviderFallback::Refuse {
+                    return Err(InferError::ProviderRefused {
+                        path: cfg.model_path.clone(),
+                        provider: spec.kind,
+                        reason,
+                        rule: refuse_rule(cfg),
+                        next: list.get(i + 1).map(|s| s.kind),
+                    });
+                }
+                tracing::info!(provider = %spec.kind, %reason, "execution provider failed; trying the next one");
                 attempts.push(ProviderAttempt {
                     provider: spec.kind,
                     failure: Some(reason),
@@ -215,6 +252,22 @@ pub(crate) fn build_session(
             .map(|a| format!("{}: {}", a.provider, a.failure.as_deref().unwrap_or("?")))
             .collect(),
     })
+}
+
+/// The keyed engine cache directory of a model below `root`, for the loaded library
+/// ([`crate::providers::engine_cache_dir`]); a TensorRT version that is not known is
+/// logged with its note once per session.
+pub fn engine_cache_for(root: &Path, model_sha256: &str) -> PathBuf {
+    let release = ENV
+        .get()
+        .and_then(|l| l.as_ref().ok())
+        .and_then(|l| ort_release(&l.path))
+        .unwrap_or_else(|| "unknown".to_string());
+    let version = crate::providers::tensorrt_version(&release);
+    if let Some(note) = version.note() {
+        tracing::warn!("{note}");
+    }
+    crate::providers::engine_cache_dir(root, model_sha256, &version)
 }
 
 fn try_provider(
@@ -240,7 +293,7 @@ fn try_provider(
                 .with_device_id(spec.device_id)
                 .with_fp16(spec.fp16);
             if let Some(dir) = &spec.engine_cache_dir {
-                let keyed = dir.join(model_sha256);
+                let keyed = engine_cache_for(dir, model_sha256);
                 std::fs::create_dir_all(&keyed)
                     .map_err(|e| format!("creating the engine cache {}: {e}", keyed.display()))?;
                 trt = trt

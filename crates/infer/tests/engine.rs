@@ -224,6 +224,66 @@ fn providers_fall_back_in_order_and_report_the_one_in_use() {
 }
 
 #[test]
+fn the_offered_list_is_onnx_runtimes_own_and_agrees_with_the_kinds() {
+    let offered = rgs_infer::providers::offered(None).expect("GetAvailableProviders");
+    assert!(
+        offered.iter().any(|p| p == "CPUExecutionProvider"),
+        "{offered:?}"
+    );
+    for kind in rgs_infer::runtime::available_providers() {
+        assert!(
+            offered
+                .iter()
+                .any(|p| p == rgs_infer::providers::ort_name(kind)),
+            "{kind} is available but not in {offered:?}"
+        );
+    }
+}
+
+#[test]
+fn refuse_tries_only_the_first_provider_and_names_it() {
+    let available = rgs_infer::runtime::available_providers();
+    if available.contains(&ProviderKind::TensorRt) {
+        println!("SKIPPED: this ONNX Runtime has TensorRT; the refusal needs a build without it");
+        return;
+    }
+    let mut cfg = tiny_cfg("tiny");
+    cfg.providers = vec![
+        ProviderSpec::new(ProviderKind::TensorRt),
+        ProviderSpec::new(ProviderKind::Cpu),
+    ];
+    cfg.provider_fallback = rgs_infer::ProviderFallback::Refuse;
+    cfg.provider_fallback_at = Some("p.yaml:12:3".into());
+    match Engine::new(cfg.clone()) {
+        Err(InferError::ProviderRefused {
+            provider,
+            reason,
+            next,
+            ..
+        }) => {
+            assert_eq!(provider, ProviderKind::TensorRt);
+            assert_eq!(next, Some(ProviderKind::Cpu));
+            assert!(
+                reason.contains("no TensorRT execution provider"),
+                "{reason}"
+            );
+        }
+        other => panic!("expected a refusal, got {other:?}"),
+    }
+    let msg = Engine::new(cfg.clone()).unwrap_err().to_string();
+    assert!(
+        msg.contains("`provider_fallback: refuse` at p.yaml:12:3"),
+        "{msg}"
+    );
+    // warn: the same list runs on the CPU, the first attempt saying why it did not start
+    cfg.provider_fallback = rgs_infer::ProviderFallback::Warn;
+    let engine = Engine::new(cfg).expect("falls back");
+    assert_eq!(engine.provider(), ProviderKind::Cpu);
+    assert_eq!(engine.provider_attempts().len(), 2);
+    assert!(engine.provider_attempts()[0].failure.is_some());
+}
+
+#[test]
 fn describe_shows_inputs_outputs_metadata_providers() {
     let info = rgs_infer::describe(&model("mobilenetv3_small"), None).unwrap();
     assert_eq!(info.inputs.len(), 1);

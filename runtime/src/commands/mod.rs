@@ -2,6 +2,7 @@
 
 pub mod analyze;
 pub mod bench;
+pub mod doctor;
 pub mod eval;
 pub mod model;
 pub mod plugin;
