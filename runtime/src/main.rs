@@ -7,9 +7,17 @@ use clap::{Parser, Subcommand};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+/// `rgs X.Y.Z (commit abc1234)`: the version clap prints on subcommands.
+const VERSION_LINE: &str = concat!(
+    env!("CARGO_PKG_VERSION"),
+    " (commit ",
+    env!("RGS_GIT_COMMIT"),
+    ")"
+);
+
 /// Reef Guidance System: from reef camera frames to coral-device drop decisions.
 #[derive(Debug, Parser)]
-#[command(name = "rgs", version, about, propagate_version = true)]
+#[command(name = "rgs", version = VERSION_LINE, about, propagate_version = true)]
 struct Cli {
     /// Log level (error, warn, info, debug, trace) or a tracing filter; RUST_LOG also works.
     #[arg(long, global = true, default_value = "warn")]
@@ -51,6 +59,9 @@ enum Command {
     /// Measure a profile's model and policy (patch F1, deployment decisions, coverage).
     #[command(subcommand)]
     Eval(commands::eval::EvalCmd),
+    /// What this machine can run: ONNX Runtime and its execution providers, the GPU, the
+    /// clock, and with --profile the provider each model gets, disk, sources, GPS, triggers.
+    Doctor(commands::doctor::DoctorArgs),
     /// Inspect ONNX models.
     Model(commands::model::ModelArgs),
     /// Inspect, test and scaffold decision policy plugins.
@@ -76,6 +87,14 @@ fn init_logging(level: &str, format: &str) {
 }
 
 fn main() -> ExitCode {
+    // `rgs --version` / `-V` names the commit, the WIT versions and the ONNX Runtime it
+    // loads (clap's own flag, on subcommands, prints the version and commit).
+    if let [_, flag] = std::env::args().collect::<Vec<_>>().as_slice()
+        && (flag == "--version" || flag == "-V")
+    {
+        print!("{}", rgs::run::version::version_text());
+        return ExitCode::SUCCESS;
+    }
     let cli = Cli::parse();
     init_logging(&cli.log_level, &cli.log_format);
     let result = match &cli.command {
@@ -88,6 +107,7 @@ fn main() -> ExitCode {
         Command::Bench { profile, args } => commands::inference_from_profile(profile.as_deref())
             .and_then(|cfg| commands::bench::run(args, cfg)),
         Command::Eval(c) => commands::eval::run(c),
+        Command::Doctor(a) => commands::doctor::run(a),
         Command::Model(a) => commands::model::run(a, None),
         Command::Plugin(c) => commands::plugin::run(c),
     };

@@ -12,6 +12,8 @@ pub mod gps;
 pub mod load;
 pub mod model;
 pub mod newtypes;
+pub mod reference;
+pub mod retention;
 pub mod schema;
 pub mod semantic;
 pub mod yaml;
@@ -20,7 +22,7 @@ pub use checked::{
     Checked, LoadError, Loaded, ProfileInput, Unloadable, check as check_profile, load, load_source,
 };
 pub use diagnostic::{Diagnostic, Pass, Position, Severity};
-pub use gps::{Gps, GpsInput, NmeaSerial};
+pub use gps::{Gps, GpsInput, MaxSpeedMps, NmeaSerial, NmeaUdp, SenderAddr};
 pub use load::{ParsedProfile, ReadError, SourceText, parse, read_file, read_stream};
 pub use model::*;
 pub use newtypes::{
@@ -28,4 +30,5 @@ pub use newtypes::{
     NonNegative, PROFILE_VERSION, Positive, RelPath, STANDARD_BAUD_RATES, Sha256, UnitInterval,
     Version,
 };
+pub use retention::{ByteSize, Retention};
 pub use semantic::{MAX_PINNED_BYTES, Pinned, SemanticOptions, SemanticReport, check, sha256_file};

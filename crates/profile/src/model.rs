@@ -209,6 +209,11 @@ pub struct Classifier {
     #[serde(default = "default_providers", deserialize_with = "non_empty")]
     #[schemars(length(min = 1))]
     pub execution_providers: Vec<ExecutionProvider>,
+    /// What happens when the first provider of `execution_providers` does not start:
+    /// `warn` (the default) takes the next one that does, with a warning on stderr; `refuse`
+    /// stops `rgs run` (exit 2) rather than run on another provider.
+    #[serde(default, skip_serializing_if = "ProviderFallback::is_default")]
+    pub provider_fallback: ProviderFallback,
     /// Intra-op threads for inference (default: the number of cores).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub threads: Option<NonZeroU16>,
@@ -390,6 +395,31 @@ impl ExecutionProvider {
     }
 }
 
+/// Whether a run may use a later provider of `execution_providers` than the first.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "kebab-case")]
+pub enum ProviderFallback {
+    /// Fall back to the next provider that starts, with a warning.
+    #[default]
+    Warn,
+    /// Do not start without the first provider.
+    Refuse,
+}
+
+impl ProviderFallback {
+    /// The YAML spelling.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            ProviderFallback::Warn => "warn",
+            ProviderFallback::Refuse => "refuse",
+        }
+    }
+
+    fn is_default(&self) -> bool {
+        *self == ProviderFallback::Warn
+    }
+}
+
 /// TensorRT options.
 #[derive(Debug, Clone, PartialEq, Eq, Default, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
@@ -400,7 +430,9 @@ pub struct TensorRtOptions {
     /// Build fp16 engines.
     #[serde(default)]
     pub fp16: bool,
-    /// Directory for built engines (keyed by model sha256 inside); relative to the profile.
+    /// Directory for built engines, relative to the profile; the engines of a model go to
+    /// `<dir>/<model sha256>/<TensorRT version>/`, so a re-pinned model or another TensorRT
+    /// never reuses a stale engine.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub engine_cache_dir: Option<RelPath>,
 }
@@ -719,6 +751,9 @@ pub struct Outputs {
     /// Offline HTML report.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub report: Option<RelPath>,
+    /// The outputs' byte budget (overlays removed oldest first; the log never).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub retention: Option<crate::retention::Retention>,
 }
 
 /// Overlay settings.

@@ -6,6 +6,7 @@ pub mod control;
 pub mod dispenser;
 pub mod frames;
 pub mod geo;
+pub mod lock;
 pub mod log;
 pub mod overlay;
 pub mod record;
@@ -13,5 +14,6 @@ pub mod report;
 pub mod sink;
 
 pub use control::{ControlAction, ControlRecord, PAUSED_OUTCOME};
+pub use lock::{LogLock, RunEnd};
 pub use log::{DecisionLog, LogContents, LogError, LogLine, LogReader, Resumed, read_log};
 pub use record::*;

@@ -4,6 +4,10 @@
 //! as done, so a run killed at any point (kill -9, power cut) leaves a log whose complete
 //! lines are all valid. A torn last line (the write that was cut) is detected when the log
 //! is reopened and dropped; `--resume` continues after the last complete record.
+//!
+//! Frame-set records carry `seq` in increasing order: every reader refuses a log whose
+//! `seq` repeats or goes backwards (two writers interleaved, or logs were joined), naming
+//! the line. One writer per log is kept by [`crate::lock::LogLock`].
 
 use crate::control::{ControlRecord, paused_after};
 use crate::record::{DecisionRecord, LOG_FORMAT};
@@ -35,6 +39,38 @@ pub enum LogError {
         line: usize,
         /// Why it is invalid.
         message: String,
+    },
+    /// A frame-set record's `seq` repeats or goes backwards: two runs wrote this log at
+    /// once, or logs were joined. Nothing after it can be trusted to be one survey.
+    #[error(
+        "decision log {path}:{line}: seq {seq} {how} seq {previous} of line {previous_line}: two runs wrote this log (or logs were joined); refusing to read it"
+    )]
+    Sequence {
+        /// The log file.
+        path: PathBuf,
+        /// 1-based line number of the offending record.
+        line: usize,
+        /// Its seq.
+        seq: u64,
+        /// `repeats` or `goes backwards after`.
+        how: &'static str,
+        /// The seq of the record before it.
+        previous: u64,
+        /// The line of the record before it.
+        previous_line: usize,
+    },
+    /// Another process holds the log (a run still going, or a unit restarted while the old
+    /// process lives).
+    #[error(
+        "decision log {path} is in use by another rgs run (pid {pid}, lock {lock}): one writer per log; stop that run first or choose another output folder"
+    )]
+    Locked {
+        /// The log file.
+        path: PathBuf,
+        /// The lock file beside it.
+        lock: PathBuf,
+        /// The holder's pid as it wrote it in the lock file (`unknown` if unreadable).
+        pid: String,
     },
     /// The log already has records and the run was not asked to resume.
     #[error(
@@ -121,6 +157,36 @@ pub fn read_log(path: &Path) -> Result<LogContents, LogError> {
     parse_log(path, &bytes)
 }
 
+/// Checks that frame-set records' `seq` only increases (`last`: the previous record's seq
+/// and line).
+#[derive(Debug, Default, Clone, Copy)]
+struct SeqOrder {
+    last: Option<(u64, usize)>,
+}
+
+impl SeqOrder {
+    fn check(&mut self, path: &Path, seq: u64, line: usize) -> Result<(), LogError> {
+        if let Some((previous, previous_line)) = self.last
+            && seq <= previous
+        {
+            return Err(LogError::Sequence {
+                path: path.to_path_buf(),
+                line,
+                seq,
+                how: if seq == previous {
+                    "repeats"
+                } else {
+                    "goes backwards after"
+                },
+                previous,
+                previous_line,
+            });
+        }
+        self.last = Some((seq, line));
+        Ok(())
+    }
+}
+
 fn parse_log(path: &Path, bytes: &[u8]) -> Result<LogContents, LogError> {
     let complete_len = bytes
         .iter()
@@ -129,6 +195,7 @@ fn parse_log(path: &Path, bytes: &[u8]) -> Result<LogContents, LogError> {
         .unwrap_or(0);
     let mut records = Vec::new();
     let mut controls = Vec::new();
+    let mut order = SeqOrder::default();
     for (i, line) in bytes[..complete_len].split(|b| *b == b'\n').enumerate() {
         if line.is_empty() {
             continue;
@@ -138,7 +205,10 @@ fn parse_log(path: &Path, bytes: &[u8]) -> Result<LogContents, LogError> {
             line: i + 1,
             message,
         })? {
-            LogLine::Decision(rec) => records.push(*rec),
+            LogLine::Decision(rec) => {
+                order.check(path, rec.seq, i + 1)?;
+                records.push(*rec)
+            }
             LogLine::Control(c) => controls.push(c),
         }
     }
@@ -158,32 +228,96 @@ pub struct LogReader {
     reader: std::io::BufReader<File>,
     line: usize,
     buf: Vec<u8>,
+    /// The `seq` order of the records read so far.
+    order: SeqOrder,
+    /// A line over [`MAX_LINE_BYTES`] was met: the stream ends after its error.
+    overlong: bool,
 }
 
+/// The longest line [`LogReader`] reads (`rgs replay`, `rgs.read_log`; bytes, newline
+/// included): far above any record the runtime writes, so that a file that is not a log
+/// (a binary file without newlines) is refused with its line number instead of being read
+/// into memory whole.
+pub const MAX_LINE_BYTES: usize = 16 << 20;
+
 impl LogReader {
-    /// Opens a log for reading.
+    /// Opens a log for reading: a regular file (a FIFO, device or directory is refused at
+    /// once, without blocking on it).
     pub fn open(path: &Path) -> Result<LogReader, LogError> {
-        let f = File::open(path).map_err(|source| LogError::Io {
+        use std::os::unix::fs::OpenOptionsExt;
+        let io = |source| LogError::Io {
             path: path.to_path_buf(),
             source,
-        })?;
+        };
+        let f = OpenOptions::new()
+            .read(true)
+            .custom_flags(libc::O_NONBLOCK | libc::O_NOCTTY)
+            .open(path)
+            .map_err(io)?;
+        let ft = f.metadata().map_err(io)?.file_type();
+        if !ft.is_file() {
+            use std::os::unix::fs::FileTypeExt;
+            let kind = if ft.is_dir() {
+                "a directory"
+            } else if ft.is_fifo() {
+                "a FIFO"
+            } else if ft.is_socket() {
+                "a socket"
+            } else if ft.is_char_device() || ft.is_block_device() {
+                "a device"
+            } else {
+                "a special file"
+            };
+            return Err(io(std::io::Error::new(
+                std::io::ErrorKind::InvalidInput,
+                format!("{kind}, not a regular file: a decision log is a regular file"),
+            )));
+        }
         Ok(LogReader {
             path: path.to_path_buf(),
             reader: std::io::BufReader::with_capacity(1 << 16, f),
             line: 0,
             buf: Vec::with_capacity(1 << 14),
+            order: SeqOrder::default(),
+            overlong: false,
         })
     }
 }
 
 impl LogReader {
-    /// The next complete line, frame-set record or crew control.
+    /// The next complete line, frame-set record or crew control; a frame-set record whose
+    /// `seq` does not follow the one before is an error ([`LogError::Sequence`]).
     pub fn next_line(&mut self) -> Option<Result<LogLine, LogError>> {
+        let line = self.next_line_unordered()?;
+        if let Ok(LogLine::Decision(rec)) = &line
+            && let Err(e) = self.order.check(&self.path, rec.seq, self.line)
+        {
+            return Some(Err(e));
+        }
+        Some(line)
+    }
+
+    /// The next complete line, unchecked against the lines before it.
+    fn next_line_unordered(&mut self) -> Option<Result<LogLine, LogError>> {
         use std::io::BufRead;
+        if self.overlong {
+            return None;
+        }
         loop {
             self.buf.clear();
             self.line += 1;
-            match self.reader.read_until(b'\n', &mut self.buf) {
+            let mut bounded = (&mut self.reader).take(MAX_LINE_BYTES as u64);
+            let read = bounded.read_until(b'\n', &mut self.buf);
+            if read.is_ok() && self.buf.len() >= MAX_LINE_BYTES && !self.buf.ends_with(b"\n") {
+                self.overlong = true;
+                self.buf = Vec::new();
+                return Some(Err(LogError::Corrupt {
+                    path: self.path.clone(),
+                    line: self.line,
+                    message: format!("a line longer than {MAX_LINE_BYTES} bytes"),
+                }));
+            }
+            match read {
                 Err(source) => {
                     return Some(Err(LogError::Io {
                         path: self.path.clone(),

@@ -66,6 +66,9 @@ pub struct DecisionRecord {
     pub provider: Option<String>,
     /// SHA-256 of the profile, model and plugin in use.
     pub hashes: Hashes,
+    /// The runtime that wrote the record (absent in logs written before it was recorded).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub runtime: Option<RuntimeInfo>,
     /// Latency of each stage, in milliseconds.
     pub latency_ms: StageLatency,
     /// When the decision was ready after the latency budget: by how many ms. A late frame
@@ -276,6 +279,20 @@ pub struct Hashes {
     pub model: String,
     /// SHA-256 of the actuating plugin.
     pub plugin: String,
+}
+
+/// The runtime that wrote a record: what `rgs --version` prints.
+#[derive(Debug, Clone, PartialEq, Eq, Default, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct RuntimeInfo {
+    /// The `rgs` version (the crate's).
+    pub version: String,
+    /// The git commit it was built from (`unknown` when built outside a checkout).
+    pub commit: String,
+    /// The WIT package versions of `rgs:policy` it hosts.
+    pub wit: Vec<String>,
+    /// The ONNX Runtime library it loaded: its version and build string.
+    pub onnxruntime: String,
 }
 
 /// Per-stage latency, ms.

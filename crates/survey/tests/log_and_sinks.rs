@@ -52,6 +52,7 @@ fn record(seq: u64) -> DecisionRecord {
         fail_safe_cause: None,
         provider: Some("cpu".into()),
         hashes: Hashes::default(),
+        runtime: None,
         latency_ms: StageLatency::default(),
         late_by_ms: None,
     }
@@ -278,4 +279,47 @@ fn crew_controls_are_lines_of_the_log_and_a_resumed_log_stays_paused() {
         msg.contains("decisions.jsonl:2") && msg.contains("stop"),
         "{msg}"
     );
+}
+
+#[test]
+fn a_seq_that_repeats_or_goes_backwards_is_refused_by_every_reader_naming_the_line() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    for (seqs, how, bad_line) in [
+        (vec![0, 1, 2, 2, 3], "repeats", 4),
+        (vec![5, 5, 6, 7, 6, 8], "repeats", 2),
+        (vec![0, 1, 3, 2], "goes backwards", 4),
+    ] {
+        let path = dir.path().join(format!("log-{how}-{bad_line}.jsonl"));
+        let mut text = String::new();
+        for s in &seqs {
+            text.push_str(&serde_json::to_string(&record(*s)).expect("json"));
+            text.push('\n');
+        }
+        std::fs::write(&path, text).expect("write");
+        let name = path.file_name().and_then(|n| n.to_str()).expect("name");
+        let expect = format!("{name}:{bad_line}: seq");
+        for err in [
+            read_log(&path).expect_err("read_log refuses"),
+            LogReader::open(&path)
+                .expect("open")
+                .find_map(Result::err)
+                .expect("the streaming reader refuses"),
+            DecisionLog::open(&path, true).expect_err("resume refuses"),
+        ] {
+            let msg = err.to_string();
+            assert!(matches!(err, LogError::Sequence { .. }), "{msg}");
+            assert!(
+                msg.contains(&expect) && msg.contains(how),
+                "{seqs:?}: {msg}"
+            );
+        }
+    }
+    // A gap is not a repeat: seq only has to increase.
+    let path = dir.path().join("gap.jsonl");
+    let text: String = [0, 2]
+        .iter()
+        .map(|s| serde_json::to_string(&record(*s)).expect("json") + "\n")
+        .collect();
+    std::fs::write(&path, text).expect("write");
+    assert_eq!(read_log(&path).expect("a gap reads").records.len(), 2);
 }

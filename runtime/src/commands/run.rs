@@ -23,9 +23,11 @@ pub struct RunArgs {
     /// Write every output under this directory instead of the profile's paths.
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Continue an existing decision log after its last complete record.
-    #[arg(long)]
-    pub resume: bool,
+    /// Continue an existing decision log after its last complete record; `--resume auto`:
+    /// continue it when its run did not end (a signal, a crash, a full disk), else start the
+    /// next run folder (`run-2/`, `run-3/`, ... beside the log), as a service restarts.
+    #[arg(long, value_name = "auto", num_args = 0..=1, default_missing_value = "always", value_parser = ["always", "auto"])]
+    pub resume: Option<String>,
     /// Stop after this many frame sets.
     #[arg(long)]
     pub max_sets: Option<u64>,
@@ -48,12 +50,19 @@ pub struct RunArgs {
     /// from the page needs the token printed at start, or the one in RGS_CONSOLE_TOKEN.
     #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:8080")]
     pub serve: Option<std::net::SocketAddr>,
+    /// A host name the console answers to besides its address, localhost, 127.0.0.1 and
+    /// [::1] (`boat.local`, `boat.local:8080`); repeatable. Any other Host gets 421.
+    #[arg(long = "serve-host", value_name = "NAME")]
+    pub serve_host: Vec<String>,
 }
 
 /// Runs `rgs run`: exit 0 when the survey ran to its end with no alarm, 1 when a policy's
 /// consecutive-failure alarm fired or the run stopped early (the reason is the last line),
 /// 2 when it could not start (a profile the validator refuses, a model or plugin that does
-/// not load, an unreadable source) or an output could not be written.
+/// not load, an unreadable source, a log another run holds) or an output could not be
+/// written, 3 when the disk filled (no drop after it; the log resumes). A run stopped by
+/// SIGTERM or SIGINT exits as one that ran to its end (0 without an alarm); a second signal
+/// exits at once with 143 (SIGTERM) or 130 (SIGINT).
 pub fn run(args: &RunArgs) -> Result<ExitCode> {
     let plan = super::plan_profile(&args.profile)?;
     let profile = &plan.profile;
@@ -97,16 +106,29 @@ pub fn run(args: &RunArgs) -> Result<ExitCode> {
             if !addr.ip().is_loopback() {
                 tracing::warn!(%addr, "the console listens beyond this machine: anyone on that network can watch the run (controls need the token)");
             }
+            let mut hosts = Vec::new();
+            for h in &args.serve_host {
+                hosts.push(rgs_console::host_name(h).context("--serve-host")?);
+            }
             Some(rgs::run::console::ServeOptions {
                 addr,
                 token,
                 token_from_env,
+                hosts,
             })
         }
+        None if !args.serve_host.is_empty() => bail!("--serve-host needs --serve"),
         None => None,
     };
+    let stop = rgs::run::service::Stop::install()
+        .context("cannot install the SIGTERM / SIGINT handlers")?;
     let opts = RunOptions {
-        resume: args.resume,
+        resume: match args.resume.as_deref() {
+            None => rgs::run::outputs::Resume::No,
+            Some("auto") => rgs::run::outputs::Resume::Auto,
+            Some(_) => rgs::run::outputs::Resume::Always,
+        },
+        stop,
         live: args.live,
         frames_override,
         max_sets: args.max_sets,
@@ -120,6 +142,7 @@ pub fn run(args: &RunArgs) -> Result<ExitCode> {
         .with_context(|| format!("cannot start the survey of {source}"))?;
     tracing::info!(provider = %survey.provider(), "model loaded");
     let summary = survey.run(&out, &opts)?;
+    let out = summary.outputs.clone().unwrap_or(out);
     eprintln!(
         "rgs run: {} frame sets decided ({} resumed), {} deploy decisions, {} devices dropped, {} fail-safe, {} dropped under backpressure, {} late ({} drops not actuated); provider {}",
         summary.sets,
@@ -158,6 +181,35 @@ pub fn run(args: &RunArgs) -> Result<ExitCode> {
     }
     if let Some(r) = &out.report {
         eprintln!("rgs run: report       {}", r.display());
+    }
+    if summary.overlays_removed > 0 {
+        eprintln!(
+            "rgs run: {} overlays removed, oldest first, to keep the outputs under outputs.retention",
+            summary.overlays_removed
+        );
+    }
+    let resume_with = || {
+        let mut cmd = format!("rgs run --profile {}", args.profile.display());
+        for f in &args.frames {
+            cmd.push_str(&format!(" --frames {f}"));
+        }
+        if let Some(o) = &args.out {
+            cmd.push_str(&format!(" --out {}", o.display()));
+        }
+        cmd + " --resume auto"
+    };
+    if let Some(why) = &summary.disk_full {
+        eprintln!(
+            "rgs run: exit 3: {why}; no drop is sent after it. The log holds every whole record: free space, then resume with: {}",
+            resume_with()
+        );
+        return Ok(ExitCode::from(3));
+    }
+    if let Some(sig) = &summary.stopped_by {
+        eprintln!(
+            "rgs run: stopped by {sig} after the frame set in hand (no drop sent after the signal); resume with: {}",
+            resume_with()
+        );
     }
     let mut failed = false;
     if summary.alarm {

@@ -12,6 +12,10 @@ use std::collections::BTreeMap;
 /// The outcome written for a dispenser that wanted to drop on a late frame set.
 pub const LATE_OUTCOME: &str = "late";
 
+/// The outcome written for a dispenser that wanted to drop on the frame set in hand when a
+/// stop signal came (no trigger is sent after the signal).
+pub const STOPPING_OUTCOME: &str = "stopping";
+
 /// The dispensers of a plan, restored from the records of a resumed log.
 pub fn dispensers(plan: &RunPlan, earlier: &[DecisionRecord]) -> BTreeMap<String, Dispenser> {
     let d = &plan.profile.dispenser;
@@ -67,25 +71,26 @@ fn wants(rec: &DecisionRecord, name: &str) -> bool {
 
 /// Every dispenser considers the record's decision; drops go to `sink`. With `late`, a
 /// dispenser that wants to drop does not (outcome `late`) unless `on_late` is `actuate`.
-/// With `paused` (the crew held actuation from the console), a dispenser that wants to drop
-/// does not (outcome `paused`), and its inventory and spacing are untouched.
+/// With `held` (the crew held actuation from the console: `paused`; a stop signal came:
+/// `stopping`), a dispenser that wants to drop does not (that outcome), and its inventory
+/// and spacing are untouched.
 pub fn actuate(
     rec: &DecisionRecord,
     at: TrackPoint,
     late: bool,
     on_late: OnLate,
-    paused: bool,
+    held: Option<&str>,
     dispensers: &mut BTreeMap<String, Dispenser>,
     sink: &mut Sink,
 ) -> Vec<Actuation> {
     let mut out = Vec::new();
     for (name, disp) in dispensers.iter_mut() {
         let wants = wants(rec, name);
-        if wants && paused {
+        if let Some(held) = held.filter(|_| wants) {
             out.push(Actuation {
                 dispenser: name.clone(),
                 triggered: false,
-                outcome: rgs_survey::PAUSED_OUTCOME.to_string(),
+                outcome: held.to_string(),
                 inventory_left: disp.inventory(),
             });
             continue;

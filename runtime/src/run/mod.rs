@@ -11,11 +11,14 @@
 pub mod actuate;
 pub mod analyse;
 pub mod console;
+pub mod outputs;
 pub mod position;
 pub mod products;
 pub mod record;
+pub mod service;
 pub mod sources;
 pub mod survey_loop;
+pub mod version;
 
 use crate::decide::{Policies, PolicyLoadError};
 use crate::plan::RunPlan;
@@ -58,6 +61,16 @@ pub enum RunError {
     /// The trigger sink could not be opened.
     #[error("dispenser.trigger: {0}")]
     Sink(#[from] sink::SinkError),
+    /// The disk (or the quota) is full: writing `path` failed for lack of space.
+    #[error("the disk is full: {what} {path}: {message}")]
+    DiskFull {
+        /// Which output.
+        what: &'static str,
+        /// Where.
+        path: String,
+        /// The error.
+        message: String,
+    },
     /// An output could not be written.
     #[error("{what} {path}: {message}")]
     Output {
@@ -71,7 +84,7 @@ pub enum RunError {
 }
 
 /// Where the outputs of a run go.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct OutputPaths {
     /// The decision log.
     pub decision_log: PathBuf,
@@ -116,13 +129,28 @@ impl OutputPaths {
             },
         }
     }
+
+    /// The same outputs laid out in folder `d` as `--out d` lays them out (the next folder
+    /// of a `--resume auto` chain).
+    pub fn in_folder(&self, d: &Path) -> OutputPaths {
+        OutputPaths {
+            decision_log: d.join("decisions.jsonl"),
+            overlays: self.overlays.as_ref().map(|_| d.join("overlays")),
+            overlay_ext: self.overlay_ext,
+            geojson: Some(d.join("track.geojson")),
+            report: Some(d.join("report.html")),
+        }
+    }
 }
 
 /// How a run is asked to go.
 #[derive(Debug, Clone, Default)]
 pub struct RunOptions {
-    /// Continue an existing decision log after its last complete record.
-    pub resume: bool,
+    /// Continue an existing decision log after its last complete record (with
+    /// [`outputs::Resume::Always`]), or when its run did not end ([`outputs::Resume::Auto`]).
+    pub resume: outputs::Resume,
+    /// SIGTERM / SIGINT (or a caller) asking the run to stop after the frame set in hand.
+    pub stop: service::Stop,
     /// Watch the cameras' folders for new frames (live mode, newest frame set wins).
     pub live: bool,
     /// Per camera, a folder of frames replacing the profile's source.
@@ -147,6 +175,7 @@ pub struct Survey {
     plan: RunPlan,
     engine: rgs_infer::Engine,
     policies: Policies,
+    runtime: rgs_survey::RuntimeInfo,
 }
 
 impl Survey {
@@ -157,10 +186,12 @@ impl Survey {
         cfg.dylib_path = ort_dylib;
         let engine = rgs_infer::Engine::new(cfg)?;
         let policies = Policies::load(&plan)?;
+        let runtime = version::runtime_info(&engine.model_info().onnxruntime);
         Ok(Survey {
             plan,
             engine,
             policies,
+            runtime,
         })
     }
 

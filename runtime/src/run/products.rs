@@ -82,10 +82,21 @@ pub fn write_products(out: &super::OutputPaths, info: report::ReportInfo) -> Res
 }
 
 fn write_file(path: &Path, what: &'static str, text: &str) -> Result<(), RunError> {
-    let err = |e: std::io::Error| RunError::Output {
-        what,
-        path: path.display().to_string(),
-        message: e.to_string(),
+    let err = |e: std::io::Error| {
+        let (path, message) = (path.display().to_string(), e.to_string());
+        if super::outputs::disk_full(&e) {
+            RunError::DiskFull {
+                what,
+                path,
+                message,
+            }
+        } else {
+            RunError::Output {
+                what,
+                path,
+                message,
+            }
+        }
     };
     if let Some(d) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(d).map_err(err)?;

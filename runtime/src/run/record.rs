@@ -153,6 +153,7 @@ pub fn decide_set(
         fail_safe_cause: cause,
         provider: Some(provider.to_string()),
         hashes: plan.hashes.clone(),
+        runtime: None,
         latency_ms: lat,
         late_by_ms,
     }
@@ -185,6 +186,17 @@ impl Actuator {
     /// and counts late sets in `summary`. With `paused` (the crew's pause from the console),
     /// no trigger is sent.
     pub fn apply(&mut self, rec: &mut DecisionRecord, summary: &mut RunSummary, paused: bool) {
+        self.apply_held(rec, summary, paused.then_some(rgs_survey::PAUSED_OUTCOME));
+    }
+
+    /// As [`Actuator::apply`], with the drops held for the reason `held` names (its outcome:
+    /// `paused` by the crew, `stopping` after a stop signal).
+    pub fn apply_held(
+        &mut self,
+        rec: &mut DecisionRecord,
+        summary: &mut RunSummary,
+        held: Option<&'static str>,
+    ) {
         let ta = Instant::now();
         let at = TrackPoint {
             gps: rec.gps,
@@ -198,7 +210,7 @@ impl Actuator {
             at,
             late,
             self.on_late,
-            paused,
+            held,
             &mut self.dispensers,
             &mut self.sink,
         );
@@ -208,7 +220,7 @@ impl Actuator {
             let skipped = rec.actuation.iter().any(|a| a.outcome == LATE_OUTCOME);
             summary.late_not_actuated += u64::from(skipped);
         }
-        if paused {
+        if held == Some(rgs_survey::PAUSED_OUTCOME) {
             summary.paused_sets += 1;
         }
     }

@@ -102,6 +102,37 @@ impl Sets {
         }
     }
 
+    /// As [`Sets::next_set`], but a live wait wakes every [`WAIT_TICK`] to call `tick` with
+    /// whether the watch thread still runs (a healthy wait); `tick` returning false ends
+    /// the wait with `None` (a stop was asked for).
+    pub fn next_set_waiting(&mut self, tick: &mut dyn FnMut(bool) -> bool) -> Option<Arrived> {
+        match self {
+            Sets::Batch(_) => self.next_set(),
+            Sets::Live {
+                mailbox,
+                skip,
+                thread,
+            } => loop {
+                let a = match mailbox.take_within(WAIT_TICK) {
+                    Taken::Set(a) => a,
+                    Taken::Closed => return None,
+                    Taken::Waiting => {
+                        let healthy = thread.as_ref().is_some_and(|t| !t.is_finished());
+                        if !tick(healthy) {
+                            return None;
+                        }
+                        continue;
+                    }
+                };
+                if *skip > 0 {
+                    *skip -= 1;
+                    continue;
+                }
+                return Some(a);
+            },
+        }
+    }
+
     /// Stops the live thread (if any) and waits for it.
     pub fn close(&mut self) {
         if let Sets::Live {
@@ -155,7 +186,13 @@ fn batch_sources(plan: &RunPlan, opts: &RunOptions) -> Result<Option<Vec<FrameSe
                     frames::list(&id, &f.resolve(&plan.base), &fopts).map_err(err)?
                 }
                 Source::Mcap(m) => {
-                    frames::mcap(&id, &m.path.resolve(&plan.base), m.topic.as_str()).map_err(err)?
+                    let limits = &plan.profile.classifier.frame_limits;
+                    let limits = frames::FrameLimits {
+                        max_bytes: limits.max_bytes.get(),
+                        max_pixels: limits.max_pixels.get(),
+                    };
+                    let bag = m.path.resolve(&plan.base);
+                    frames::mcap(&id, &bag, m.topic.as_str(), &limits).map_err(err)?
                 }
                 Source::Watch(_) => return Ok(None),
             }
@@ -168,6 +205,16 @@ fn batch_sources(plan: &RunPlan, opts: &RunOptions) -> Result<Option<Vec<FrameSe
         per_camera,
         plan.profile.frame_sync.tolerance_ms.get(),
     )))
+}
+
+/// How often a live wait wakes to tell the loop it is still waiting.
+pub const WAIT_TICK: Duration = Duration::from_millis(100);
+
+/// What a bounded wait on the mailbox found.
+enum Taken {
+    Set(Arrived),
+    Closed,
+    Waiting,
 }
 
 /// A single-slot mailbox: the newest frame set wins, replaced ones are counted.
@@ -215,6 +262,34 @@ impl Mailbox {
                 return None;
             }
             g = self.cv.wait(g).unwrap_or_else(|e| e.into_inner());
+        }
+    }
+
+    /// As [`Mailbox::take`], waiting at most `d`.
+    fn take_within(&self, d: Duration) -> Taken {
+        let end = Instant::now() + d;
+        let mut g = self.slot.lock().unwrap_or_else(|e| e.into_inner());
+        loop {
+            if let Some((set, at)) = g.set.take() {
+                let dropped_before = std::mem::take(&mut g.replaced);
+                return Taken::Set(Arrived {
+                    set: Arc::new(set),
+                    at,
+                    dropped_before,
+                });
+            }
+            if g.closed {
+                return Taken::Closed;
+            }
+            let left = end.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                return Taken::Waiting;
+            }
+            g = self
+                .cv
+                .wait_timeout(g, left)
+                .map(|(g, _)| g)
+                .unwrap_or_else(|e| e.into_inner().0);
         }
     }
 

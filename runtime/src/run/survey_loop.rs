@@ -1,10 +1,13 @@
 //! The loop: for every frame set, analyse, decide, check the deadline, actuate, record
 //! (fsynced before the next set), and at the end the products.
 
+use super::actuate::STOPPING_OUTCOME;
 use super::analyse::{CameraFrame, SetFrame, analyse_set, analyse_set_with};
 use super::console::{CrewLog, config, live_frames};
+use super::outputs::{Retention, disk_full};
 use super::products::{write_overlay, write_products};
 use super::record::{Actuator, SetInfo, decide_set};
+use super::service::Notifier;
 use super::sources::Sets;
 use super::{OutputPaths, RunError, RunOptions, Survey};
 use crate::progress::Progress;
@@ -54,6 +57,38 @@ pub struct RunSummary {
     pub paused_sets: u64,
     /// Where the live console listened (`--serve`).
     pub console: Option<std::net::SocketAddr>,
+    /// Where the run wrote (with `--resume auto`, the run folder it chose).
+    pub outputs: Option<OutputPaths>,
+    /// The signal that stopped the run (`SIGTERM`, `SIGINT`), if one did.
+    pub stopped_by: Option<String>,
+    /// Why the run stopped for lack of disk space, if it did.
+    pub disk_full: Option<String>,
+    /// Overlays removed to keep the outputs under `outputs.retention`.
+    pub overlays_removed: u64,
+}
+
+/// The `STATUS=` line: sets done and drops.
+fn service_status(s: &RunSummary, resumed: u64) -> String {
+    format!(
+        "{} frame sets decided ({} before this run), {} devices dropped, {} fail-safe, {} dropped under backpressure",
+        resumed + s.sets,
+        resumed,
+        s.drops,
+        s.fail_safe,
+        s.dropped_sets
+    )
+}
+
+/// Takes the overlays `outputs.retention` removed off the report's list.
+fn forget_removed(overlays: &mut Vec<(u64, String)>, removed: Vec<std::path::PathBuf>) {
+    if removed.is_empty() {
+        return;
+    }
+    let names: std::collections::BTreeSet<String> = removed
+        .iter()
+        .filter_map(|p| p.file_name().map(|n| n.to_string_lossy().to_string()))
+        .collect();
+    overlays.retain(|(_, n)| !names.contains(n));
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -69,16 +104,24 @@ fn ms_since(t: Instant) -> f64 {
 }
 
 impl Survey {
-    /// Runs the survey to its end (or `max_sets`), writing the outputs.
+    /// Runs the survey to its end (or `max_sets`, or a stop signal), writing the outputs.
     pub fn run(&mut self, out: &OutputPaths, opts: &RunOptions) -> Result<RunSummary, RunError> {
-        let (log, resumed) = DecisionLog::open(&out.decision_log, opts.resume)?;
+        let stop = &opts.stop;
+        let mut notify = Notifier::from_env();
+        let taken = super::outputs::take(out, opts.resume)?;
+        let out = &taken.out;
+        let (log, resumed) = DecisionLog::open(&out.decision_log, taken.resume)?;
         let earlier = if resumed.is_some() {
             read_log(&out.decision_log)?.records
         } else {
             Vec::new()
         };
-        if let Some(r) = &resumed {
+        if let Some(r) = resumed
+            .as_ref()
+            .filter(|r| r.records > 0 || r.dropped_torn_bytes > 0)
+        {
             tracing::info!(
+                log = %out.decision_log.display(),
                 records = r.records,
                 torn_bytes = r.dropped_torn_bytes,
                 "resuming the decision log"
@@ -119,6 +162,7 @@ impl Survey {
         let mut summary = RunSummary {
             resumed: earlier.len() as u64,
             provider: self.provider(),
+            outputs: Some(out.clone()),
             ..RunSummary::default()
         };
         let skip = crew.lock().log.next_seq();
@@ -148,14 +192,38 @@ impl Survey {
             None => None,
         };
         summary.console = console.as_ref().map(rgs_console::Console::local_addr);
+        let mut retention = Retention::new(out, self.plan.profile.outputs.retention);
+        notify.ready(&format!(
+            "surveying: {} frame sets in the log, decision log {}",
+            skip,
+            out.decision_log.display()
+        ));
         let progress = Progress::new(opts.progress, total_sets, "frame sets");
         progress.set_position(skip);
         let (mut t_ad, mut t_loop, mut t_record) = (Vec::new(), Vec::new(), Vec::new());
         let mut last_record_ms = 0.0;
         let mut overlays = Vec::new();
         let mut seq = skip;
-        while opts.max_sets.is_none_or(|m| seq < m) {
-            let Some(arrived) = sets.next_set() else {
+        let mut ended = None;
+        loop {
+            if stop.requested() {
+                break;
+            }
+            if opts.max_sets.is_some_and(|m| seq >= m) {
+                ended = Some(format!("--max-sets {} reached", seq));
+                break;
+            }
+            let status = |s: &RunSummary| service_status(s, skip);
+            let arrived = sets.next_set_waiting(&mut |healthy| {
+                if healthy {
+                    notify.alive(|| format!("{}; waiting for frames", status(&summary)));
+                }
+                !stop.requested()
+            });
+            let Some(arrived) = arrived else {
+                if !stop.requested() {
+                    ended = Some("the frames ran out".to_string());
+                }
                 break;
             };
             if arrived.dropped_before > 0 {
@@ -167,6 +235,7 @@ impl Survey {
             }
             summary.dropped_sets += arrived.dropped_before;
             let t0 = Instant::now();
+            let overlays_before = overlays.len();
             let (mut rec, frames) = self.frame_set(
                 seq,
                 &arrived,
@@ -179,15 +248,34 @@ impl Survey {
                 console.is_some(),
             );
             let analysis_decision_ms = ms_since(t0);
+            rec.runtime = Some(self.runtime.clone());
             {
                 // One lock for the pause, the trigger and the record: a crew control lands
-                // between frame sets, never inside one.
+                // between frame sets, never inside one. After a stop signal, the set in hand
+                // is recorded with its drops held.
                 let mut crew = crew.lock();
-                actuator.apply(&mut rec, &mut summary, crew.paused.is_some());
+                let held = if stop.requested() {
+                    Some(STOPPING_OUTCOME)
+                } else {
+                    crew.paused.as_ref().map(|_| PAUSED_OUTCOME)
+                };
+                actuator.apply_held(&mut rec, &mut summary, held);
                 rec.latency_ms.record = last_record_ms;
                 rec.written_at_ms = super::record::now_ms();
                 let tr = Instant::now();
-                crew.log.append(&rec)?;
+                match crew.log.append(&rec) {
+                    Ok(()) => {}
+                    Err(LogError::Io { path, source }) if disk_full(&source) => {
+                        let sent = rec.actuation.iter().any(|a| a.triggered);
+                        summary.disk_full = Some(format!(
+                            "the disk is full: frame set {seq}'s record could not be written to {} ({source}){}",
+                            path.display(),
+                            if sent { "; its drop had been sent" } else { "" }
+                        ));
+                        break;
+                    }
+                    Err(e) => return Err(e.into()),
+                }
                 last_record_ms = ms_since(tr);
             }
             if let Some(c) = &console {
@@ -206,22 +294,46 @@ impl Survey {
             summary.count(&rec);
             progress.inc(1);
             seq += 1;
+            if let (Some(r), Some(dir)) = (retention.as_mut(), &out.overlays) {
+                for (_, name) in &overlays[overlays_before..] {
+                    r.wrote(dir.join(name));
+                }
+                forget_removed(&mut overlays, r.enforce());
+            }
+            notify.alive(|| service_status(&summary, skip));
             if let Some(why) = actuator.stop_reason() {
                 tracing::warn!("{why}: ending the survey");
                 summary.stopped_early = Some(why.to_string());
+                ended = Some(why.to_string());
                 break;
             }
             if let Some(t) = opts.throttle {
-                std::thread::sleep(t);
+                stop.sleep(t);
             }
         }
+        if stop.requested() {
+            summary.stopped_by = Some(stop.cause().to_string());
+        }
+        let status = match (&summary.stopped_by, &summary.disk_full) {
+            (_, Some(why)) => why.clone(),
+            (Some(sig), None) => format!("{sig}: stopping; {}", service_status(&summary, skip)),
+            (None, None) => format!("ending; {}", service_status(&summary, skip)),
+        };
+        notify.stopping(&status);
         drop(pipeline);
         sets.close();
         progress.finish();
         if let Some(c) = &console {
             let why = summary
-                .stopped_early
+                .disk_full
                 .clone()
+                .or_else(|| summary.stopped_early.clone())
+                .or_else(|| {
+                    summary
+                        .stopped_by
+                        .as_ref()
+                        .map(|s| format!("stopped by {s}"))
+                })
                 .unwrap_or_else(|| format!("{} frame sets decided", summary.sets));
             c.publish_end(&why);
         }
@@ -230,7 +342,11 @@ impl Survey {
         summary.median_analysis_decision_ms = median(t_ad);
         summary.median_loop_ms = median(t_loop);
         summary.median_record_ms = median(t_record);
-        write_products(
+        if summary.disk_full.is_some() {
+            // Nothing more is written: the log holds every whole record, and resumes.
+            return Ok(summary);
+        }
+        let products = write_products(
             out,
             report::ReportInfo {
                 profile_name: self.plan.profile.name.to_string(),
@@ -238,7 +354,33 @@ impl Survey {
                 overlays,
                 dropped_sets: summary.dropped_sets,
             },
-        )?;
+        );
+        match products {
+            Err(RunError::DiskFull {
+                what,
+                path,
+                message,
+            }) => {
+                summary.disk_full = Some(format!(
+                    "the disk is full: the {what} {path} could not be written ({message})"
+                ));
+                return Ok(summary);
+            }
+            r => r?,
+        }
+        if let Some(r) = retention.as_mut() {
+            r.enforce();
+            summary.overlays_removed = r.removed();
+        }
+        if let Some(reason) = ended.filter(|_| summary.stopped_by.is_none()) {
+            RunEnd {
+                records: skip + summary.sets,
+                ended_at_ms: super::record::now_ms(),
+                reason,
+            }
+            .write(&out.decision_log)?;
+        }
+        drop(taken);
         Ok(summary)
     }
 
