@@ -52,6 +52,28 @@ fn committed_schema_matches_the_code() {
     assert_eq!(String::from_utf8_lossy(&out.stdout), generated);
 }
 
+#[test]
+fn operators_guide_reference_matches_the_schema() {
+    // docs/operators.md carries the key-by-key reference generated from the schema, between
+    // two marks; it fails here when a key is added, renamed or re-described without it.
+    let doc_path = repo_root().join("docs").join("operators.md");
+    let reference = rgs_profile::reference::profile_reference();
+    let doc = std::fs::read_to_string(&doc_path).expect("docs/operators.md exists");
+    let spliced = rgs_profile::reference::splice(&doc, &reference)
+        .expect("docs/operators.md holds the reference's marks");
+    if common::blessing() && spliced != doc {
+        std::fs::write(&doc_path, &spliced).expect("write docs/operators.md");
+        return;
+    }
+    assert!(
+        spliced == doc,
+        "the profile reference in docs/operators.md is stale: run `cargo run -p rgs -- schema --reference -o docs/operators.md`"
+    );
+    // And `rgs schema --reference` prints the same reference.
+    let out = run_in(&repo_root(), &["schema", "--reference"]);
+    assert_eq!(String::from_utf8_lossy(&out.stdout), reference);
+}
+
 fn check_jsonschema(files: &[PathBuf]) -> Vec<(PathBuf, bool, String)> {
     let schema = repo_root().join("schemas").join("profile.schema.json");
     let exe = python()
