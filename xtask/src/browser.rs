@@ -5,30 +5,13 @@
 use crate::util;
 use anyhow::Result;
 use std::path::Path;
-use std::process::Command;
-
-fn found(cmd: &str) -> bool {
-    Command::new(cmd)
-        .arg("--version")
-        .output()
-        .map(|o| o.status.success())
-        .unwrap_or(false)
-}
-
-fn is_root() -> bool {
-    Command::new("id")
-        .arg("-u")
-        .output()
-        .map(|o| String::from_utf8_lossy(&o.stdout).trim() == "0")
-        .unwrap_or(false)
-}
 
 /// Makes sure `chromium` is on PATH, installing Debian's package when possible.
 pub fn ensure_chromium(root: &Path) -> Result<()> {
-    if found("chromium") {
+    if util::found("chromium") {
         return Ok(());
     }
-    if !(is_root() && found("apt-get")) {
+    if !(util::is_root() && util::found("apt-get")) {
         eprintln!(
             "xtask: chromium is not installed and cannot be installed here (needs root and apt-get); the report rendering test will fail until it is: apt-get install chromium"
         );

@@ -3,10 +3,15 @@
 //! - `setup`: installs everything a fresh machine lacks, idempotently.
 //! - `test`: setup, then formatting, lints and the whole test suite.
 //! - `demo`: setup, then the main job on the bundled default.
+//! - `dist`: the Debian package and tarball a programme installs (`xtask/src/dist.rs`).
 
 mod browser;
+mod cross;
+mod dist;
 mod examples;
+mod glibc;
 mod ort;
+mod package;
 mod plugins;
 mod python;
 mod util;
@@ -30,6 +35,7 @@ fn main() -> Result<()> {
             setup(&root)?;
             test(&root, &rest)
         }
+        "dist" => dist::command(&root, &rest),
         "demo" => {
             setup(&root)?;
             demo(&root, &rest)
@@ -65,6 +71,7 @@ fn print_help() {
          plugins build the policy plugins into components (--bless: copy to plugins/dist)\n          and the Python examples of plugins/examples/ (componentize-py)\n  \
          test    setup, then cargo fmt --check, clippy -D warnings and every test\n  \
          demo    setup, then run the main job on the bundled default\n  \
+         dist    the Debian package and tarball of rgs [--target aarch64-unknown-linux-gnu|x86_64-unknown-linux-gnu]\n          [--profile dist|dev] (zigbuild, glibc floor 2.35), under dist/\n  \
          bench-replay  memory and time of rgs replay over 1,000 and 10,000 frame sets\n  \
          bench-batch   frames/s of rgs run and of rgs-batch (1 and 2 actors) on the same surveys\n  \
          bench-console the loop's median time per frame set with 0 and 5 live-console clients"
@@ -80,6 +87,7 @@ fn workspace_root() -> PathBuf {
 fn setup(root: &std::path::Path) -> Result<()> {
     python::ensure_venv(root)?;
     ort::ensure_onnxruntime(root)?;
+    cross::ensure_cross(root)?;
     plugins::ensure_plugins(root)?;
     examples::ensure_python_examples(root)?;
     browser::ensure_chromium(root)?;
@@ -109,12 +117,25 @@ fn test(root: &std::path::Path, extra: &[String]) -> Result<()> {
     }
     let mut args = vec!["test", "--workspace"];
     args.extend(extra.iter().map(String::as_str));
-    util::run_with_env(
+    let env = [python::test_env(root), ort::test_env(root)].concat();
+    // The packages the tests install and compare (tests/aarch64.rs, tests/ci_hooks.rs): the
+    // aarch64 release build (zigbuild, glibc 2.35), and the x86_64 package of the test build
+    // itself (`--profile dev`: no second full x86_64 build), made once the tests are built.
+    let mut no_run = args.clone();
+    no_run.push("--no-run");
+    util::run_with_env(root, &cargo, &no_run, &env)?;
+    let started = std::time::Instant::now();
+    dist::command(root, &["--target".into(), cross::AARCH64.into()])?;
+    let host = dist::host_triple();
+    dist::command(
         root,
-        &cargo,
-        &args,
-        &[python::test_env(root), ort::test_env(root)].concat(),
+        &["--target".into(), host, "--profile".into(), "dev".into()],
     )?;
+    eprintln!(
+        "xtask: packages for the tests built in {:.0} s",
+        started.elapsed().as_secs_f64()
+    );
+    util::run_with_env(root, &cargo, &args, &env)?;
     // training/ (Python): pytest, torch-only tests skip with their reason printed (-rs)
     let py = python::venv_python(root).to_string_lossy().to_string();
     let pytest = ["-m", "pytest", "training/tests", "-q", "-rs"];
