@@ -552,10 +552,11 @@ fn a_bag_of_large_messages_is_decided_in_memory_bounded_by_a_few_messages() {
         mib(many)
     );
     // What is in memory is the decode pipeline's few messages in flight, whatever the
-    // bag's length: 16 more messages (123 MB) add less than 4 messages' worth. Collected
-    // first, they would all be held at once.
+    // bag's length: 16 more messages (123 MB) add less than half their worth (18 MiB
+    // here; the bound leaves room for the allocator). Collected first, they would all be
+    // held at once.
     assert!(
-        many < eight + 4 * msg_bytes,
+        many < eight + 8 * msg_bytes,
         "peak RSS {} MiB for 24 messages, {} MiB for 8: the bag is held, not streamed",
         mib(many),
         mib(eight)

@@ -17,7 +17,20 @@ const VERSION_LINE: &str = concat!(
 
 /// Reef Guidance System: from reef camera frames to coral-device drop decisions.
 #[derive(Debug, Parser)]
-#[command(name = "rgs", version = VERSION_LINE, about, propagate_version = true)]
+#[command(
+    name = "rgs",
+    version = VERSION_LINE,
+    about,
+    propagate_version = true,
+    after_help = "Guides, by reader, in the repository's docs/ (installed: /usr/share/doc/rgs/):\n  \
+                  operators.md  profiles, surveys, the console, the GPS\n  \
+                  ci.md         the validator in CI, pre-commit, GitHub\n  \
+                  plugins.md    writing and testing decision policies\n  \
+                  python.md     the Python package and rgs-batch\n  \
+                  deploy.md     the Jetson, the package, the systemd service, rgs doctor\n  \
+                  models.md     the models and rgs eval\n  \
+                  performance.md  every figure with its machine and command"
+)]
 struct Cli {
     /// Log level (error, warn, info, debug, trace) or a tracing filter; RUST_LOG also works.
     #[arg(long, global = true, default_value = "warn")]
@@ -33,14 +46,21 @@ struct Cli {
 #[derive(Debug, Subcommand)]
 enum Command {
     /// Check operational profiles (schema, meaning, referenced files, model, plugins).
+    #[command(after_help = "More: docs/ci.md (formats, exit codes, pre-commit, GitHub).")]
     Validate(commands::validate::ValidateArgs),
     /// Print the JSON Schema of the profile format.
+    #[command(after_help = "More: docs/operators.md (the key-by-key reference).")]
     Schema(commands::schema::SchemaArgs),
     /// Run a survey: frames to drop decisions, decision log, overlays, GeoJSON, report.
+    #[command(
+        after_help = "More: docs/operators.md (runs, the console, the GPS); docs/deploy.md (as a service)."
+    )]
     Run(commands::run::RunArgs),
     /// Re-decide a recorded survey from its decision log with another profile's policy.
+    #[command(after_help = "More: docs/operators.md (replay).")]
     Replay(commands::replay::ReplayArgs),
     /// Print the frame analysis (per-patch probabilities) of frames as JSON lines.
+    #[command(after_help = "More: docs/models.md.")]
     Analyze {
         /// Take the model and its contract from this profile.
         #[arg(long, short)]
@@ -49,6 +69,7 @@ enum Command {
         args: commands::analyze::AnalyzeArgs,
     },
     /// Measure each stage on a folder of frames, against the Python research path.
+    #[command(after_help = "More: docs/performance.md.")]
     Bench {
         /// Take the model and its contract from this profile.
         #[arg(long, short)]
@@ -57,15 +78,17 @@ enum Command {
         args: commands::bench::BenchArgs,
     },
     /// Measure a profile's model and policy (patch F1, deployment decisions, coverage).
-    #[command(subcommand)]
+    #[command(subcommand, after_help = "More: docs/models.md (rgs eval).")]
     Eval(commands::eval::EvalCmd),
     /// What this machine can run: ONNX Runtime and its execution providers, the GPU, the
     /// clock, and with --profile the provider each model gets, disk, sources, GPS, triggers.
+    #[command(after_help = "More: docs/deploy.md (the Jetson's execution providers).")]
     Doctor(commands::doctor::DoctorArgs),
     /// Inspect ONNX models.
+    #[command(after_help = "More: docs/models.md (the model contract).")]
     Model(commands::model::ModelArgs),
     /// Inspect, test and scaffold decision policy plugins.
-    #[command(subcommand)]
+    #[command(subcommand, after_help = "More: docs/plugins.md.")]
     Plugin(commands::plugin::PluginCmd),
 }
 
