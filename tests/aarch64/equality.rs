@@ -101,7 +101,7 @@ pub fn differences(a: &Value, b: &Value, tolerance: f64) -> Vec<String> {
 /// `text` with every number replaced by `#`, and the numbers.
 fn masked(text: &str) -> (String, Vec<f64>) {
     let (mut out, mut nums, mut cur) = (String::new(), Vec::new(), String::new());
-    let mut flush = |cur: &mut String, out: &mut String, nums: &mut Vec<f64>| {
+    let flush = |cur: &mut String, out: &mut String, nums: &mut Vec<f64>| {
         if !cur.is_empty() {
             match cur.parse::<f64>() {
                 Ok(n) => {
