@@ -103,10 +103,16 @@ fn masked(text: &str) -> (String, Vec<f64>) {
     let (mut out, mut nums, mut cur) = (String::new(), Vec::new(), String::new());
     let flush = |cur: &mut String, out: &mut String, nums: &mut Vec<f64>| {
         if !cur.is_empty() {
-            match cur.parse::<f64>() {
+            // a full stop after a number ends the sentence, not the number
+            let stop = cur.ends_with('.');
+            let digits = cur.trim_end_matches('.');
+            match digits.parse::<f64>() {
                 Ok(n) => {
                     nums.push(n);
                     out.push('#');
+                    if stop {
+                        out.push('.');
+                    }
                 }
                 Err(_) => out.push_str(cur),
             }
