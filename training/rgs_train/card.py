@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from .grid import TILING
 from .metrics import format_report
 
 MACRO_F1 = ("Macro F1 is the mean F1 over all three classes, a class absent from both the truth and the "
@@ -61,8 +62,6 @@ CELLS_NEW = ("floor(H/4) x floor(W/7) from the research code's `np.array_split` 
 
 def _data_text(run: dict, text: str) -> str:
     """The data paragraph with the cells of the run's tiling."""
-    from .retile import TILING
-
     return text.replace("CELLS", CELLS_NEW if run.get("tiling") == TILING else CELLS_OLD)
 
 

@@ -21,6 +21,11 @@ from bisect import bisect_right
 from . import GRID_COLS, GRID_ROWS
 
 
+TILING = "array-split"
+"""`tiling` of a results JSON whose grid figures come from this module. A JSON without the key
+was made with the old tiling, cell k at k * floor(W / cols) (`k-floor`)."""
+
+
 class GridError(ValueError):
     """A frame too small for its grid."""
 

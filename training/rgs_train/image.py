@@ -24,20 +24,12 @@ from pathlib import Path
 import numpy as np
 
 from . import CLASSES, INPUT_SIZE
+from .labels import image_label
+from .machine import machine
+from .metrics import decision_metrics as _decision_metrics
 
 CSV_COLUMNS = ["image", "split", "label", "class", "top", "left", "height", "width", "full",
                "no_deploy_points", "coral_points", "deploy_points"]
-
-
-def image_label(counts: dict, frame_alpha: float) -> str:
-    """The frame's class from its point counts: deploy iff deploy / all > frame_alpha, else
-    the larger of coral and no_deploy (ties to coral). A frame without points has no label."""
-    total = sum(counts[c] for c in CLASSES)
-    if total == 0:
-        raise ValueError("a frame without labelled points has no class")
-    if counts["deploy"] / total > frame_alpha:
-        return "deploy"
-    return "coral" if counts["coral"] >= counts["no_deploy"] else "no_deploy"
 
 
 def point_counts(points, top: int, left: int, height: int, width: int) -> dict:
@@ -96,9 +88,7 @@ def crop_resized(photo, fr: dict, size: int = INPUT_SIZE) -> np.ndarray:
 
 
 def decision_metrics(y_deploy, pred_deploy) -> dict:
-    from .spatial import decision_metrics as dm
-
-    return dm(np.asarray(y_deploy, int), np.asarray(pred_deploy, int))
+    return _decision_metrics(np.asarray(y_deploy, int), np.asarray(pred_deploy, int))
 
 
 def build_frames(args, splits, images, rng, log=print):
@@ -159,7 +149,6 @@ def run_image(args, log=print) -> dict:
     from .dataset import build_splits, load_moorea, normalize
     from .export import export_onnx, max_abs_diff_vs_torch, quantize_int8
     from .onnx_meta import rgs_metadata
-    from .pipeline import machine
     from .train import fit_frozen
 
     torch.set_num_threads(args.threads)

@@ -11,6 +11,9 @@ CoralNet D3 patch folders:
   NotCoral -> excluded (it mixes sand, a no_deploy substrate, with rubble and bare hard
   substrate, which are deploy sites; any fixed mapping would put wrong labels on a large part
   of it); SclBar (colour chart) -> ignored.
+
+A frame's (or window's) class from the points inside it (`image_label`): deploy iff deploy /
+all points > `frame_alpha`, else the larger of coral and no_deploy.
 """
 
 from __future__ import annotations
@@ -65,3 +68,14 @@ def coralnet_class(folder: str) -> str | None:
     if folder not in CORALNET_FOLDERS:
         raise LabelError(f"unknown CoralNet D3 folder `{folder}` (known: {sorted(CORALNET_FOLDERS)})")
     return CORALNET_FOLDERS[folder]
+
+
+def image_label(counts: dict, frame_alpha: float) -> str:
+    """The frame's class from its point counts: deploy iff deploy / all > frame_alpha, else
+    the larger of coral and no_deploy (ties to coral). A frame without points has no label."""
+    total = sum(counts[c] for c in CLASSES)
+    if total == 0:
+        raise ValueError("a frame without labelled points has no class")
+    if counts["deploy"] / total > frame_alpha:
+        return "deploy"
+    return "coral" if counts["coral"] >= counts["no_deploy"] else "no_deploy"

@@ -4,7 +4,9 @@ macro F1 and the confusion matrix (rows = true class, columns = predicted class)
 One definition, shared with the runtime (`rgs eval`, `runtime/src/metrics.rs`): precision,
 recall and F1 are 0 where undefined, and the macro F1 is the mean F1 over every class of the
 model, a class absent from both the truth and the predictions counting 0 (the image-level
-card names such a class and gives the mean over the classes present beside it)."""
+card names such a class and gives the mean over the classes present beside it).
+
+`decision_metrics`: the deploy / no-deploy decisions of the spatial and image-level models."""
 
 from __future__ import annotations
 
@@ -68,3 +70,18 @@ def format_report(rep: dict) -> str:
     for c, row in zip(cls, rep["confusion"]):
         lines.append(f"| {c} | " + " | ".join(str(v) for v in row) + " |")
     return "\n".join(lines)
+
+
+def decision_metrics(y, pred) -> dict:
+    """Deploy decisions (1 = deploy, 0 = not) against the truth: precision and recall of
+    deploy, F1, accuracy, count and the confusion counts."""
+    y, pred = np.asarray(y), np.asarray(pred)
+    tp = int(((y == 1) & (pred == 1)).sum())
+    fp = int(((y == 0) & (pred == 1)).sum())
+    fn = int(((y == 1) & (pred == 0)).sum())
+    tn = int(((y == 0) & (pred == 0)).sum())
+    p = tp / (tp + fp) if tp + fp else 0.0
+    r = tp / (tp + fn) if tp + fn else 0.0
+    return {"deploy_precision": p, "deploy_recall": r, "f1": 2 * p * r / (p + r) if p + r else 0.0,
+            "accuracy": (tp + tn) / len(y) if len(y) else 0.0, "n": int(len(y)),
+            "confusion": {"tp": tp, "fp": fp, "fn": fn, "tn": tn}}

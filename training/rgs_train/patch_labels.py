@@ -56,7 +56,7 @@ def read_image_labels(path: Path) -> dict[str, str]:
 def moorea_image_labels(data_root: Path, frame_alpha: float = 0.4) -> dict[str, str]:
     """Image labels of the Moorea photos derived from their expert points (see module doc)."""
     from .dataset import load_moorea
-    from .image import image_label
+    from .labels import image_label
 
     out = {}
     for im in load_moorea(data_root):

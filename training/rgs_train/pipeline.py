@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import json
 import os
-import platform
 import shlex
 import sys
 import time
@@ -16,8 +15,9 @@ import numpy as np
 
 from . import CLASSES
 from .dataset import Splits, build_splits, format_counts, load_patches, normalize, write_test_split_csv
+from .grid import TILING
+from .machine import machine
 from .metrics import report
-from .retile import TILING
 
 
 def cache_arrays(splits: Splits, split: str, cache_dir: Path, key: str, log=print):
@@ -71,21 +71,6 @@ def evaluate_patch_variant(path: Path, splits: Splits, xte: np.ndarray, yte: np.
     x28 = normalize(xte[np.resize(np.array(cells), 28)])
     return {"test": evaluate_groups(sess, splits, "test", xte, yte), "timing": time_batch(path, x28, threads=threads),
             "size_mb": path.stat().st_size / 1e6}
-
-
-def machine() -> str:
-    import os
-
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in open("/proc/cpuinfo"):
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    nice = os.nice(0)
-    return f"{cpu}, {os.cpu_count()} logical CPUs (shared with other jobs, training under nice -n {nice or 10}), {platform.system()}"
 
 
 def run_patch(args, log=print) -> dict:

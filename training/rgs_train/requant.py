@@ -7,27 +7,17 @@ rewrites the results JSON and the card. Needs the data, numpy and ONNX Runtime, 
 from __future__ import annotations
 
 import json
-import shlex
 from pathlib import Path
 
 import numpy as np
 
 from .dataset import build_splits, load_moorea
-
-
-def original_args(run: dict):
-    """The run's own arguments, parsed from the command its JSON records."""
-    from .cli import parser
-
-    argv = shlex.split(run["command"])
-    if argv[:1] != ["rgs-train"]:
-        raise ValueError(f"the run's command `{run['command']}` is not an rgs-train command")
-    return parser().parse_args(argv[1:])
+from .options import original_args
 
 
 def requantize(json_path: Path, data_root: Path | None = None, log=print) -> dict:
     from .export import quantize_int8
-    from .pipeline import machine
+    from .machine import machine
 
     run = json.loads(json_path.read_text())
     args = original_args(run)

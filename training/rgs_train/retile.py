@@ -24,11 +24,9 @@ from pathlib import Path
 import numpy as np
 
 from .dataset import build_splits, format_counts, load_moorea, load_patches, write_test_split_csv
+from .grid import TILING
 from .metrics import report
-
-TILING = "array-split"
-"""`tiling` of a results JSON whose grid figures come from `grid.py`. A JSON without the key
-was made with the old tiling, cell k at k * floor(W / cols) (`k-floor`)."""
+from .options import original_args
 
 WORKSPACE = Path(__file__).resolve().parents[2]
 
@@ -46,7 +44,6 @@ def _read_cells(path: Path) -> dict:
 def retile_patch(run: dict, json_path: Path, data: Path, threads: int, log=print) -> tuple[dict, dict]:
     from .export import session
     from .pipeline import onnx_logits
-    from .requant import original_args
 
     args = original_args(run)
     splits = build_splits(data, seed=args.seed, n_val=args.val_images, n_test=args.test_images,
@@ -88,7 +85,6 @@ def _decisions_summary(results: dict) -> dict:
 
 def retile_spatial(run: dict, json_path: Path, data: Path, threads: int, log=print) -> tuple[dict, dict]:
     from .export import session
-    from .requant import original_args
     from .spatial import decision_results, deploy_photos_by_rule, forward_numpy, window_data, write_frames_csv
 
     args = original_args(run)
@@ -127,7 +123,6 @@ def retile_spatial(run: dict, json_path: Path, data: Path, threads: int, log=pri
 
 def retile(json_path: Path, data_root: Path | None = None, threads: int = 2, log=print) -> dict:
     from .card import write_patch_card, write_spatial_card
-    from .requant import original_args
 
     json_path = Path(json_path)
     run = json.loads(json_path.read_text())

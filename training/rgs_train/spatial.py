@@ -23,7 +23,9 @@ import numpy as np
 
 from . import CLASSES, GRID_COLS, GRID_ROWS, INPUT_SIZE
 from .dataset import build_splits, load_moorea, normalize
-from .grid import cell_boxes, cell_of
+from .grid import TILING, cell_boxes, cell_of
+from .machine import machine
+from .metrics import decision_metrics
 
 KEYS = [f"{p}{i}.{n}" for i in (1, 2, 3) for p, ns in (("conv", ("weight", "bias")),
         ("bn", ("weight", "bias", "running_mean", "running_var"))) for n in ns] + \
@@ -155,19 +157,6 @@ def window_grid(sess, photo, win: Window) -> np.ndarray:
     return softmax(logits).T.reshape(3, GRID_ROWS, GRID_COLS).astype(np.float32)
 
 
-def decision_metrics(y, pred) -> dict:
-    y, pred = np.asarray(y), np.asarray(pred)
-    tp = int(((y == 1) & (pred == 1)).sum())
-    fp = int(((y == 0) & (pred == 1)).sum())
-    fn = int(((y == 1) & (pred == 0)).sum())
-    tn = int(((y == 0) & (pred == 0)).sum())
-    p = tp / (tp + fp) if tp + fp else 0.0
-    r = tp / (tp + fn) if tp + fn else 0.0
-    return {"deploy_precision": p, "deploy_recall": r, "f1": 2 * p * r / (p + r) if p + r else 0.0,
-            "accuracy": (tp + tn) / len(y) if len(y) else 0.0, "n": int(len(y)),
-            "confusion": {"tp": tp, "fp": fp, "fn": fn, "tn": tn}}
-
-
 def window_data(args, splits, images, sess, rng, log=print) -> dict:
     """split -> (grids [N, 3, 4, 7], labels [N], windows): every photo's whole frame and random
     sub-windows (drawn from `rng` in split and photo order), gridded through the patch model."""
@@ -254,7 +243,6 @@ def run_spatial(args, log=print) -> dict:
     import torch
 
     from .export import session
-    from .retile import TILING
     from .train import seed_everything
 
     torch.set_num_threads(args.threads)
@@ -347,7 +335,6 @@ def run_spatial(args, log=print) -> dict:
            "grid_seconds": grid_s, "train_seconds": train_s, "results": results, "splits": splits.images,
            "rgsw": str(rgsw) if rgsw else None, "command": "rgs-train " + " ".join(sys.argv[1:]), "tiling": TILING}
     from .card import write_spatial_card
-    from .pipeline import machine
 
     run["machine"] = machine()
     (out / f"{args.name}.json").write_text(json.dumps(run, indent=1) + "\n")

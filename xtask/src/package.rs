@@ -18,7 +18,7 @@
 //! build a machine needs (CPU, CUDA, the JetPack GPU wheel) is the machine's (README,
 //! "Jetson").
 
-use crate::dist::DistArgs;
+use crate::dist_args::DistArgs;
 use crate::glibc::GlibcVersion;
 use crate::util;
 use anyhow::{Context, Result, bail};
