@@ -1,23 +1,34 @@
 #!/usr/bin/env python3
-"""Generates the demo survey: a short, deterministic sequence of synthetic top-down reef
-frames along a straight track, with EXIF time and GPS, for `cargo xtask demo`.
+"""Generates synthetic top-down reef frames along a straight track, with EXIF time and GPS
+(frame i at 2026-12-01 09:00:00 + i x 500 ms, 0.5 m further east per frame), deterministic
+for a seed. Nothing is downloaded or copied from real data.
 
-The frames are made here (no download, no copy of real data): sand with ripples, rocky
-substrate with crustose-algae-pink crusts, coral colonies (lobed and branching), and
-dark open-water patches, arranged so that the survey passes over sand, rock and coral.
-They exercise the whole pipeline; they are not a benchmark of the model's accuracy (the
-models were trained on real Moorea photos, see models/).
+Two scenes:
 
-usage: make_frames.py OUT_DIR [--count N] [--width W] [--height H] [--seed S]
+- `--scene reef` (what `cargo xtask demo` surveys): one seabed in world coordinates that
+  every frame and camera looks at (`demo/reef.py`): open pavement and rubble with coralline
+  crusts, a coral-rich stretch between sand channels, open pavement again, a sand flat. The committed
+  patch models read the pavement as deploy, the colonies as coral and the sand as no_deploy,
+  so a survey of it has drops, spacing holds and a stretch without drops. `--camera` picks
+  the down, port or starboard camera's strip of the same reef.
+- `--scene strip` (the default, what the integration tests generate): sand, rock, coral
+  and water squeezed into COUNT frames whatever COUNT is, in flat colours; the committed
+  models read nearly all of it as coral. It is a fixed input for the tests, not a survey.
+
+usage: make_frames.py OUT_DIR [--scene strip|reef] [--camera down|port|starboard]
+                      [--count N] [--width W] [--height H] [--seed S]
 """
 
 import argparse
 import math
+import multiprocessing
 import os
 import sys
 
 import numpy as np
 from PIL import Image, ImageDraw, ImageFilter
+
+import reef  # demo/reef.py, beside this script
 
 # Start of the track (off Moorea's north shore) and heading: due east, 0.5 m per frame.
 LAT0, LON0 = -17.4800, -149.8300
@@ -111,20 +122,38 @@ def exif_for(i):
     return ex
 
 
+def write_frame(job):
+    """Renders and writes one frame (a top-level function, for the worker pool)."""
+    scene, seed, camera, i, count, w, h, out_dir = job
+    if scene == "reef":
+        img = reef.frame(seed, camera, i, METRES_PER_FRAME, w, h)
+    else:
+        img = frame(np.random.default_rng(seed * 1000 + i), i, count, w, h)
+    img.save(os.path.join(out_dir, "frame-%04d.jpg" % i), quality=90, exif=exif_for(i))
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("out_dir")
+    ap.add_argument("--scene", choices=["strip", "reef"], default="strip")
+    ap.add_argument("--camera", choices=["down", "port", "starboard"], default="down")
     ap.add_argument("--count", type=int, default=16)
     ap.add_argument("--width", type=int, default=1792)
     ap.add_argument("--height", type=int, default=1024)
     ap.add_argument("--seed", type=int, default=7)
     a = ap.parse_args()
+    if a.scene == "strip" and a.camera != "down":
+        ap.error("--camera is a view of the reef scene: give --scene reef")
     os.makedirs(a.out_dir, exist_ok=True)
-    for i in range(a.count):
-        rng = np.random.default_rng(a.seed * 1000 + i)
-        img = frame(rng, i, a.count, a.width, a.height)
-        path = os.path.join(a.out_dir, "frame-%04d.jpg" % i)
-        img.save(path, quality=90, exif=exif_for(i))
+    jobs = [(a.scene, a.seed, a.camera, i, a.count, a.width, a.height, a.out_dir) for i in range(a.count)]
+    # the reef scene is the slow one: a worker per core
+    workers = min(len(jobs), os.cpu_count() or 1) if a.scene == "reef" else 1
+    if workers > 1:
+        with multiprocessing.Pool(workers) as pool:
+            pool.map(write_frame, jobs)
+    else:
+        for job in jobs:
+            write_frame(job)
     print("wrote %d frames to %s" % (a.count, a.out_dir), file=sys.stderr)
 
 

@@ -30,7 +30,7 @@ cameras:
 decision:
   policy:
     path: ../plugins/dist/image-level.wasm
-    sha256: "238262fc7e010120825b738423914057e80e670ae0d1cb250af1826dadb4fd5f"
+    sha256: "00a990248e788f94221e09af06f0e5c74b67ef4d7fa3aa17ad7248ea28e68d59"
 dispenser:
   min_spacing_m: 2.0
   inventory: 200

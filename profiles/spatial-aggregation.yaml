@@ -34,7 +34,7 @@ cameras:
 decision:
   policy:
     path: ../plugins/dist/spatial-aggregation.wasm
-    sha256: "8d69dd094e9113500b913b8eeb1f70e37122d3f8a59eadce2e9c8c8c6c5535e2"
+    sha256: "f6cb573d7240f681ac17cb7add4fb84a697fd33b9ea181d2cc8a14b5fa0386ab"
   alpha: 0.3
   assets:
     weights:
@@ -45,7 +45,7 @@ decision:
     - name: threshold-a0-4
       policy:
         path: ../plugins/dist/patch-threshold.wasm
-        sha256: "d6316019a75d34ff0be7a2486ee5c4643ef25f2d122d9ee5bd320862f0b56e7b"
+        sha256: "8138d77e3d7358e078cfc61569f1f20d037b5315813e76df7c293d25138bcfc2"
       alpha: 0.4
       settings: { ratio: paper }
 dispenser:

@@ -41,7 +41,7 @@ frame_sync:
 decision:
   policy:
     path: ../plugins/dist/patch-threshold.wasm
-    sha256: "d6316019a75d34ff0be7a2486ee5c4643ef25f2d122d9ee5bd320862f0b56e7b"
+    sha256: "8138d77e3d7358e078cfc61569f1f20d037b5315813e76df7c293d25138bcfc2"
   alpha: 0.4
   settings: { ratio: paper }
 dispenser:

@@ -30,7 +30,7 @@ cameras:
 decision:
   policy:
     path: ../plugins/dist/patch-threshold.wasm
-    sha256: "d6316019a75d34ff0be7a2486ee5c4643ef25f2d122d9ee5bd320862f0b56e7b"
+    sha256: "8138d77e3d7358e078cfc61569f1f20d037b5315813e76df7c293d25138bcfc2"
   alpha: 0.4
 dispenser:
   min_spacing_m: 2.0

@@ -1,17 +1,8 @@
-//! The RGS runtime: load, check and plan a profile ([`plan`]), validate it ([`validate`]),
-//! decide frame sets ([`decide`]), run a survey ([`run`]), re-decide an archived survey
-//! analysed elsewhere ([`batch`]), replay and evaluate. The `rgs`
-//! binary is a thin command-line layer over these modules.
+//! The RGS runtime: `rgs run`'s survey loop ([`run`]: frame sources, the model and the
+//! policies on every frame set, dispensers, products, the live console, the service). Load,
+//! check and plan, analysis, decisions and the decision records are `rgs-engine`'s, shared
+//! with the Python package. The `rgs` binary is a thin command-line layer over both.
 
-pub mod batch;
-pub mod decide;
-pub mod eval;
-pub mod metrics;
-pub mod plan;
-pub mod progress;
-pub mod replay;
-pub mod report;
 pub mod run;
-pub mod validate;
 
 pub use rgs_profile as profile;

@@ -14,10 +14,10 @@
 //! --target aarch64-unknown-linux-gnu` and `--target x86_64-unknown-linux-gnu --profile dev`);
 //! without them these tests skip with the command to run.
 
-mod common;
+use crate::common;
 #[path = "aarch64/equality.rs"]
 mod equality;
-#[path = "../xtask/src/glibc.rs"]
+#[path = "../../xtask/src/glibc.rs"]
 mod glibc;
 
 use common::repo_root;

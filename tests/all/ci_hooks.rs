@@ -3,7 +3,7 @@
 //! `action.yml`, its steps run as a runner runs them. Both install the released tarball that
 //! `cargo xtask dist` makes (by version and sha256), here the one under `dist/`.
 
-mod common;
+use crate::common;
 
 use common::skip::skip;
 use common::{python, repo_root, rgs};

@@ -1,7 +1,7 @@
 //! `rgs validate` as a CI pipeline uses it: every output format, every exit code,
 //! directories and standard input.
 
-mod common;
+use crate::common;
 
 use common::skip::skip;
 use common::{repo_root, rgs, run_in};

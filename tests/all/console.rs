@@ -3,7 +3,7 @@
 //! and overlay), and the crew pauses and resumes drops: triggers stop at a UDP sink and start
 //! again, both controls are in the decision log, and a control without the token is refused.
 
-mod common;
+use crate::common;
 
 use common::cdp::{Chromium, chromium_binary};
 use common::fixtures::*;
@@ -253,12 +253,12 @@ fn the_crew_watches_the_run_and_pauses_and_resumes_drops_from_the_page() {
     drop(page);
 
     // The log: both controls, with the client, and no drop while paused.
-    let log = rgs_survey::read_log(&out.join("decisions.jsonl")).expect("log");
+    let log = rgs_log::read_log(&out.join("decisions.jsonl")).expect("log");
     assert_eq!(log.records.len(), 18);
     assert_eq!(log.controls.len(), 2, "{:?}", log.controls);
     let (p, r) = (&log.controls[0], &log.controls[1]);
-    assert_eq!(p.control, rgs_survey::ControlAction::Pause);
-    assert_eq!(r.control, rgs_survey::ControlAction::Resume);
+    assert_eq!(p.control, rgs_log::ControlAction::Pause);
+    assert_eq!(r.control, rgs_log::ControlAction::Resume);
     assert!(
         p.client.contains("bridge-tablet") && p.client.starts_with("127.0.0.1:"),
         "{}",
@@ -277,7 +277,7 @@ fn the_crew_watches_the_run_and_pauses_and_resumes_drops_from_the_page() {
         .filter(|rec| {
             rec.actuation
                 .iter()
-                .any(|a| a.outcome == rgs_survey::PAUSED_OUTCOME)
+                .any(|a| a.outcome == rgs_log::PAUSED_OUTCOME)
         })
         .map(|rec| rec.seq)
         .collect();

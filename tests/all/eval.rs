@@ -13,7 +13,7 @@
 //! `training/rgs_train/metrics.py`) of the matrix each side counted, and equal the card's
 //! when the matrices are equal.
 
-mod common;
+use crate::common;
 
 use common::{moorea_images, python, repo_root, rgs};
 use serde_json::Value;

@@ -7,7 +7,7 @@
 //! of the waited-for child, through the project's Python) stays under 300 MiB. The same
 //! again in live mode (`--live`), the entries appearing one by one in the watched folder.
 
-mod common;
+use crate::common;
 
 use common::{python, repo_root, rgs};
 use serde_json::Value;
@@ -418,7 +418,7 @@ fn a_damaged_bag_gets_error_records_and_its_intact_messages_are_decided() {
         .map(|(i, p)| {
             let jpeg = std::fs::read(p).expect("frame");
             let t = 1_764_579_600_000 + i as i64 * 500;
-            rgs_survey::frames::encode_compressed_image(t, "down", "jpeg", &jpeg)
+            rgs_sources::encode_compressed_image(t, "down", "jpeg", &jpeg)
         })
         .collect();
     let bag = tmp.path().join("survey.mcap");
@@ -506,7 +506,7 @@ fn a_bag_of_large_messages_is_decided_in_memory_bounded_by_a_few_messages() {
     let msg_bytes = u64::from(w * h * 3);
     let pixels: Vec<u8> = (0..w * h * 3).map(|i| (i % 251) as u8).collect();
     let message = |i: i64| {
-        rgs_survey::frames::encode_image(1_764_579_600_000 + i * 500, "down", w, h, "rgb8", &pixels)
+        rgs_sources::encode_image(1_764_579_600_000 + i * 500, "down", w, h, "rgb8", &pixels)
     };
     let peak_of = |n: usize| {
         let dir = tmp.path().join(format!("n{n}"));

@@ -4,7 +4,7 @@
 //! its time, interpolated, with the fix's age in the record; in the dropout it keeps its
 //! EXIF position, and the run says the GPS was lost.
 
-mod common;
+use crate::common;
 
 use common::fixtures::*;
 use common::{repo_root, rgs};
@@ -133,7 +133,7 @@ fn frame_sets_get_the_boats_fix_nearest_their_time_and_survive_a_dropout() {
     for (i, src) in made.iter().enumerate() {
         std::fs::copy(src, frames.join(src.file_name().expect("name"))).expect("copy");
         let t = Instant::now();
-        while rgs_survey::read_log(&log)
+        while rgs_log::read_log(&log)
             .map(|c| c.records.len())
             .unwrap_or(0)
             <= i
@@ -148,7 +148,7 @@ fn frame_sets_get_the_boats_fix_nearest_their_time_and_survive_a_dropout() {
     assert!(status.success(), "{stderr}");
     assert!(bad > 0);
 
-    let recs = rgs_survey::read_log(&log).expect("log").records;
+    let recs = rgs_log::read_log(&log).expect("log").records;
     assert_eq!(recs.len(), 12);
     for (i, r) in recs.iter().enumerate() {
         let t = i as u64 * 500;
@@ -158,14 +158,14 @@ fn frame_sets_get_the_boats_fix_nearest_their_time_and_survive_a_dropout() {
         if in_dropout {
             assert_eq!(
                 fix.source,
-                rgs_survey::FixSource::Exif,
+                rgs_log::FixSource::Exif,
                 "set {i} at {t} ms: {fix:?}"
             );
             assert!((gps.lat - -17.48).abs() < 1e-6, "EXIF latitude: {gps:?}");
         } else {
             assert_eq!(
                 fix.source,
-                rgs_survey::FixSource::Nmea,
+                rgs_log::FixSource::Nmea,
                 "set {i} at {t} ms: {fix:?}"
             );
             let age = fix.age_ms.expect("age");
@@ -179,7 +179,7 @@ fn frame_sets_get_the_boats_fix_nearest_their_time_and_survive_a_dropout() {
     }
     assert!(recs.iter().any(|r| {
         r.gps_fix
-            .is_some_and(|f| f.source == rgs_survey::FixSource::Exif)
+            .is_some_and(|f| f.source == rgs_log::FixSource::Exif)
     }));
     assert!(
         stderr.contains("GPS lost"),
@@ -284,7 +284,7 @@ fn spoofed_jumps_dated_sentences_and_foreign_senders_do_not_move_the_boat() {
     for (i, src) in made.iter().enumerate() {
         std::fs::copy(src, frames.join(src.file_name().expect("name"))).expect("copy");
         let t = Instant::now();
-        while rgs_survey::read_log(&log)
+        while rgs_log::read_log(&log)
             .map(|c| c.records.len())
             .unwrap_or(0)
             <= i
@@ -299,12 +299,12 @@ fn spoofed_jumps_dated_sentences_and_foreign_senders_do_not_move_the_boat() {
     assert!(status.success(), "{stderr}");
 
     // Every frame set, the spoofed 200 ms included, is placed on the boat's true track.
-    let recs = rgs_survey::read_log(&log).expect("log").records;
+    let recs = rgs_log::read_log(&log).expect("log").records;
     assert_eq!(recs.len(), 12);
     for (i, r) in recs.iter().enumerate() {
         let t = i as u64 * 500;
         let fix = r.gps_fix.expect("a position");
-        assert_eq!(fix.source, rgs_survey::FixSource::Nmea, "set {i}: {fix:?}");
+        assert_eq!(fix.source, rgs_log::FixSource::Nmea, "set {i}: {fix:?}");
         let gps = r.gps.expect("position");
         let (lat, lon) = boat(t);
         assert!(

@@ -5,8 +5,8 @@
 //! budget, a plugin asking `wasi:random` for 64 MiB is refused at once, a 100 MB `Err`
 //! gives small records and no forged log line, and statics never carry over a frame.
 
-mod common;
-#[path = "../crates/policy-host/tests/common/wat_plugins.rs"]
+use crate::common;
+#[path = "../../crates/policy-host/tests/common/wat_plugins.rs"]
 mod wat_plugins;
 
 use common::{repo_root, rgs};

@@ -2,7 +2,7 @@
 //! independent validator (`check-jsonschema`, PyPI) agrees with `rgs validate` on schema
 //! grounds, and the shipped profiles parse, round-trip and carry the schema line.
 
-mod common;
+use crate::common;
 
 use common::{python, repo_root, run_in};
 use std::path::{Path, PathBuf};

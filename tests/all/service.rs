@@ -4,7 +4,7 @@
 //! readers refusing a repeated `seq`, a full filesystem of its own (tmpfs), the retention
 //! budget over a 500-set run, and the systemd unit through `systemd-analyze verify`.
 
-mod common;
+use crate::common;
 
 use common::fixtures::*;
 use common::skip::skip;
@@ -43,13 +43,13 @@ fn sigterm(child: &Child) {
     assert!(st.success());
 }
 
-fn records(log: &Path) -> Vec<rgs_survey::DecisionRecord> {
-    rgs_survey::read_log(log).expect("the log reads").records
+fn records(log: &Path) -> Vec<rgs_log::DecisionRecord> {
+    rgs_log::read_log(log).expect("the log reads").records
 }
 
 /// A record without what depends on the machine and the moment: wall-clock times and
 /// latencies (the fields docs/decision-log.md names as machine-dependent).
-fn comparable(rec: &rgs_survey::DecisionRecord) -> Value {
+fn comparable(rec: &rgs_log::DecisionRecord) -> Value {
     let mut v = serde_json::to_value(rec).expect("json");
     let o = v.as_object_mut().expect("object");
     for k in ["written_at_ms", "latency_ms", "late_by_ms"] {
@@ -398,7 +398,7 @@ fn a_full_disk_stops_the_run_with_exit_3_and_a_readable_resumable_log() {
     assert!(err.contains("the disk is full"), "{err}");
     println!("{err}");
     assert!(err.contains("--resume auto"), "{err}");
-    let c = rgs_survey::read_log(&log).expect("the log up to its last whole record reads");
+    let c = rgs_log::read_log(&log).expect("the log up to its last whole record reads");
     let n = c.records.len();
     assert!(
         (1..12).contains(&n),

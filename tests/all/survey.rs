@@ -4,7 +4,7 @@
 //! kill -9, loopback UDP, a ROS 2 bag, GeoJSON checked by an independent validator and the
 //! report rendered in headless Chromium.
 
-mod common;
+use crate::common;
 
 use common::fixtures::*;
 use common::skip::skip;
@@ -31,8 +31,8 @@ fn run_survey(profile: &Path, extra: &[&str]) -> std::process::Output {
     out
 }
 
-fn records(log: &Path) -> Vec<rgs_survey::DecisionRecord> {
-    rgs_survey::read_log(log).expect("log reads").records
+fn records(log: &Path) -> Vec<rgs_log::DecisionRecord> {
+    rgs_log::read_log(log).expect("log reads").records
 }
 
 /// Validates every log line against the committed JSON Schema with Python's `jsonschema`
@@ -235,7 +235,7 @@ fn kill_9_mid_run_leaves_a_valid_log_and_resume_finishes_it() {
     child.kill().expect("SIGKILL");
     let status = child.wait().expect("wait");
     assert!(!status.success(), "killed, not finished");
-    let before = rgs_survey::read_log(&log).expect("every complete line is a valid record");
+    let before = rgs_log::read_log(&log).expect("every complete line is a valid record");
     let n = before.records.len();
     assert!((3..12).contains(&n), "killed mid-run: {n} records");
     println!(
@@ -439,7 +439,7 @@ fn a_ros2_bag_is_a_frame_source() {
         for i in 0..4u32 {
             let jpeg = std::fs::read(frames.join(format!("frame-{i:04}.jpg"))).expect("frame");
             let t = 1_764_579_600_000 + i64::from(i) * 500;
-            let msg = rgs_survey::frames::encode_compressed_image(t, "down", "jpeg", &jpeg);
+            let msg = rgs_sources::encode_compressed_image(t, "down", "jpeg", &jpeg);
             w.write_to_known_channel(
                 &mcap::records::MessageHeader {
                     channel_id: c,
@@ -922,7 +922,7 @@ fn decode_workers_ahead_of_the_model_give_the_loop_threads_decisions_and_overlay
         assert_eq!(x.seq, y.seq);
         assert_eq!(x.frames, y.frames, "set {}", x.seq);
         assert_eq!(x.analysis, y.analysis, "set {}", x.seq);
-        let timeless = |d: &rgs_survey::PolicyDecision| rgs_survey::PolicyDecision {
+        let timeless = |d: &rgs_log::PolicyDecision| rgs_log::PolicyDecision {
             latency_us: 0,
             ..d.clone()
         };

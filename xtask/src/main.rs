@@ -2,18 +2,23 @@
 //!
 //! - `setup`: installs everything a fresh machine lacks, idempotently.
 //! - `test`: setup, then formatting, lints and the whole test suite.
-//! - `demo`: setup, then the main job on the bundled default.
+//! - `demo`: what the demo needs (ONNX Runtime, plugins, frames), then the main job on the
+//!   bundled default, and what it did (`xtask/src/demo.rs`).
 //! - `dist`: the Debian package and tarball a programme installs (`xtask/src/dist.rs`).
 
 mod browser;
 mod cross;
+mod demo;
 mod dist;
+mod dist_args;
 mod examples;
 mod glibc;
+mod lint;
 mod ort;
 mod package;
 mod plugins;
 mod python;
+mod rings;
 mod util;
 
 use anyhow::{Result, bail};
@@ -36,10 +41,8 @@ fn main() -> Result<()> {
             test(&root, &rest)
         }
         "dist" => dist::command(&root, &rest),
-        "demo" => {
-            setup(&root)?;
-            demo(&root, &rest)
-        }
+        "rings" => rings::command(&root, &rest),
+        "demo" => demo::command(&root, &rest),
         "bench-replay" => {
             setup(&root)?;
             bench_replay(&root)
@@ -69,8 +72,9 @@ fn print_help() {
          commands:\n  \
          setup   install what a fresh machine lacks (idempotent)\n  \
          plugins build the policy plugins into components (--bless: copy to plugins/dist)\n          and the Python examples of plugins/examples/ (componentize-py)\n  \
-         test    setup, then cargo fmt --check, clippy -D warnings and every test\n  \
-         demo    setup, then run the main job on the bundled default\n  \
+         test    setup, then cargo fmt --check, the import-ring check, clippy -D warnings and every test\n  \
+         rings   fail on a ring of module imports in a crate or Python package [DIR: another checkout]\n  \
+         demo    install what the demo needs (ONNX Runtime, plugins, frames), run the main job\n          on the bundled default and say what it did\n  \
          dist    the Debian package and tarball of rgs [--target aarch64-unknown-linux-gnu|x86_64-unknown-linux-gnu]\n          [--profile dist|dev] (zigbuild, glibc floor 2.35), under dist/\n  \
          bench-replay  memory and time of rgs replay over 1,000 and 10,000 frame sets\n  \
          bench-batch   frames/s of rgs run and of rgs-batch (1 and 2 actors) on the same surveys\n  \
@@ -98,18 +102,7 @@ fn setup(root: &std::path::Path) -> Result<()> {
 fn test(root: &std::path::Path, extra: &[String]) -> Result<()> {
     let cargo = util::cargo();
     util::run(root, &cargo, &["fmt", "--all", "--", "--check"])?;
-    util::run(
-        root,
-        &cargo,
-        &[
-            "clippy",
-            "--workspace",
-            "--all-targets",
-            "--",
-            "-D",
-            "warnings",
-        ],
-    )?;
+    rings::command(root, &[])?;
     if std::env::var_os("RGS_REQUIRE_DATA").is_none_or(|v| v != "1") {
         eprintln!(
             "xtask: RGS_REQUIRE_DATA is not 1: a test whose data (../shared/data), Chromium or Python plugin is absent skips with a SKIPPED line (.ci/run makes that a failure)"
@@ -117,16 +110,25 @@ fn test(root: &std::path::Path, extra: &[String]) -> Result<()> {
     }
     let mut args = vec!["test", "--workspace"];
     args.extend(extra.iter().map(String::as_str));
-    let env = [python::test_env(root), ort::test_env(root)].concat();
+    // Clippy lints the workspace's crates as they are built for the tests (clippy-driver as
+    // cargo's workspace wrapper, warnings denied: what `cargo clippy --workspace
+    // --all-targets -- -D warnings` checks), so the dependencies are compiled once, not
+    // once more in check mode; the test run keeps the same wrapper and reuses the build.
+    let env = [
+        python::test_env(root),
+        ort::test_env(root),
+        lint::clippy_env()?,
+    ]
+    .concat();
     // The packages the tests install and compare (tests/aarch64.rs, tests/ci_hooks.rs): the
     // aarch64 release build (zigbuild, glibc 2.35), and the x86_64 package of the test build
     // itself (`--profile dev`: no second full x86_64 build), made once the tests are built.
     let mut no_run = args.clone();
-    no_run.push("--no-run");
+    no_run.extend(["--all-targets", "--no-run"]);
     util::run_with_env(root, &cargo, &no_run, &env)?;
     let started = std::time::Instant::now();
     dist::command(root, &["--target".into(), cross::AARCH64.into()])?;
-    let host = dist::host_triple();
+    let host = dist_args::host_triple();
     dist::command(
         root,
         &["--target".into(), host, "--profile".into(), "dev".into()],
@@ -187,7 +189,7 @@ fn bench_console(root: &std::path::Path, extra: &[String]) -> Result<()> {
 fn bench_replay(root: &std::path::Path) -> Result<()> {
     let log = root.join("out").join("demo").join("decisions.jsonl");
     if !log.exists() {
-        demo(root, &[])?;
+        demo::command(root, &[])?;
     }
     let cargo = util::cargo();
     util::run(root, &cargo, &["build", "--quiet", "--package", "rgs"])?;
@@ -200,53 +202,8 @@ fn bench_replay(root: &std::path::Path) -> Result<()> {
             "demo/bench_replay.py",
             &rgs.to_string_lossy(),
             &log.to_string_lossy(),
-            DEMO_PROFILE,
+            demo::PROFILE,
         ],
         &ort::test_env(root),
     )
-}
-
-/// The bundled default survey: the shipped profile, the committed model and plugins, and a
-/// short synthetic frame sequence made by `demo/make_frames.py` (no data is fetched).
-const DEMO_PROFILE: &str = "profiles/spatial-aggregation.yaml";
-
-fn demo(root: &std::path::Path, extra: &[String]) -> Result<()> {
-    let cargo = util::cargo();
-    let frames = root.join("demo").join("frames").join("down");
-    if !frames.join("frame-0015.jpg").exists() {
-        let py = python::venv_python(root).to_string_lossy().to_string();
-        let out = frames.to_string_lossy().to_string();
-        util::run(root, &py, &["demo/make_frames.py", &out])?;
-    }
-    let out = root.join("out").join("demo");
-    if out.exists() {
-        std::fs::remove_dir_all(&out)?;
-    }
-    let mut args = vec![
-        "run",
-        "--quiet",
-        "--package",
-        "rgs",
-        "--",
-        "run",
-        "--profile",
-        DEMO_PROFILE,
-        "--out",
-        "out/demo",
-    ];
-    args.extend(extra.iter().map(String::as_str));
-    util::run_with_env(root, &cargo, &args, &ort::test_env(root))?;
-    let shared = root
-        .join("..")
-        .join("shared")
-        .join("data")
-        .join("moorea-mcr-lter")
-        .join("images");
-    eprintln!("\ndemo: open out/demo/report.html in a browser; out/demo/track.geojson in QGIS.");
-    if shared.is_dir() {
-        eprintln!(
-            "demo: the same survey on the real Moorea photos:\n  cargo run -p rgs -- run --profile {DEMO_PROFILE} --frames ../shared/data/moorea-mcr-lter/images --out out/moorea"
-        );
-    }
-    Ok(())
 }

@@ -1,7 +1,8 @@
 //! Each camera's latest frame, kept decoded and drawn with its patch overlay (the colours of
 //! the overlay files) and JPEG-encoded only when a page asks for it, once per frame.
 
-use rgs_survey::{DecisionRecord, overlay};
+use rgs_log::DecisionRecord;
+use rgs_overlay as overlay;
 use std::collections::BTreeMap;
 use std::sync::{Arc, OnceLock};
 
@@ -35,12 +36,24 @@ pub(crate) struct Entry {
     deploy: bool,
     frame: LiveFrame,
     classes: Vec<String>,
-    jpeg: OnceLock<Result<Arc<Vec<u8>>, String>>,
+    jpeg: OnceLock<Result<Arc<Vec<u8>>, Arc<JpegError>>>,
+}
+
+/// Why a frame could not be drawn for the page.
+#[derive(Debug, thiserror::Error)]
+pub(crate) enum JpegError {
+    /// The overlay could not be drawn on the frame.
+    #[error("{0}")]
+    Overlay(overlay::OverlayError),
+    /// The drawn frame could not be encoded as JPEG.
+    #[error("{0}")]
+    Encode(image::ImageError),
 }
 
 impl Entry {
-    /// The overlay as JPEG, drawn and encoded on the first call only.
-    pub(crate) fn jpeg(&self) -> Result<Arc<Vec<u8>>, String> {
+    /// The overlay as JPEG, drawn and encoded on the first call only (an error, too, is
+    /// the same on every call).
+    pub(crate) fn jpeg(&self) -> Result<Arc<Vec<u8>>, Arc<JpegError>> {
         self.jpeg
             .get_or_init(|| {
                 let f = &self.frame;
@@ -52,11 +65,11 @@ impl Entry {
                     banner: &f.banner,
                 };
                 let img = overlay::render(&f.rgb, f.width, f.height, &spec, PAGE_WIDTH)
-                    .map_err(|e| e.to_string())?;
+                    .map_err(|e| Arc::new(JpegError::Overlay(e)))?;
                 let mut out = Vec::with_capacity(128 * 1024);
                 image::codecs::jpeg::JpegEncoder::new_with_quality(&mut out, 80)
                     .encode_image(&img)
-                    .map_err(|e| e.to_string())?;
+                    .map_err(|e| Arc::new(JpegError::Encode(e)))?;
                 Ok(Arc::new(out))
             })
             .clone()

@@ -133,7 +133,7 @@ pub(crate) async fn check(State(s): State<Arc<Shared>>, req: Request, next: Next
             "console: a request for a host name it does not answer to was refused (421); give the names the crew uses with --serve-host (counted in rgs_console_hosts_refused_total, logged once)"
         );
     }
-    crate::server::error(
+    crate::reply::error(
         StatusCode::MISDIRECTED_REQUEST,
         &format!(
             "this console does not answer to the host `{}`: open it by its address, localhost, or a name given with `rgs run --serve-host NAME`",

@@ -21,6 +21,7 @@ mod frames;
 mod host;
 pub mod metrics;
 mod nice;
+mod reply;
 mod server;
 mod stall;
 mod view;
@@ -29,7 +30,7 @@ pub use frames::LiveFrame;
 pub use host::host_name;
 pub use view::{GpsView, TrackPoint};
 
-use rgs_survey::{ControlAction, ControlRecord, DecisionRecord};
+use rgs_log::{ControlAction, ControlRecord, DecisionRecord, LogError};
 use std::net::SocketAddr;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
@@ -74,8 +75,9 @@ pub enum ControlOutcome {
 /// The run's side of the crew controls: writes a control to the decision log (durably,
 /// before it returns) and applies it from the next frame set.
 pub trait Controls: Send + Sync + 'static {
-    /// Pause or resume actuation, asked by `client`.
-    fn control(&self, action: ControlAction, client: &str) -> Result<ControlOutcome, String>;
+    /// Pause or resume actuation, asked by `client`. An error is the decision log's: the
+    /// control was not written, and is not in force.
+    fn control(&self, action: ControlAction, client: &str) -> Result<ControlOutcome, LogError>;
 }
 
 /// How the console is set up.

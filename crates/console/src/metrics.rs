@@ -9,7 +9,7 @@ use prometheus_client::metrics::family::Family;
 use prometheus_client::metrics::gauge::Gauge;
 use prometheus_client::metrics::histogram::Histogram;
 use prometheus_client::registry::Registry;
-use rgs_survey::DecisionRecord;
+use rgs_log::DecisionRecord;
 use std::sync::atomic::AtomicU64;
 
 #[derive(Clone, Debug, Hash, PartialEq, Eq, EncodeLabelSet)]
@@ -239,7 +239,7 @@ impl Metrics {
         if rec
             .actuation
             .iter()
-            .any(|a| a.outcome == rgs_survey::PAUSED_OUTCOME)
+            .any(|a| a.outcome == rgs_log::PAUSED_OUTCOME)
         {
             self.paused_sets.inc();
         }

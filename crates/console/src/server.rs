@@ -1,6 +1,7 @@
 //! The console's HTTP server: the embedded page, the event stream, frames, the crew
 //! controls, `/metrics` and `/healthz`.
 
+use crate::reply::{error, json};
 use crate::stall::{Peer, StallListener};
 use crate::{ControlOutcome, Shared, lock};
 use axum::Router;
@@ -10,7 +11,7 @@ use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::response::sse::{Event, KeepAlive, Sse};
 use axum::response::{IntoResponse, Response};
 use axum::routing::{get, post};
-use rgs_survey::{ControlAction, ControlRecord};
+use rgs_log::{ControlAction, ControlRecord};
 use serde::Deserialize;
 use std::convert::Infallible;
 use std::future::IntoFuture;
@@ -99,22 +100,6 @@ fn asset(body: &'static str, mime: &'static str) -> Response {
         body,
     )
         .into_response()
-}
-
-fn json(status: StatusCode, body: String) -> Response {
-    (
-        status,
-        [
-            (header::CONTENT_TYPE, "application/json"),
-            (header::CACHE_CONTROL, "no-store"),
-        ],
-        body,
-    )
-        .into_response()
-}
-
-pub(crate) fn error(status: StatusCode, message: &str) -> Response {
-    json(status, serde_json::json!({ "error": message }).to_string())
 }
 
 async fn state(State(s): State<Arc<Shared>>) -> Response {
@@ -293,7 +278,7 @@ async fn control(
             };
             error(StatusCode::CONFLICT, &msg)
         }
-        Ok(Err(e)) => error(StatusCode::INTERNAL_SERVER_ERROR, &e),
+        Ok(Err(e)) => error(StatusCode::INTERNAL_SERVER_ERROR, &e.to_string()),
         Err(e) => error(StatusCode::INTERNAL_SERVER_ERROR, &e.to_string()),
     }
 }

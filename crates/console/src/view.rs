@@ -3,7 +3,7 @@
 //! the message every client gets.
 
 use crate::ConsoleConfig;
-use rgs_survey::{ControlRecord, DecisionRecord, StageLatency};
+use rgs_log::{ControlRecord, DecisionRecord, StageLatency};
 use serde::Serialize;
 use std::collections::{BTreeMap, VecDeque};
 use std::sync::Arc;
@@ -178,7 +178,7 @@ impl Live {
         let paused = rec
             .actuation
             .iter()
-            .any(|a| a.outcome == rgs_survey::PAUSED_OUTCOME);
+            .any(|a| a.outcome == rgs_log::PAUSED_OUTCOME);
         let dropped = rec.actuation.iter().any(|a| a.triggered);
         let c = &mut self.counters;
         c.frame_sets += 1;

@@ -3,7 +3,7 @@
 //! and a reading client still gets every update, `/metrics` and `/healthz`.
 
 use rgs_console::{Console, ConsoleConfig, ControlOutcome, Controls, Published};
-use rgs_survey::*;
+use rgs_log::*;
 use std::io::{BufRead, BufReader, Read, Write};
 use std::net::{SocketAddr, TcpStream};
 use std::sync::{Arc, Mutex};
@@ -15,14 +15,15 @@ const TOKEN: &str = "console-test-token-42";
 struct LogControls(Mutex<(DecisionLog, Option<ControlRecord>)>);
 
 impl Controls for LogControls {
-    fn control(&self, action: ControlAction, client: &str) -> Result<ControlOutcome, String> {
-        let mut g = self.0.lock().map_err(|e| e.to_string())?;
+    fn control(&self, action: ControlAction, client: &str) -> Result<ControlOutcome, LogError> {
+        let mut g = self
+            .0
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
         if (action == ControlAction::Pause) == g.1.is_some() {
             return Ok(ControlOutcome::Unchanged(g.1.clone()));
         }
-        let rec =
-            g.0.append_control(action, client, 1)
-                .map_err(|e| e.to_string())?;
+        let rec = g.0.append_control(action, client, 1)?;
         g.1 = (action == ControlAction::Pause).then(|| rec.clone());
         Ok(ControlOutcome::Applied(rec))
     }

@@ -2,7 +2,7 @@
 //! what to do when a dispenser is empty. One [`Dispenser`] per side with per-side fusion,
 //! one for the boat with unified fusion.
 
-use crate::record::Gps;
+use rgs_log::Gps;
 
 /// Mean Earth radius (m), for great-circle distances.
 const EARTH_RADIUS_M: f64 = 6_371_008.8;

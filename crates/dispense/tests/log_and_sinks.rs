@@ -1,8 +1,8 @@
 //! The decision log survives a cut write, and triggers reach loopback UDP/TCP endpoints.
 
-use rgs_survey::dispenser::{Dispenser, Outcome, TrackPoint};
-use rgs_survey::sink::{Sink, Trigger};
-use rgs_survey::*;
+use rgs_dispense::dispenser::{Dispenser, Outcome, TrackPoint};
+use rgs_dispense::sink::{Sink, Trigger};
+use rgs_log::*;
 use std::io::{BufRead, Read, Write};
 
 fn record(seq: u64) -> DecisionRecord {

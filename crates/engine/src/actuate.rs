@@ -3,10 +3,10 @@
 //! unless the profile says `vessel.on_late: actuate`.
 
 use crate::plan::RunPlan;
+use rgs_dispense::dispenser::{Dispenser, Outcome, TrackPoint};
+use rgs_dispense::sink::{Sink, Trigger};
+use rgs_log::{Actuation, DecisionRecord};
 use rgs_profile::{Fusion, OnLate};
-use rgs_survey::dispenser::{Dispenser, Outcome, TrackPoint};
-use rgs_survey::sink::{Sink, Trigger};
-use rgs_survey::{Actuation, DecisionRecord};
 use std::collections::BTreeMap;
 
 /// The outcome written for a dispenser that wanted to drop on a late frame set.

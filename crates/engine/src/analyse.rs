@@ -1,11 +1,11 @@
 //! A frame set through the model: each camera's frame read, decoded and analysed; a frame
 //! that cannot be is a fault of that camera (logged, and the set goes on without it).
 
+use rgs_frames::{Frame, FrameSet, Payload, Refusal};
 use rgs_infer::frame::DecodedFrame;
-use rgs_infer::{Engine, FrameInput, FrameJob, Loaded};
+use rgs_infer::{Engine, FrameInput, FrameJob, FrameLoadError, Loaded};
+use rgs_log::{Analysis, CameraAnalysis, StageLatency};
 use rgs_profile::Side;
-use rgs_survey::frames::{Frame, FrameSet, Payload};
-use rgs_survey::{Analysis, CameraAnalysis, StageLatency};
 use std::collections::BTreeMap;
 use std::path::Path;
 use std::sync::Arc;
@@ -75,11 +75,92 @@ impl CameraResult {
     }
 }
 
+/// Why a frame could not be analysed: the set's fault `camera C: ...` in its record. Each
+/// names the frame once.
+#[derive(Debug, thiserror::Error)]
+pub enum AnalysisFault {
+    /// The file source refused the frame, or its bytes could not be read.
+    #[error("frame {frame}: {reason}")]
+    Refused {
+        /// The frame's source.
+        frame: String,
+        /// Why.
+        reason: Refusal,
+    },
+    /// A source's deferred read (a bag's message) failed.
+    #[error("frame {frame}: {error}")]
+    Read {
+        /// The frame's source.
+        frame: String,
+        /// Why.
+        error: rgs_frames::ReadError,
+    },
+    /// A source's deferred read gave something that is not an image.
+    #[error("frame {frame}: not an image message")]
+    NotAnImage {
+        /// The frame's source.
+        frame: String,
+    },
+    /// A raw image could not be converted to RGB.
+    #[error("frame {frame}: {error}")]
+    Raw {
+        /// The frame's source.
+        frame: String,
+        /// Why.
+        error: RawImageError,
+    },
+    /// The model could not analyse the frame (the error names the frame).
+    #[error(transparent)]
+    Model(rgs_infer::InferError),
+    /// The decode pipeline could not load or analyse the frame (the error names the frame).
+    #[error(transparent)]
+    Pipeline(rgs_infer::FrameFault),
+    /// The decode pipeline gave another frame's result (an internal error).
+    #[error("frame {frame}: the decode pipeline lost its place (internal error)")]
+    LostPlace {
+        /// The frame's source.
+        frame: String,
+    },
+    /// Analysed elsewhere (`rgs-batch`, the Python package): the worker's own words.
+    #[error(transparent)]
+    Elsewhere(ReportedFault),
+}
+
+/// A frame's fault in the words of whoever analysed it elsewhere (a `rgs-batch` worker).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{0}")]
+pub struct ReportedFault(pub String);
+
+/// A ROS raw image that cannot be converted to RGB.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum RawImageError {
+    /// An encoding the runtime does not convert.
+    #[error("raw image encoding `{encoding}` is not supported (rgb8, bgr8, rgba8, bgra8, mono8)")]
+    Encoding {
+        /// The ROS encoding.
+        encoding: String,
+    },
+    /// Fewer bytes than the size and step say.
+    #[error("{encoding} image {width}x{height} with step {step} has {len} bytes")]
+    Size {
+        /// The ROS encoding.
+        encoding: String,
+        /// Width in pixels.
+        width: usize,
+        /// Height in pixels.
+        height: usize,
+        /// Bytes per row.
+        step: usize,
+        /// Bytes there are.
+        len: usize,
+    },
+}
+
 /// A frame set's analysis from each camera's result, in set order: a camera whose frame
 /// could not be analysed is missing, and its error is the set's fault `camera C: why`.
 pub fn assemble(
     set_missing: &[String],
-    results: Vec<(String, Result<CameraResult, String>)>,
+    results: Vec<(String, Result<CameraResult, AnalysisFault>)>,
     sides: &BTreeMap<String, Side>,
     level: rgs_profile::Level,
     classes: &[String],
@@ -146,7 +227,7 @@ pub fn analyse_set_with(
     classes: &[String],
     keep_frames: bool,
     seq: u64,
-    mut analyse: impl FnMut(&Frame) -> Result<rgs_infer::Analyzed, String>,
+    mut analyse: impl FnMut(&Frame) -> Result<rgs_infer::Analysed, AnalysisFault>,
 ) -> Analysed {
     let mut results = Vec::with_capacity(set.frames.len());
     let mut frames = Vec::new();
@@ -205,8 +286,8 @@ impl SetFrame {
 }
 
 impl FrameJob for SetFrame {
-    fn load<'a>(&'a self, scratch: &'a mut Vec<u8>) -> Result<Loaded<'a>, String> {
-        load_frame(self.frame(), self.max_bytes, scratch)
+    fn load<'a>(&'a self, scratch: &'a mut Vec<u8>) -> Result<Loaded<'a>, FrameLoadError> {
+        load_frame(self.frame(), self.max_bytes, scratch).map_err(FrameLoadError::new)
     }
 }
 
@@ -216,20 +297,27 @@ pub fn load_frame<'a>(
     f: &'a Frame,
     max_bytes: u64,
     scratch: &'a mut Vec<u8>,
-) -> Result<Loaded<'a>, String> {
+) -> Result<Loaded<'a>, AnalysisFault> {
     let name = Path::new(&f.source);
     match &f.payload {
         Payload::File(p) => {
-            rgs_survey::frames::read_frame(p, max_bytes, scratch)
-                .map_err(|r| format!("frame {}: {r}", f.source))?;
+            rgs_frames::read_frame(p, max_bytes, scratch).map_err(|reason| {
+                AnalysisFault::Refused {
+                    frame: f.source.clone(),
+                    reason,
+                }
+            })?;
             Ok(Loaded {
                 name: p,
                 input: FrameInput::Bytes(scratch),
             })
         }
-        Payload::Refused { reason } => Err(format!("frame {}: {reason}", f.source)),
-        // A bag's message, read now (one at a time, never the whole bag).
-        Payload::Message(m) => match m.read() {
+        Payload::Refused { reason } => Err(AnalysisFault::Refused {
+            frame: f.source.clone(),
+            reason: reason.clone(),
+        }),
+        // Pixels a source listed (a bag's message), read now: one at a time, never the whole bag.
+        Payload::Deferred(m) => match m.read() {
             Ok(Payload::Encoded { bytes, .. }) => {
                 *scratch = bytes;
                 Ok(Loaded {
@@ -244,8 +332,12 @@ pub fn load_frame<'a>(
                 step,
                 data,
             }) => {
-                *scratch = raw_to_rgb(width, height, &encoding, step, &data)
-                    .map_err(|e| format!("frame {}: {e}", f.source))?;
+                *scratch = raw_to_rgb(width, height, &encoding, step, &data).map_err(|error| {
+                    AnalysisFault::Raw {
+                        frame: f.source.clone(),
+                        error,
+                    }
+                })?;
                 drop(data);
                 Ok(Loaded {
                     name,
@@ -256,8 +348,13 @@ pub fn load_frame<'a>(
                     },
                 })
             }
-            Ok(_) => Err(format!("frame {}: not an image message", f.source)),
-            Err(e) => Err(format!("frame {}: {e}", f.source)),
+            Ok(_) => Err(AnalysisFault::NotAnImage {
+                frame: f.source.clone(),
+            }),
+            Err(error) => Err(AnalysisFault::Read {
+                frame: f.source.clone(),
+                error,
+            }),
         },
         Payload::Encoded { bytes, .. } => Ok(Loaded {
             name,
@@ -270,8 +367,12 @@ pub fn load_frame<'a>(
             step,
             data,
         } => {
-            *scratch = raw_to_rgb(*width, *height, encoding, *step, data)
-                .map_err(|e| format!("frame {}: {e}", f.source))?;
+            *scratch = raw_to_rgb(*width, *height, encoding, *step, data).map_err(|error| {
+                AnalysisFault::Raw {
+                    frame: f.source.clone(),
+                    error,
+                }
+            })?;
             Ok(Loaded {
                 name,
                 input: FrameInput::Rgb {
@@ -303,7 +404,7 @@ pub fn analyse_frame(
     engine: &mut Engine,
     f: &Frame,
     bytes: &mut Vec<u8>,
-) -> Result<rgs_infer::Analyzed, String> {
+) -> Result<rgs_infer::Analysed, AnalysisFault> {
     let t = std::time::Instant::now();
     let max_bytes = engine.config().max_bytes;
     let loaded = load_frame(f, max_bytes, bytes)?;
@@ -314,7 +415,7 @@ pub fn analyse_frame(
             a.analysis.timings.read_ms += load_ms;
             a
         })
-        .map_err(|e| e.to_string())
+        .map_err(AnalysisFault::Model)
 }
 
 /// Converts a ROS raw image to RGB8.
@@ -324,23 +425,26 @@ pub fn raw_to_rgb(
     encoding: &str,
     step: u32,
     data: &[u8],
-) -> Result<Vec<u8>, String> {
+) -> Result<Vec<u8>, RawImageError> {
     let (w, h, step) = (width as usize, height as usize, step as usize);
     let bpp = match encoding {
         "rgb8" | "bgr8" => 3,
         "rgba8" | "bgra8" => 4,
         "mono8" => 1,
         other => {
-            return Err(format!(
-                "raw image encoding `{other}` is not supported (rgb8, bgr8, rgba8, bgra8, mono8)"
-            ));
+            return Err(RawImageError::Encoding {
+                encoding: other.to_string(),
+            });
         }
     };
     if step < w * bpp || data.len() < step * h {
-        return Err(format!(
-            "{encoding} image {w}x{h} with step {step} has {} bytes",
-            data.len()
-        ));
+        return Err(RawImageError::Size {
+            encoding: encoding.to_string(),
+            width: w,
+            height: h,
+            step,
+            len: data.len(),
+        });
     }
     let swap = encoding.starts_with("bgr");
     let mut out = Vec::with_capacity(w * h * 3);
@@ -355,4 +459,13 @@ pub fn raw_to_rgb(
         }
     }
     Ok(out)
+}
+
+/// Each camera's side, as the profile places it.
+pub fn camera_sides(plan: &crate::plan::RunPlan) -> BTreeMap<String, Side> {
+    plan.profile
+        .cameras
+        .iter()
+        .map(|c| (c.id.to_string(), c.side))
+        .collect()
 }

@@ -1,7 +1,7 @@
 //! Re-deciding an archived survey from analyses made elsewhere (the Ray actors of
 //! `rgs-batch`): the frames are sorted and matched into frame sets as `rgs run` sorts and
 //! matches a folder's, and every set is decided, actuated (on dispensers whose triggers go
-//! nowhere) and recorded by the same code as `rgs run` ([`crate::run::record`]). The log is
+//! nowhere) and recorded by the same code as `rgs run` ([`crate::record`]). The log is
 //! written next to its final name and renamed when complete, so a complete log is one that
 //! exists.
 //!
@@ -10,15 +10,15 @@
 //! [`MAX_FOLDER_NAME`] bytes), so that no id can name `--out`, its parent or another
 //! survey's folder.
 
+use crate::analyse::camera_sides;
+use crate::analyse::{AnalysisFault, CameraResult, ReportedFault, assemble};
 use crate::decide::Policies;
 use crate::plan::RunPlan;
-use crate::run::analyse::{CameraResult, assemble};
-use crate::run::record::{Actuator, SetInfo, decide_set, frame_ref};
-use crate::run::survey_loop::camera_sides;
-use crate::run::{RunError, RunSummary};
-use rgs_survey::frames::{FrameSet, Timed, match_frame_sets, sort_frames};
-use rgs_survey::sink::Sink;
-use rgs_survey::{DecisionLog, Gps, LogError};
+use crate::record::{Actuator, SetInfo, decide_set, frame_ref};
+use crate::summary::RunSummary;
+use rgs_dispense::sink::Sink;
+use rgs_frames::{FrameSet, Timed, match_frame_sets, sort_frames};
+use rgs_log::{DecisionLog, Gps, LogError};
 use sha2::{Digest, Sha256};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -88,7 +88,7 @@ pub struct ArchivedFrame {
     /// Position, when known.
     pub gps: Option<Gps>,
     /// The model's result, or why the frame could not be analysed.
-    pub result: Result<CameraResult, String>,
+    pub result: Result<CameraResult, ReportedFault>,
     /// A file entry the frame source refused before reading it (a link, not a regular file,
     /// too large): matched into frame sets as `rgs run` matches refused entries.
     pub refused: bool,
@@ -119,9 +119,6 @@ pub enum BatchError {
         /// The profile's cameras.
         known: String,
     },
-    /// The run could not go on (the log could not be written).
-    #[error(transparent)]
-    Run(#[from] RunError),
     /// The log could not be written or renamed.
     #[error(transparent)]
     Log(#[from] LogError),
@@ -216,7 +213,7 @@ pub fn decide_survey(
         let results = set
             .frames
             .into_iter()
-            .map(|f| (f.camera, f.result))
+            .map(|f| (f.camera, f.result.map_err(AnalysisFault::Elsewhere)))
             .collect();
         let analysed = assemble(
             &set.missing,

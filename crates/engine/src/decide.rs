@@ -4,9 +4,9 @@
 //! fail-safe rule (no analysis, or a missing camera when the profile says so) once.
 
 use crate::plan::{PolicySpec, RunPlan};
+use rgs_log::{Analysis, PolicyDecision, SideDecision};
 use rgs_policy_host::{Camera as WitCamera, FrameAnalysis as WitAnalysis, Plugin, PolicyHost};
 use rgs_profile::OnMissingCamera;
-use rgs_survey::{Analysis, PolicyDecision, SideDecision};
 
 /// Why the policies could not be loaded (a command stops before its first frame set).
 #[derive(Debug, thiserror::Error)]

@@ -8,7 +8,7 @@
 //! ([`crate::validate`]), so the validator and the run can never disagree about a profile: a
 //! profile the validator refuses does not run, and what was hashed is what runs.
 
-use crate::validate::FileReport;
+use crate::file_report::FileReport;
 use rgs_profile::{
     Checked, ExecutionProvider, FileRef, Level, LoadError, ProfileInput, ReadError, ShadowPolicy,
 };
@@ -57,7 +57,7 @@ pub struct RunPlan {
     /// The actuating policy, then the shadows, in profile order.
     pub policies: Vec<PolicySpec>,
     /// Hashes of the bytes that run: the profile text, the model, the actuating plugin.
-    pub hashes: rgs_survey::Hashes,
+    pub hashes: rgs_log::Hashes,
     /// Warnings of the semantic pass (a plan has no errors).
     pub warnings: Vec<rgs_profile::Diagnostic>,
 }
@@ -106,7 +106,7 @@ pub fn plan(checked: Checked, profile_path: Option<PathBuf>) -> Result<RunPlan, 
     let inference = inference_config(&checked).ok_or_else(|| missing("classifier.model"))?;
     let mut policies = Vec::new();
     for spec in policy_specs(&checked) {
-        policies.push(spec.map_err(|key| missing(&key))?);
+        policies.push(spec.map_err(|u| missing(&u.key))?);
     }
     let model = checked
         .pinned("classifier.model")
@@ -125,7 +125,7 @@ pub fn plan(checked: Checked, profile_path: Option<PathBuf>) -> Result<RunPlan, 
         source: loaded.name,
         profile_path,
         base: loaded.base_dir,
-        hashes: rgs_survey::Hashes {
+        hashes: rgs_log::Hashes {
             profile: loaded.sha256,
             model,
             plugin,
@@ -151,10 +151,7 @@ pub fn inference_config(checked: &Checked) -> Option<rgs_infer::InferenceConfig>
         model_path: model.path.clone(),
         model_bytes: Some(model.bytes.clone()),
         classes: c.classes.names().to_vec(),
-        level: match c.level {
-            Level::Image => rgs_infer::Level::Image,
-            Level::Patch => rgs_infer::Level::Patch,
-        },
+        level: c.level,
         input_width: c.input.width.get(),
         input_height: c.input.height.get(),
         mean: [
@@ -222,7 +219,16 @@ fn provider_spec(ep: &ExecutionProvider, base: &Path) -> rgs_infer::ProviderSpec
     }
 }
 
-/// The plugin configuration of one policy from its verified bytes; `Err(key)` names the
+/// A file reference whose bytes were not verified against its pin (its semantic finding
+/// says why): the profile key, e.g. `decision.shadow[0].policy`.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("`{key}` was not verified against its pin")]
+pub struct Unverified {
+    /// The profile key of the reference.
+    pub key: String,
+}
+
+/// The plugin configuration of one policy from its verified bytes; the error names the
 /// first reference whose pin was not verified.
 fn plugin_config(
     checked: &Checked,
@@ -230,16 +236,20 @@ fn plugin_config(
     settings: &serde_json::Map<String, serde_json::Value>,
     assets: &BTreeMap<rgs_profile::Id, FileRef>,
     key: &str,
-) -> Result<rgs_policy_host::PluginConfig, String> {
+) -> Result<rgs_policy_host::PluginConfig, Unverified> {
     let d = &checked.profile().decision;
     let policy_key = format!("{key}.policy");
-    let wasm = checked.pinned(&policy_key).ok_or(policy_key)?;
+    let wasm = checked
+        .pinned(&policy_key)
+        .ok_or(Unverified { key: policy_key })?;
     let mut cfg = rgs_policy_host::PluginConfig::new(wasm.path.clone(), policy.sha256.as_str());
     cfg.wasm_bytes = Some(wasm.bytes.clone());
     cfg.settings = serde_json::Value::Object(settings.clone());
     for name in assets.keys() {
         let asset_key = format!("{key}.assets.{name}");
-        let a = checked.pinned(&asset_key).ok_or(asset_key)?;
+        let a = checked
+            .pinned(&asset_key)
+            .ok_or(Unverified { key: asset_key })?;
         cfg.assets.push((name.to_string(), a.bytes.to_vec()));
     }
     cfg.memory_limit_bytes = (d.limits.memory_mib.get() as usize) << 20;
@@ -253,8 +263,8 @@ fn plugin_config(
 }
 
 /// The actuating policy and the shadows, in profile order, each from its verified bytes
-/// (`Err(key)` for one whose component or an asset was not verified).
-pub fn policy_specs(checked: &Checked) -> Vec<Result<PolicySpec, String>> {
+/// (an error for one whose component or an asset was not verified).
+pub fn policy_specs(checked: &Checked) -> Vec<Result<PolicySpec, Unverified>> {
     let d = &checked.profile().decision;
     let mut out = vec![
         plugin_config(checked, &d.policy, &d.settings, &d.assets, "decision").map(|config| {
@@ -293,4 +303,16 @@ pub fn wit_level(l: Level) -> rgs_policy_host::Level {
         Level::Image => rgs_policy_host::Level::Image,
         Level::Patch => rgs_policy_host::Level::Patch,
     }
+}
+
+/// What a camera's file sources accept: frames up to the profile's `max_bytes` (refused on
+/// their size before a byte is read), symbolic links as the camera's `symlinks` says.
+pub fn folder_options(plan: &RunPlan, cam: &rgs_profile::Camera) -> rgs_frames::FolderOptions {
+    let mut o =
+        rgs_frames::FolderOptions::new(plan.profile.classifier.frame_limits.max_bytes.get());
+    o.symlinks = match cam.symlinks {
+        rgs_profile::Symlinks::Refuse => rgs_frames::Symlinks::Refuse,
+        rgs_profile::Symlinks::WithinFolder => rgs_frames::Symlinks::WithinFolder,
+    };
+    o
 }

@@ -2,15 +2,15 @@
 //! dispensers did with it. `rgs run` and `rgs-batch` (an archive re-decided from analyses made
 //! on a Ray cluster) both build every record here, so they decide and actuate alike.
 
-use super::actuate::{LATE_OUTCOME, actuate, dispensers};
-use super::analyse::Analysed;
-use super::survey_loop::RunSummary;
+use crate::actuate::{LATE_OUTCOME, actuate, dispensers};
+use crate::analyse::Analysed;
 use crate::decide::Policies;
 use crate::plan::RunPlan;
+use crate::summary::RunSummary;
+use rgs_dispense::dispenser::{Dispenser, TrackPoint};
+use rgs_dispense::sink::Sink;
+use rgs_log::{Analysis, DecisionRecord, FixSource, FrameRef, Gps, GpsFix, LOG_FORMAT};
 use rgs_profile::{OnLate, WhenEmpty};
-use rgs_survey::dispenser::{Dispenser, TrackPoint};
-use rgs_survey::sink::Sink;
-use rgs_survey::{Analysis, DecisionRecord, FixSource, FrameRef, Gps, GpsFix, LOG_FORMAT};
 use std::collections::BTreeMap;
 use std::time::Instant;
 
@@ -49,13 +49,13 @@ impl SetInfo {
     }
 
     /// The record's view of a frame set from a frame source.
-    pub fn of(seq: u64, set: &rgs_survey::frames::FrameSet, dropped_before: u64) -> SetInfo {
+    pub fn of(seq: u64, set: &rgs_frames::FrameSet, dropped_before: u64) -> SetInfo {
         let frames = set
             .frames
             .iter()
             .map(|f| frame_ref(&f.camera, &f.source, f.timestamp_ms))
             .collect();
-        SetInfo::new(seq, frames, set.gps(), dropped_before)
+        SetInfo::new(seq, frames, set.gps().map(Into::into), dropped_before)
     }
 }
 
@@ -186,7 +186,7 @@ impl Actuator {
     /// and counts late sets in `summary`. With `paused` (the crew's pause from the console),
     /// no trigger is sent.
     pub fn apply(&mut self, rec: &mut DecisionRecord, summary: &mut RunSummary, paused: bool) {
-        self.apply_held(rec, summary, paused.then_some(rgs_survey::PAUSED_OUTCOME));
+        self.apply_held(rec, summary, paused.then_some(rgs_log::PAUSED_OUTCOME));
     }
 
     /// As [`Actuator::apply`], with the drops held for the reason `held` names (its outcome:
@@ -220,7 +220,7 @@ impl Actuator {
             let skipped = rec.actuation.iter().any(|a| a.outcome == LATE_OUTCOME);
             summary.late_not_actuated += u64::from(skipped);
         }
-        if held == Some(rgs_survey::PAUSED_OUTCOME) {
+        if held == Some(rgs_log::PAUSED_OUTCOME) {
             summary.paused_sets += 1;
         }
     }
@@ -240,15 +240,5 @@ impl Actuator {
             .then_some(
                 "every dispenser is empty and the profile says `dispenser.when_empty: stop-run`",
             )
-    }
-}
-
-impl RunSummary {
-    /// Counts a written record.
-    pub fn count(&mut self, rec: &DecisionRecord) {
-        self.sets += 1;
-        self.deploy_decisions += u64::from(rec.decision.deploy);
-        self.drops += rec.actuation.iter().filter(|a| a.triggered).count() as u64;
-        self.fail_safe += u64::from(rec.decision.fail_safe || rec.fail_safe_cause.is_some());
     }
 }

@@ -4,7 +4,7 @@
 
 use crate::decide::{Policies, PolicyLoadError};
 use crate::plan::RunPlan;
-use rgs_survey::{DecisionLog, LogError, LogReader, PolicyDecision};
+use rgs_log::{DecisionLog, LogError, LogReader, PolicyDecision};
 use serde::Serialize;
 use std::path::Path;
 

@@ -2,7 +2,7 @@
 //!
 //! The JSON shape is stable and documented in `docs/validate-json.md`.
 
-use crate::validate::FileReport;
+use crate::file_report::FileReport;
 use rgs_profile::{Diagnostic, Severity};
 use serde_json::json;
 use serde_sarif::sarif;

@@ -1,4 +1,4 @@
-//! Frame files on disk: a folder, a list file, and what a watched folder ([`super::watch`]) takes.
+//! Frame files on disk: a folder, a list file, and what a watched folder (`rgs-sources`) takes.
 //!
 //! What a file source accepts, the same for all three:
 //!
@@ -17,12 +17,12 @@
 //!   link or a bigger file swapped in after listing is refused too, and reads at most
 //!   `max_bytes`.
 
-use super::{Frame, FrameError, Payload};
+use crate::{Frame, Payload, SourceError};
 use std::fs::{File, Metadata};
 use std::io::Read;
 use std::path::{Path, PathBuf};
 
-/// How the file sources ([`folder`], [`list`], [`Watch`](super::Watch)) treat what they find.
+/// How the file sources ([`folder`], [`list`], `rgs-sources`' watched folder) treat what they find.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct FolderOptions {
     /// Most bytes a frame file may have: the profile's `classifier.frame_limits.max_bytes`.
@@ -110,14 +110,16 @@ fn unreadable(e: std::io::Error) -> Refusal {
 
 const IMAGE_EXTENSIONS: [&str; 5] = ["jpg", "jpeg", "png", "tif", "tiff"];
 
-pub(super) fn is_image(p: &Path) -> bool {
+/// Whether `p` has a frame file's extension (jpg, jpeg, png, tif, tiff; any case).
+pub fn is_image(p: &Path) -> bool {
     p.extension()
         .and_then(|e| e.to_str())
         .map(|e| IMAGE_EXTENSIONS.contains(&e.to_ascii_lowercase().as_str()))
         .unwrap_or(false)
 }
 
-pub(super) fn warn_skipped(camera: &str, p: &Path) {
+/// Logs that `p` was skipped for its extension.
+pub fn warn_skipped(camera: &str, p: &Path) {
     tracing::warn!(
         camera,
         entry = %p.display(),
@@ -276,12 +278,7 @@ pub fn resolve_folder(
 
 /// A frame for the entry `path` of `folder`: EXIF time and position from the first bytes
 /// of an accepted file, or the refusal.
-pub(super) fn file_frame(
-    camera: &str,
-    path: PathBuf,
-    folder: &Path,
-    opts: &FolderOptions,
-) -> Frame {
+pub fn file_frame(camera: &str, path: PathBuf, folder: &Path, opts: &FolderOptions) -> Frame {
     let accepted = resolve(&path, folder, opts).and_then(|target| {
         let f = open_frame(&target, opts.max_bytes)?;
         let exif = rgs_exif::read(f).map_err(unreadable)?;
@@ -301,8 +298,8 @@ pub(super) fn file_frame(
 
 /// Every frame file in a folder (not recursive), sorted by EXIF time, then name; refused
 /// entries (see the module docs) are frames too, without a time, so they come last.
-pub fn folder(camera: &str, dir: &Path, opts: &FolderOptions) -> Result<Vec<Frame>, FrameError> {
-    let io = |source| FrameError::Io {
+pub fn folder(camera: &str, dir: &Path, opts: &FolderOptions) -> Result<Vec<Frame>, SourceError> {
+    let io = |source| SourceError::Io {
         path: dir.to_path_buf(),
         source,
     };
@@ -319,15 +316,15 @@ pub fn folder(camera: &str, dir: &Path, opts: &FolderOptions) -> Result<Vec<Fram
             warn_skipped(camera, &p);
         }
     }
-    super::sort_frames(&mut frames);
+    crate::sort_frames(&mut frames);
     Ok(frames)
 }
 
 /// The frames listed in a text file, one path per line (relative to the list's folder;
 /// blank lines and `#` comments ignored), in the order listed. Every listed path is a
 /// frame, or a refused one (see the module docs); links may stay inside the list's folder.
-pub fn list(camera: &str, file: &Path, opts: &FolderOptions) -> Result<Vec<Frame>, FrameError> {
-    let text = std::fs::read_to_string(file).map_err(|source| FrameError::Io {
+pub fn list(camera: &str, file: &Path, opts: &FolderOptions) -> Result<Vec<Frame>, SourceError> {
+    let text = std::fs::read_to_string(file).map_err(|source| SourceError::Io {
         path: file.to_path_buf(),
         source,
     })?;

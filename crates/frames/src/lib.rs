@@ -1,26 +1,23 @@
-//! Where frames come from, and how frames of several cameras become frame sets.
+//! Frames, and how frames of several cameras become frame sets.
 //!
-//! Sources: a folder (sorted by EXIF time, then name), a list file, a watched folder (live
-//! mode) ([`files`]: what they accept and refuse), and recorded ROS 2 bags in MCAP
-//! (`sensor_msgs/msg/CompressedImage` and `sensor_msgs/msg/Image`, CDR-encoded). Frames of
-//! several cameras are matched by timestamp within a tolerance; a camera without a frame in
-//! a set is reported as missing.
+//! The frame model ([`Frame`], [`Payload`]) that every source produces and every reader
+//! analyses; the folder and list-file sources ([`files`]: what they accept and refuse,
+//! sorted by EXIF time, then name); and frame-set matching: frames of several cameras are
+//! matched by timestamp within a tolerance, and a camera without a frame in a set is
+//! reported as missing. Sources that need more than the file system (a watched folder, a
+//! ROS 2 bag) are in `rgs-sources`; they hand over frames whose pixels are read later
+//! through [`Deferred`].
 
-mod bag;
-mod cdr;
 pub mod files;
-pub mod watch;
 
-pub use bag::{BagMessage, mcap};
-pub use cdr::{FrameLimits, encode_compressed_image, encode_image};
 pub use files::{FolderOptions, Refusal, Symlinks, folder, list, read_frame};
-pub use watch::{WATCH_POLL_ENV, Watch, WatchBackend};
 
 use std::path::PathBuf;
+use std::sync::Arc;
 
 /// Frame source errors.
 #[derive(Debug, thiserror::Error)]
-pub enum FrameError {
+pub enum SourceError {
     /// A folder, list or bag could not be read.
     #[error("{path}: {source}")]
     Io {
@@ -82,9 +79,10 @@ pub enum Payload {
         /// Why.
         reason: Refusal,
     },
-    /// A message of a ROS 2 bag, listed but not read: read it with [`BagMessage::read`]
-    /// when the frame is analysed (a bag's messages are never all in memory).
-    Message(BagMessage),
+    /// Pixels listed by a source but not read yet (a ROS 2 bag's message: a bag's messages
+    /// are never all in memory): read them with [`Deferred::read`] when the frame is
+    /// analysed.
+    Deferred(DeferredPayload),
     /// Raw pixels (`Image`).
     Raw {
         /// Width in pixels.
@@ -98,6 +96,48 @@ pub enum Payload {
         /// The pixels.
         data: Vec<u8>,
     },
+}
+
+/// Pixels that a source listed and reads only when the frame is analysed.
+pub trait Deferred: std::fmt::Debug + Send + Sync {
+    /// Reads and decodes them: [`Payload::Encoded`] or [`Payload::Raw`], checked against the
+    /// source's limits again before any byte is read.
+    fn read(&self) -> Result<Payload, ReadError>;
+    /// How many bytes reading them takes.
+    fn len(&self) -> u64;
+    /// Whether there is nothing to read.
+    fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+    /// The source's own type, for the source's tests.
+    fn as_any(&self) -> &dyn std::any::Any;
+}
+
+/// Why a [`Deferred`] read failed (the source's words: which byte, which limit).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{0}")]
+pub struct ReadError(pub String);
+
+/// A shared [`Deferred`] read; two are equal when they are the same read.
+#[derive(Debug, Clone)]
+pub struct DeferredPayload(pub Arc<dyn Deferred>);
+
+impl DeferredPayload {
+    /// Wraps a source's deferred read.
+    pub fn new(d: impl Deferred + 'static) -> DeferredPayload {
+        DeferredPayload(Arc::new(d))
+    }
+
+    /// Reads and decodes the pixels.
+    pub fn read(&self) -> Result<Payload, ReadError> {
+        self.0.read()
+    }
+}
+
+impl PartialEq for DeferredPayload {
+    fn eq(&self, other: &DeferredPayload) -> bool {
+        Arc::ptr_eq(&self.0, &other.0)
+    }
 }
 
 /// One camera frame.
@@ -184,9 +224,9 @@ impl FrameSet {
     pub fn timestamp_ms(&self) -> Option<i64> {
         self.frames.iter().filter_map(|f| f.timestamp_ms).min()
     }
-    /// The first GPS fix among the frames, as the decision log records it.
-    pub fn gps(&self) -> Option<crate::record::Gps> {
-        self.frames.iter().find_map(|f| f.gps).map(Into::into)
+    /// The first EXIF GPS fix among the frames.
+    pub fn gps(&self) -> Option<rgs_exif::Gps> {
+        self.frames.iter().find_map(|f| f.gps)
     }
 }
 

@@ -1,28 +1,12 @@
 //! The configuration rgs-infer runs from; the profile crate maps the YAML profile onto it.
 
-use crate::error::InferError;
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 
-/// Classifier level (DESIGN.md): one grid of patches per frame, or one class per frame.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Level {
-    /// A `grid_rows x grid_cols` grid of patches, all in one batch.
-    Patch,
-    /// The whole frame resized to the model input.
-    Image,
-}
-
-impl Level {
-    /// `patch` | `image`, as in the model metadata.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Self::Patch => "patch",
-            Self::Image => "image",
-        }
-    }
-}
+/// Classifier level (DESIGN.md): the profile's own type. At patch level a frame is a
+/// `grid_rows x grid_cols` grid of patches, all in one batch; at image level the whole frame
+/// is resized to the model input. `as_str` spells it as the model metadata does.
+pub use rgs_profile::Level;
 
 /// What the model's output holds.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -96,7 +80,7 @@ pub struct ProviderSpec {
     /// TensorRT FP16 kernels.
     pub fp16: bool,
     /// TensorRT engine cache root; the engines go to
-    /// `<dir>/<model sha256>/<TensorRT version>/` ([`crate::providers::engine_cache_dir`]).
+    /// `<dir>/<model sha256>/<TensorRT version>/` ([`crate::engine_cache::engine_cache_dir`]).
     pub engine_cache_dir: Option<PathBuf>,
 }
 
@@ -198,7 +182,7 @@ impl InferenceConfig {
     }
 
     /// Checks the configuration in itself (not against a model).
-    pub fn validate(&self) -> Result<(), InferError> {
+    pub fn validate(&self) -> Result<(), ConfigError> {
         let mut problems = Vec::new();
         if self.classes.is_empty() {
             problems.push("classes is empty".to_string());
@@ -231,7 +215,15 @@ impl InferenceConfig {
         if problems.is_empty() {
             Ok(())
         } else {
-            Err(InferError::Config(problems.join("; ")))
+            Err(ConfigError { problems })
         }
     }
+}
+
+/// An inference configuration that is inconsistent in itself: every problem found.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("inference config: {}", .problems.join("; "))]
+pub struct ConfigError {
+    /// What is wrong, one entry per problem.
+    pub problems: Vec<String>,
 }

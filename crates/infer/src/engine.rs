@@ -1,233 +1,18 @@
-//! The engine: one session, reused buffers, frames in, [`FrameAnalysis`] out.
+//! The engine: one session, reused buffers, frames in, [`FrameAnalysis`] out. Several
+//! frames in flight are [`crate::pipeline`]'s (which gives the engine `analyze_all` and
+//! `analyze_pipelined`).
 
+use crate::analysis::{Analysed, FrameAnalysis, PatchResult};
 use crate::config::{InferenceConfig, Level, OutputKind, ProviderKind};
 use crate::contract::{self, Finding, ModelInfo};
 use crate::error::InferError;
-use crate::frame::{DecodedFrame, FrameDecoder, FrameExif, Limits, ScaleRequest};
-use crate::pipeline::{FrameFault, FrameJob, Pipeline, PipelineOptions};
-use crate::preprocess::{Preprocessor, grid_cells};
+use crate::prepare::{FrameInput, Prep, Prepared, ms};
+use crate::preprocess::grid_cells;
 use crate::runtime::{self, ProviderAttempt};
 use ort::session::Session;
 use ort::value::TensorRef;
-use serde::Serialize;
-use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
-
-/// Milliseconds spent per stage on one frame.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
-pub struct StageTimings {
-    /// Reading the file.
-    pub read_ms: f64,
-    /// Decoding to RGB (incl. EXIF and orientation).
-    pub decode_ms: f64,
-    /// Tiling, resizing and normalizing into the input tensor.
-    pub preprocess_ms: f64,
-    /// `session.run` plus softmax and checks.
-    pub inference_ms: f64,
-    /// The frame end to end.
-    pub total_ms: f64,
-}
-
-/// One patch (or the whole image at image level).
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct PatchResult {
-    /// Grid row (0 at image level).
-    pub row: u32,
-    /// Grid column (0 at image level).
-    pub col: u32,
-    /// Class probabilities in class order.
-    pub probabilities: Vec<f32>,
-    /// Index of the most probable class.
-    pub argmax: usize,
-}
-
-/// The analysis of one frame: per patch, class probabilities.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct FrameAnalysis {
-    /// The frame file.
-    pub file: PathBuf,
-    /// Patch or image level.
-    pub level: Level,
-    /// Class names, in probability order.
-    pub classes: Vec<String>,
-    /// Grid rows (1 at image level).
-    pub rows: u32,
-    /// Grid columns (1 at image level).
-    pub cols: u32,
-    /// Frame width (after EXIF orientation).
-    pub width: u32,
-    /// Frame height (after EXIF orientation).
-    pub height: u32,
-    /// JPEG DCT scale denominator used for decoding (1 = full resolution).
-    pub decode_scale: u32,
-    /// The execution provider that ran the model.
-    pub provider: ProviderKind,
-    /// EXIF orientation, GPS, timestamp.
-    pub exif: FrameExif,
-    /// Row-major patches.
-    pub patches: Vec<PatchResult>,
-    /// Per-stage timings.
-    pub timings: StageTimings,
-}
-
-fn ms(t: Instant) -> f64 {
-    t.elapsed().as_secs_f64() * 1e3
-}
-
-/// Reading, decoding and preprocessing state (one per thread).
-#[derive(Debug)]
-pub(crate) struct Prep {
-    decoder: FrameDecoder,
-    pre: Preprocessor,
-    bytes: Vec<u8>,
-    pub(crate) frame: DecodedFrame,
-}
-
-/// What preparing a frame produced (besides the filled tensor).
-#[derive(Debug, Clone)]
-pub(crate) struct Prepared {
-    path: PathBuf,
-    width: u32,
-    height: u32,
-    scale: u32,
-    exif: FrameExif,
-    pub(crate) timings: StageTimings,
-    /// When work on the frame began (its total time counts from here).
-    pub(crate) started: Instant,
-}
-
-/// Where a frame's pixels come from.
-#[derive(Debug, Clone, Copy)]
-pub enum FrameInput<'a> {
-    /// Read the file at the frame's path.
-    File,
-    /// Encoded bytes already in memory (a ROS 2 `CompressedImage`).
-    Bytes(&'a [u8]),
-    /// Raw interleaved RGB8 pixels (a ROS 2 `Image`).
-    Rgb {
-        /// Width in pixels.
-        width: u32,
-        /// Height in pixels.
-        height: u32,
-        /// `width * height * 3` bytes.
-        rgb: &'a [u8],
-    },
-}
-
-/// A frame's analysis together with the frame it was made from (at its reduced DCT scale,
-/// orientation applied): what an overlay of this frame is drawn on.
-#[derive(Debug)]
-pub struct Analyzed {
-    /// The analysis.
-    pub analysis: FrameAnalysis,
-    /// The decoded frame.
-    pub frame: DecodedFrame,
-}
-
-impl Prep {
-    pub(crate) fn new(cfg: &InferenceConfig) -> Self {
-        Self {
-            decoder: FrameDecoder::new(),
-            pre: Preprocessor::new(cfg),
-            bytes: Vec::new(),
-            frame: DecodedFrame::default(),
-        }
-    }
-
-    fn prepare(
-        &mut self,
-        path: &Path,
-        cfg: &InferenceConfig,
-        input: &mut [f32],
-    ) -> Result<Prepared, InferError> {
-        self.prepare_input(path, FrameInput::File, cfg, input)
-    }
-
-    /// Reads (or takes) and decodes a frame, then fills `input`. `name` names the frame in
-    /// errors and results.
-    pub(crate) fn prepare_input(
-        &mut self,
-        path: &Path,
-        src: FrameInput<'_>,
-        cfg: &InferenceConfig,
-        input: &mut [f32],
-    ) -> Result<Prepared, InferError> {
-        let started = Instant::now();
-        let limits = Limits {
-            max_pixels: cfg.max_pixels,
-            max_bytes: cfg.max_bytes,
-        };
-        let t = Instant::now();
-        match src {
-            FrameInput::File => crate::frame::read_file(path, &limits, &mut self.bytes)
-                .map_err(|e| InferError::frame(path, e))?,
-            FrameInput::Bytes(b) => {
-                if b.is_empty() {
-                    return Err(InferError::frame(path, crate::error::FrameError::Empty));
-                }
-                if b.len() as u64 > limits.max_bytes {
-                    return Err(InferError::frame(
-                        path,
-                        crate::error::FrameError::TooManyBytes {
-                            bytes: b.len() as u64,
-                            max: limits.max_bytes,
-                        },
-                    ));
-                }
-                self.bytes.clear();
-                self.bytes.extend_from_slice(b);
-            }
-            FrameInput::Rgb { .. } => {}
-        }
-        let read_ms = ms(t);
-        let t = Instant::now();
-        let scale = cfg.dct_scaling.then_some(match cfg.level {
-            Level::Patch => ScaleRequest {
-                rows: cfg.grid_rows,
-                cols: cfg.grid_cols,
-                min_width: cfg.input_width,
-                min_height: cfg.input_height,
-            },
-            Level::Image => ScaleRequest {
-                rows: 1,
-                cols: 1,
-                min_width: cfg.input_width,
-                min_height: cfg.input_height,
-            },
-        });
-        match src {
-            FrameInput::Rgb { width, height, rgb } => {
-                crate::frame::load_rgb(width, height, rgb, &limits, &mut self.frame)
-                    .map_err(|e| InferError::frame(path, e))?;
-            }
-            _ => self
-                .decoder
-                .decode(&self.bytes, &limits, scale, &mut self.frame)
-                .map_err(|e| InferError::frame(path, e))?,
-        }
-        let decode_ms = ms(t);
-        let t = Instant::now();
-        self.pre
-            .fill(&self.frame, cfg, input)
-            .map_err(|e| InferError::frame(path, e))?;
-        let preprocess_ms = ms(t);
-        Ok(Prepared {
-            path: path.to_path_buf(),
-            width: self.frame.full_width,
-            height: self.frame.full_height,
-            scale: self.frame.scale_denom,
-            exif: self.frame.exif.clone(),
-            timings: StageTimings {
-                read_ms,
-                decode_ms,
-                preprocess_ms,
-                ..StageTimings::default()
-            },
-            started,
-        })
-    }
-}
 
 /// A loaded model on its execution provider, with reused buffers.
 pub struct Engine {
@@ -275,7 +60,7 @@ impl Engine {
         }
         let input_name = info.inputs[0].name.clone();
         let prep = Prep::new(&cfg);
-        let input = vec![0.0f32; prep.pre.item_len() * cfg.batch()];
+        let input = vec![0.0f32; prep.item_len() * cfg.batch()];
         Ok(Self {
             session: built.session,
             provider: built.provider,
@@ -367,57 +152,17 @@ impl Engine {
         &mut self,
         name: &Path,
         src: FrameInput<'_>,
-    ) -> Result<Analyzed, InferError> {
+    ) -> Result<Analysed, InferError> {
         let analysis = self.analyze_input(name, src)?;
-        Ok(Analyzed {
+        Ok(Analysed {
             analysis,
             frame: std::mem::take(&mut self.prep.frame),
         })
     }
 
-    /// Analyses frames through a [`Pipeline`] (decode workers ahead of the model, as
-    /// `options` say); `sink` gets every result in input order, and ends the run early by
-    /// returning [`ControlFlow::Break`].
-    pub fn analyze_all<J, I, F>(
-        &mut self,
-        jobs: I,
-        options: PipelineOptions,
-        mut sink: F,
-    ) -> Result<(), InferError>
-    where
-        J: FrameJob,
-        I: IntoIterator<Item = J>,
-        I::IntoIter: Send + 'static,
-        F: FnMut(J, Result<Analyzed, FrameFault>) -> ControlFlow<()>,
-    {
-        let mut pipeline = Pipeline::start(self, jobs, options)?;
-        while let Some((job, r)) = pipeline.next(self) {
-            if sink(job, r).is_break() {
-                break;
-            }
-        }
-        Ok(())
-    }
-
-    /// Analyses files in order through a [`Pipeline`] with the default options for this
-    /// engine; `sink` gets every result in input order.
-    pub fn analyze_pipelined<F>(&mut self, paths: Vec<PathBuf>, mut sink: F)
-    where
-        F: FnMut(Result<FrameAnalysis, InferError>),
-    {
-        let options = PipelineOptions::for_engine(self);
-        let started = self.analyze_all(paths, options, |_, r| {
-            sink(r.map(|a| a.analysis).map_err(FrameFault::into_infer));
-            ControlFlow::Continue(())
-        });
-        if let Err(e) = started {
-            sink(Err(e));
-        }
-    }
-
     /// Floats in one frame's input tensor.
     pub(crate) fn input_len(&self) -> usize {
-        self.prep.pre.item_len() * self.cfg.batch()
+        self.prep.item_len() * self.cfg.batch()
     }
 
     /// Runs the model on a tensor a pipeline worker prepared.
@@ -440,7 +185,7 @@ impl Engine {
     ) -> Result<f64, InferError> {
         let threads = threads.max(1);
         let cfg = &self.cfg;
-        let item = self.prep.pre.item_len() * cfg.batch();
+        let item = self.prep.item_len() * cfg.batch();
         let work: Vec<&PathBuf> = (0..passes.max(1)).flat_map(|_| frames.iter()).collect();
         let t = Instant::now();
         let results: Vec<Result<(), InferError>> = std::thread::scope(|scope| {

@@ -1,6 +1,7 @@
 //! Typed errors of rgs-infer. Every error names the thing it is about (library, model, frame)
 //! and, where there is one, the fix.
 
+use crate::config::{ConfigError, ProviderKind};
 use std::path::PathBuf;
 
 /// What went wrong decoding one frame (wrapped in [`InferError::Frame`] with the file's path).
@@ -39,6 +40,19 @@ pub enum FrameError {
     },
 }
 
+/// Why a [`crate::FrameJob`] could not give its pixels: the job's own error (which names
+/// the frame), shown as it is: its message and its sources are the job's error's.
+#[derive(Debug, thiserror::Error)]
+#[error(transparent)]
+pub struct FrameLoadError(Box<dyn std::error::Error + Send + Sync>);
+
+impl FrameLoadError {
+    /// Wraps a job's error (any error type, or a message).
+    pub fn new(error: impl Into<Box<dyn std::error::Error + Send + Sync>>) -> Self {
+        FrameLoadError(error.into())
+    }
+}
+
 /// Errors of the inference runtime.
 #[derive(Debug, thiserror::Error)]
 pub enum InferError {
@@ -60,8 +74,8 @@ pub enum InferError {
     #[error("ONNX Runtime environment: {0}")]
     Environment(String),
     /// The configuration is inconsistent in itself.
-    #[error("inference config: {0}")]
-    Config(String),
+    #[error(transparent)]
+    Config(#[from] ConfigError),
     /// The model file could not be read or opened by ONNX Runtime.
     #[error("model {path}: {reason}")]
     Model { path: PathBuf, reason: String },
@@ -86,13 +100,13 @@ pub enum InferError {
     ProviderRefused {
         path: PathBuf,
         /// The first provider of the list.
-        provider: crate::ProviderKind,
+        provider: ProviderKind,
         /// Why it did not start.
         reason: String,
         /// The rule and where it was set: "`classifier.provider_fallback: refuse` at FILE:LINE:COL".
         rule: String,
         /// The provider a fallback would have tried next.
-        next: Option<crate::ProviderKind>,
+        next: Option<ProviderKind>,
     },
     /// A frame could not be turned into a tensor.
     #[error("frame {path}: {source}")]
@@ -112,9 +126,22 @@ pub enum InferError {
         class: usize,
         value: f32,
     },
-    /// A helper process (the Python research path in benchmarks) failed.
-    #[error("{0}")]
-    Tool(String),
+    /// A frame job could not give its pixels ([`crate::FrameJob::load`]).
+    #[error(transparent)]
+    Load(#[from] FrameLoadError),
+    /// No decode worker thread of a pipeline could be started (the last failure).
+    #[error("no decode worker thread could be started: {0}")]
+    NoWorkers(std::io::Error),
+    /// The project's Python is needed (`RGS_PYTHON`, or the workspace's virtual environment)
+    /// and there is none.
+    #[error(
+        "no project Python: RGS_PYTHON is unset and {} does not exist; run `cargo xtask setup`",
+        .venv.display()
+    )]
+    NoPython {
+        /// The virtual environment's interpreter that was looked for.
+        venv: PathBuf,
+    },
 }
 
 impl InferError {

@@ -5,28 +5,32 @@
 //! - [`Engine`]: loads ONNX Runtime (`ORT_DYLIB_PATH`, explicit path, project-local default),
 //!   builds the session over the provider list with fallback, checks the model contract, and
 //!   turns frames into [`FrameAnalysis`] values (one `run` per frame).
+//! - [`Pipeline`]: decode workers ahead of the engine, results in input order.
 //! - [`describe`] / [`check_contract`]: what the runtime sees of a model, and its check.
-//! - [`bench`]: the per-stage benchmark against the Python research path.
 
-pub mod bench;
+pub mod analysis;
 pub mod config;
 pub mod contract;
 pub mod engine;
+pub mod engine_cache;
 pub mod error;
 pub mod frame;
 pub mod pipeline;
+mod prepare;
 pub mod preprocess;
 pub mod providers;
 pub mod python;
 pub mod runtime;
 
+pub use analysis::{Analysed, FrameAnalysis, PatchResult, StageTimings};
 pub use config::{
-    InferenceConfig, Level, OutputKind, ProviderFallback, ProviderKind, ProviderSpec,
+    ConfigError, InferenceConfig, Level, OutputKind, ProviderFallback, ProviderKind, ProviderSpec,
 };
 pub use contract::{
     Finding, ModelInfo, Severity, TensorInfo, check_contract, describe, describe_bytes,
 };
-pub use engine::{Analyzed, Engine, FrameAnalysis, FrameInput, PatchResult, StageTimings};
-pub use error::{FrameError, InferError};
+pub use engine::Engine;
+pub use error::{FrameError, FrameLoadError, InferError};
 pub use pipeline::{FrameFault, FrameJob, Loaded, Pipeline, PipelineOptions};
+pub use prepare::FrameInput;
 pub use runtime::{ProviderAttempt, resolve_dylib};

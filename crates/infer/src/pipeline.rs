@@ -5,13 +5,18 @@
 //!
 //! The model runs on the caller's thread ([`Pipeline::next`] takes the [`Engine`]), so one
 //! session serves the whole run and the caller keeps its loop: `rgs run` decides, actuates
-//! and records each frame set between two calls.
+//! and records each frame set between two calls. [`Engine::analyze_all`] and
+//! [`Engine::analyze_pipelined`] drive a pipeline to its end; they are defined here, beside
+//! the pipeline they drive, so that the engine itself knows nothing of pipelines.
 
+use crate::analysis::{Analysed, FrameAnalysis};
 use crate::config::{InferenceConfig, ProviderKind};
-use crate::engine::{Analyzed, Engine, FrameInput, Prep, Prepared};
-use crate::error::{FrameError, InferError};
+use crate::engine::Engine;
+use crate::error::{FrameError, FrameLoadError, InferError};
 use crate::frame::DecodedFrame;
+use crate::prepare::{FrameInput, Prep, Prepared};
 use std::collections::BTreeMap;
+use std::ops::ControlFlow;
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -26,7 +31,7 @@ pub trait FrameJob: Send + 'static {
     /// The frame's pixels. Bytes or pixels not in memory yet are read or converted into
     /// `scratch`; [`FrameInput::File`] lets the decoder read the file at `name` (bounded by
     /// the configuration's `max_bytes`). An error is the frame's fault, and names it.
-    fn load<'a>(&'a self, scratch: &'a mut Vec<u8>) -> Result<Loaded<'a>, String>;
+    fn load<'a>(&'a self, scratch: &'a mut Vec<u8>) -> Result<Loaded<'a>, FrameLoadError>;
 }
 
 /// What [`FrameJob::load`] gives the decoder.
@@ -40,7 +45,7 @@ pub struct Loaded<'a> {
 
 /// A file on disk, read by the decoder.
 impl FrameJob for PathBuf {
-    fn load<'a>(&'a self, _scratch: &'a mut Vec<u8>) -> Result<Loaded<'a>, String> {
+    fn load<'a>(&'a self, _scratch: &'a mut Vec<u8>) -> Result<Loaded<'a>, FrameLoadError> {
         Ok(Loaded {
             name: self,
             input: FrameInput::File,
@@ -51,19 +56,19 @@ impl FrameJob for PathBuf {
 /// Why a frame of the pipeline has no analysis.
 #[derive(Debug, thiserror::Error)]
 pub enum FrameFault {
-    /// Its pixels could not be had ([`FrameJob::load`]'s message).
-    #[error("{0}")]
-    Load(String),
+    /// Its pixels could not be had ([`FrameJob::load`]'s error).
+    #[error(transparent)]
+    Load(#[from] FrameLoadError),
     /// Decoding, preprocessing or the model refused it.
     #[error(transparent)]
     Infer(#[from] InferError),
 }
 
 impl FrameFault {
-    /// As an [`InferError`] (a load fault becomes [`InferError::Tool`] with its message).
+    /// As an [`InferError`] (a load fault becomes [`InferError::Load`]).
     pub fn into_infer(self) -> InferError {
         match self {
-            FrameFault::Load(m) => InferError::Tool(m),
+            FrameFault::Load(e) => InferError::Load(e),
             FrameFault::Infer(e) => e,
         }
     }
@@ -114,6 +119,48 @@ pub fn default_workers(provider: ProviderKind) -> usize {
     match provider {
         ProviderKind::Cuda | ProviderKind::TensorRt => cores.saturating_sub(1).max(1),
         ProviderKind::Cpu => cores,
+    }
+}
+
+impl Engine {
+    /// Analyses frames through a [`Pipeline`] (decode workers ahead of the model, as
+    /// `options` say); `sink` gets every result in input order, and ends the run early by
+    /// returning [`ControlFlow::Break`].
+    pub fn analyze_all<J, I, F>(
+        &mut self,
+        jobs: I,
+        options: PipelineOptions,
+        mut sink: F,
+    ) -> Result<(), InferError>
+    where
+        J: FrameJob,
+        I: IntoIterator<Item = J>,
+        I::IntoIter: Send + 'static,
+        F: FnMut(J, Result<Analysed, FrameFault>) -> ControlFlow<()>,
+    {
+        let mut pipeline = Pipeline::start(self, jobs, options)?;
+        while let Some((job, r)) = pipeline.next(self) {
+            if sink(job, r).is_break() {
+                break;
+            }
+        }
+        Ok(())
+    }
+
+    /// Analyses files in order through a [`Pipeline`] with the default options for this
+    /// engine; `sink` gets every result in input order.
+    pub fn analyze_pipelined<F>(&mut self, paths: Vec<PathBuf>, mut sink: F)
+    where
+        F: FnMut(Result<FrameAnalysis, InferError>),
+    {
+        let options = PipelineOptions::for_engine(self);
+        let started = self.analyze_all(paths, options, |_, r| {
+            sink(r.map(|a| a.analysis).map_err(FrameFault::into_infer));
+            ControlFlow::Continue(())
+        });
+        if let Err(e) = started {
+            sink(Err(e));
+        }
     }
 }
 
@@ -180,22 +227,27 @@ impl<J: FrameJob> Pipeline<J> {
         }));
         let (done_tx, done_rx) = channel();
         let stop = Arc::new(AtomicBool::new(false));
-        let workers = (0..options.workers)
-            .filter_map(|k| {
-                let (feed, done, stop, cfg) =
-                    (feed.clone(), done_tx.clone(), stop.clone(), cfg.clone());
-                std::thread::Builder::new()
-                    .name(format!("rgs-decode-{k}"))
-                    .spawn(move || worker(&cfg, &feed, &done, &stop, options.keep_frames))
-                    .map_err(|e| tracing::error!(error = %e, "decode worker not started"))
-                    .ok()
-            })
-            .collect::<Vec<_>>();
+        let mut workers = Vec::with_capacity(options.workers);
+        let mut last_failure = None;
+        for k in 0..options.workers {
+            let (feed, done, stop, cfg) =
+                (feed.clone(), done_tx.clone(), stop.clone(), cfg.clone());
+            match std::thread::Builder::new()
+                .name(format!("rgs-decode-{k}"))
+                .spawn(move || worker(&cfg, &feed, &done, &stop, options.keep_frames))
+            {
+                Ok(w) => workers.push(w),
+                Err(e) => {
+                    tracing::error!(error = %e, "decode worker not started");
+                    last_failure = Some(e);
+                }
+            }
+        }
         drop(done_tx);
-        if workers.is_empty() {
-            return Err(InferError::Tool(
-                "no decode worker thread could be started".into(),
-            ));
+        if workers.is_empty()
+            && let Some(e) = last_failure
+        {
+            return Err(InferError::NoWorkers(e));
         }
         Ok(Pipeline {
             results: Some(done_rx),
@@ -214,13 +266,13 @@ impl<J: FrameJob> Pipeline<J> {
     }
 
     /// The next frame in input order through the model; `None` when every frame is done.
-    pub fn next(&mut self, engine: &mut Engine) -> Option<(J, Result<Analyzed, FrameFault>)> {
+    pub fn next(&mut self, engine: &mut Engine) -> Option<(J, Result<Analysed, FrameFault>)> {
         let ready = self.next_prepared()?;
         let Ready { job, result, input } = ready;
         let result = result.and_then(|(prepared, frame)| {
             engine
                 .infer_prepared(prepared, &input)
-                .map(|analysis| Analyzed {
+                .map(|analysis| Analysed {
                     analysis,
                     frame: frame.unwrap_or_default(),
                 })
@@ -304,7 +356,7 @@ fn prepare<J: FrameJob>(
     keep_frames: bool,
 ) -> Result<(Prepared, Option<DecodedFrame>), FrameFault> {
     let t = Instant::now();
-    let loaded = job.load(scratch).map_err(FrameFault::Load)?;
+    let loaded = job.load(scratch)?;
     let load_ms = t.elapsed().as_secs_f64() * 1e3;
     let name = loaded.name;
     let prepared = catch_unwind(AssertUnwindSafe(|| {

@@ -23,10 +23,7 @@ pub fn interpreter() -> Result<PathBuf, InferError> {
     if venv.exists() {
         return Ok(venv);
     }
-    Err(InferError::Tool(format!(
-        "no project Python: RGS_PYTHON is unset and {} does not exist; run `cargo xtask setup`",
-        venv.display()
-    )))
+    Err(InferError::NoPython { venv })
 }
 
 /// A script of `crates/infer/scripts/`.

@@ -2,11 +2,12 @@
 //! environment, and sessions built over the execution-provider list with fallback.
 
 use crate::config::{InferenceConfig, ProviderFallback, ProviderKind, ProviderSpec};
+use crate::engine_cache::{engine_cache_dir, tensorrt_version};
 use crate::error::InferError;
 use ort::environment::Environment;
 use ort::ep::{self, ExecutionProvider};
 use ort::session::Session;
-use ort::session::builder::GraphOptimizationLevel;
+use ort::session::builder::{GraphOptimizationLevel, SessionBuilder};
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
@@ -67,7 +68,21 @@ struct LoadedEnv {
     path: PathBuf,
 }
 
-static ENV: OnceLock<Result<LoadedEnv, String>> = OnceLock::new();
+static ENV: OnceLock<Result<LoadedEnv, DylibError>> = OnceLock::new();
+
+/// Why the ONNX Runtime library did not load (the reason of [`InferError::Runtime`]).
+#[derive(Debug, thiserror::Error)]
+enum DylibError {
+    /// There is no file at the path.
+    #[error("no such file (from {0:?})")]
+    Missing(DylibSource),
+    /// The file is not a usable ONNX Runtime library (not loadable, too old).
+    #[error("{0}")]
+    Load(ort::LoadDynamicError),
+    /// The library loaded, but its environment could not be created.
+    #[error("creating the environment failed: {0}")]
+    Environment(ort::Error),
+}
 
 /// The process-wide ONNX Runtime environment (ONNX Runtime allows one per process). The first
 /// call loads the library; later calls reuse it (a different path then is logged and ignored).
@@ -89,22 +104,22 @@ pub fn environment(
         }
         Err(reason) => Err(InferError::Runtime {
             path: path.clone(),
-            reason: reason.clone(),
+            reason: reason.to_string(),
             min_minor: MIN_ORT_MINOR,
         }),
     }
 }
 
-fn load(path: &Path, source: DylibSource) -> Result<LoadedEnv, String> {
+fn load(path: &Path, source: DylibSource) -> Result<LoadedEnv, DylibError> {
     if !path.exists() {
-        return Err(format!("no such file (from {source:?})"));
+        return Err(DylibError::Missing(source));
     }
-    let builder = ort::init_from(path).map_err(|e| e.to_string())?;
+    let builder = ort::init_from(path).map_err(DylibError::Load)?;
     let env = builder
         .with_name("rgs")
         .with_telemetry(false)
         .build()
-        .map_err(|e| format!("creating the environment failed: {e}"))?;
+        .map_err(DylibError::Environment)?;
     tracing::info!(path = %path.display(), ?source, "ONNX Runtime loaded");
     Ok(LoadedEnv {
         env,
@@ -227,7 +242,8 @@ pub(crate) fn build_session(
                     attempts,
                 });
             }
-            Err(reason) => {
+            Err(e) => {
+                let reason = e.to_string();
                 if cfg.provider_fallback == ProviderFallback::Refuse {
                     return Err(InferError::ProviderRefused {
                         path: cfg.model_path.clone(),
@@ -255,19 +271,49 @@ pub(crate) fn build_session(
 }
 
 /// The keyed engine cache directory of a model below `root`, for the loaded library
-/// ([`crate::providers::engine_cache_dir`]); a TensorRT version that is not known is
-/// logged with its note once per session.
+/// ([`engine_cache_dir`]); a TensorRT version that is not known is logged with its note
+/// once per session.
 pub fn engine_cache_for(root: &Path, model_sha256: &str) -> PathBuf {
     let release = ENV
         .get()
         .and_then(|l| l.as_ref().ok())
         .and_then(|l| ort_release(&l.path))
         .unwrap_or_else(|| "unknown".to_string());
-    let version = crate::providers::tensorrt_version(&release);
+    let version = tensorrt_version(&release);
     if let Some(note) = version.note() {
         tracing::warn!("{note}");
     }
-    crate::providers::engine_cache_dir(root, model_sha256, &version)
+    engine_cache_dir(root, model_sha256, &version)
+}
+
+/// Why one execution provider of the list did not give a session.
+#[derive(Debug, thiserror::Error)]
+enum ProviderError {
+    /// The loaded ONNX Runtime was built without it.
+    #[error("this ONNX Runtime build has no {0} execution provider")]
+    NotBuiltIn(&'static str),
+    /// The keyed TensorRT engine cache directory could not be made.
+    #[error("creating the engine cache {}: {error}", .path.display())]
+    EngineCache {
+        path: PathBuf,
+        error: std::io::Error,
+    },
+    /// ONNX Runtime refused the provider or the model on it (its message).
+    #[error("{0}")]
+    Ort(ort::Error),
+}
+
+impl From<ort::Error> for ProviderError {
+    fn from(e: ort::Error) -> Self {
+        ProviderError::Ort(e)
+    }
+}
+
+/// A session builder's error (which carries the builder back) is ONNX Runtime's error.
+impl From<ort::Error<SessionBuilder>> for ProviderError {
+    fn from(e: ort::Error<SessionBuilder>) -> Self {
+        ProviderError::Ort(e.into())
+    }
 }
 
 fn try_provider(
@@ -276,26 +322,28 @@ fn try_provider(
     spec: &ProviderSpec,
     model: &[u8],
     model_sha256: &str,
-) -> Result<Session, String> {
+) -> Result<Session, ProviderError> {
     let dispatch = match spec.kind {
         ProviderKind::Cpu => ep::CPU::default().with_arena_allocator(true).build(),
         ProviderKind::Cuda => {
-            if !ep::CUDA::is_available().map_err(|e| e.to_string())? {
-                return Err("this ONNX Runtime build has no CUDA execution provider".into());
+            if !ep::CUDA::is_available()? {
+                return Err(ProviderError::NotBuiltIn("CUDA"));
             }
             ep::CUDA::default().with_device_id(spec.device_id).build()
         }
         ProviderKind::TensorRt => {
-            if !ep::TensorRT::is_available().map_err(|e| e.to_string())? {
-                return Err("this ONNX Runtime build has no TensorRT execution provider".into());
+            if !ep::TensorRT::is_available()? {
+                return Err(ProviderError::NotBuiltIn("TensorRT"));
             }
             let mut trt = ep::TensorRT::default()
                 .with_device_id(spec.device_id)
                 .with_fp16(spec.fp16);
             if let Some(dir) = &spec.engine_cache_dir {
                 let keyed = engine_cache_for(dir, model_sha256);
-                std::fs::create_dir_all(&keyed)
-                    .map_err(|e| format!("creating the engine cache {}: {e}", keyed.display()))?;
+                std::fs::create_dir_all(&keyed).map_err(|error| ProviderError::EngineCache {
+                    path: keyed.clone(),
+                    error,
+                })?;
                 trt = trt
                     .with_engine_cache(true)
                     .with_engine_cache_path(keyed.to_string_lossy());
@@ -304,26 +352,17 @@ fn try_provider(
         }
     }
     .error_on_failure();
-    let mut builder = Session::builder(env)
-        .map_err(|e| e.to_string())?
-        .with_no_environment_execution_providers()
-        .map_err(|e| e.to_string())?
-        .with_optimization_level(GraphOptimizationLevel::All)
-        .map_err(|e| e.to_string())?;
+    let mut builder = Session::builder(env)?
+        .with_no_environment_execution_providers()?
+        .with_optimization_level(GraphOptimizationLevel::All)?;
     // The model's threads sleep between operators instead of spinning: decode workers,
     // the policy host and the camera watch share the cores with them (measured on 2 cores:
     // spinning threads starved the decode worker, pipelined 7.6 against 10.2 frames/s).
-    builder = builder
-        .with_intra_op_spinning(false)
-        .map_err(|e| e.to_string())?;
+    builder = builder.with_intra_op_spinning(false)?;
     if cfg.threads > 0 {
-        builder = builder
-            .with_intra_threads(cfg.threads)
-            .map_err(|e| e.to_string())?;
+        builder = builder.with_intra_threads(cfg.threads)?;
     }
     // The CPU provider's arena is switched on explicitly (ep::CPU::default() turns it off: 3x slower).
-    let mut builder = builder
-        .with_execution_providers([dispatch])
-        .map_err(|e| e.to_string())?;
-    builder.commit_from_memory(model).map_err(|e| e.to_string())
+    let mut builder = builder.with_execution_providers([dispatch])?;
+    Ok(builder.commit_from_memory(model)?)
 }

@@ -30,7 +30,7 @@ pub enum LogError {
     /// A complete line in the middle of the log is not a valid record: the log was edited
     /// or the disk is failing. Nothing is dropped silently.
     #[error(
-        "decision log {path}:{line}: not a valid record ({message}); refusing to continue this log"
+        "decision log {path}:{line}: not a valid record ({why}); refusing to continue this log"
     )]
     Corrupt {
         /// The log file.
@@ -38,7 +38,7 @@ pub enum LogError {
         /// 1-based line number.
         line: usize,
         /// Why it is invalid.
-        message: String,
+        why: LineError,
     },
     /// A frame-set record's `seq` repeats or goes backwards: two runs wrote this log at
     /// once, or logs were joined. Nothing after it can be trusted to be one survey.
@@ -116,8 +116,25 @@ pub enum LogLine {
     Control(ControlRecord),
 }
 
+/// Why a line of the log is not a record or a control line.
+#[derive(Debug, thiserror::Error)]
+pub enum LineError {
+    /// Not JSON of either shape (the message of the shape the line looks like).
+    #[error("{0}")]
+    Json(serde_json::Error),
+    /// A line longer than [`MAX_LINE_BYTES`].
+    #[error("a line longer than {MAX_LINE_BYTES} bytes")]
+    TooLong,
+    /// A record of another log format.
+    #[error("log format {found} (this runtime reads {LOG_FORMAT})")]
+    Format {
+        /// The line's `format`.
+        found: u32,
+    },
+}
+
 /// Parses one complete line (without its newline); the error says why it is not a record.
-pub fn parse_line(line: &[u8]) -> Result<LogLine, String> {
+pub fn parse_line(line: &[u8]) -> Result<LogLine, LineError> {
     let decision_err = match serde_json::from_slice::<DecisionRecord>(line) {
         Ok(rec) => return check_format(rec.format).map(|()| LogLine::Decision(Box::new(rec))),
         Err(e) => e,
@@ -129,18 +146,16 @@ pub fn parse_line(line: &[u8]) -> Result<LogLine, String> {
         .is_some_and(|head| head.windows(10).any(|w| w == b"\"control\":"));
     match serde_json::from_slice::<ControlRecord>(line) {
         Ok(c) => check_format(c.format).map(|()| LogLine::Control(c)),
-        Err(e) if looks_like_control => Err(e.to_string()),
-        Err(_) => Err(decision_err.to_string()),
+        Err(e) if looks_like_control => Err(LineError::Json(e)),
+        Err(_) => Err(LineError::Json(decision_err)),
     }
 }
 
-fn check_format(format: u32) -> Result<(), String> {
+fn check_format(format: u32) -> Result<(), LineError> {
     if format == LOG_FORMAT {
         Ok(())
     } else {
-        Err(format!(
-            "log format {format} (this runtime reads {LOG_FORMAT})"
-        ))
+        Err(LineError::Format { found: format })
     }
 }
 
@@ -200,10 +215,10 @@ fn parse_log(path: &Path, bytes: &[u8]) -> Result<LogContents, LogError> {
         if line.is_empty() {
             continue;
         }
-        match parse_line(line).map_err(|message| LogError::Corrupt {
+        match parse_line(line).map_err(|why| LogError::Corrupt {
             path: path.to_path_buf(),
             line: i + 1,
-            message,
+            why,
         })? {
             LogLine::Decision(rec) => {
                 order.check(path, rec.seq, i + 1)?;
@@ -314,7 +329,7 @@ impl LogReader {
                 return Some(Err(LogError::Corrupt {
                     path: self.path.clone(),
                     line: self.line,
-                    message: format!("a line longer than {MAX_LINE_BYTES} bytes"),
+                    why: LineError::TooLong,
                 }));
             }
             match read {
@@ -331,15 +346,13 @@ impl LogReader {
                 }
                 Ok(1) => continue,
                 Ok(_) => {
-                    return Some(
-                        parse_line(&self.buf[..self.buf.len() - 1]).map_err(|message| {
-                            LogError::Corrupt {
-                                path: self.path.clone(),
-                                line: self.line,
-                                message,
-                            }
-                        }),
-                    );
+                    return Some(parse_line(&self.buf[..self.buf.len() - 1]).map_err(|why| {
+                        LogError::Corrupt {
+                            path: self.path.clone(),
+                            line: self.line,
+                            why,
+                        }
+                    }));
                 }
             }
         }

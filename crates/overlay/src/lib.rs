@@ -114,7 +114,7 @@ pub fn render(
 }
 
 /// The banner's font: DejaVu Sans Bold, bundled (`assets/fonts`, Bitstream Vera licence).
-pub(crate) const FONT: &[u8] = include_bytes!("../assets/fonts/DejaVuSans-Bold.ttf");
+pub const FONT: &[u8] = include_bytes!("../assets/fonts/DejaVuSans-Bold.ttf");
 
 /// The decision written across the top of the overlay, white on green (deploy) or red, in a
 /// size readable on the overlay's width (24 px text on a 960 px overlay); text that does not

@@ -122,12 +122,23 @@ fn parse_level(s: &str) -> Option<Level> {
     }
 }
 
-fn letters_to_probs(classes: &[String], patches: &str) -> Result<Vec<f32>, String> {
-    let find = |name: &str| {
+/// A patch letter of a case that names no class of its file.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+enum LetterError {
+    /// The letter's class is not among the file's classes.
+    #[error("letter for `{0}` used, but the classes lack `{0}`")]
+    MissingClass(&'static str),
+    /// Not one of N, C and D.
+    #[error("unknown patch letter `{0}` (use N, C or D)")]
+    Unknown(char),
+}
+
+fn letters_to_probs(classes: &[String], patches: &str) -> Result<Vec<f32>, LetterError> {
+    let find = |name: &'static str| {
         classes
             .iter()
             .position(|c| c == name)
-            .ok_or_else(|| format!("letter for `{name}` used, but the classes lack `{name}`"))
+            .ok_or(LetterError::MissingClass(name))
     };
     let mut out = Vec::new();
     for ch in patches.chars().filter(|c| !c.is_whitespace()) {
@@ -135,7 +146,7 @@ fn letters_to_probs(classes: &[String], patches: &str) -> Result<Vec<f32>, Strin
             'N' => find("no_deploy")?,
             'C' => find("coral")?,
             'D' => find("deploy")?,
-            other => return Err(format!("unknown patch letter `{other}` (use N, C or D)")),
+            other => return Err(LetterError::Unknown(other)),
         };
         let mut p = vec![0.1f32; classes.len()];
         let rest = if classes.len() > 1 {
@@ -183,7 +194,9 @@ impl CasesFile {
             let mut cameras = Vec::new();
             for cam in &c.cameras {
                 let probs = match (&cam.patches, &cam.probs) {
-                    (Some(l), None) => letters_to_probs(&file.classes, l).map_err(cerr)?,
+                    (Some(l), None) => {
+                        letters_to_probs(&file.classes, l).map_err(|e| cerr(e.to_string()))?
+                    }
                     (None, Some(p)) => p.clone(),
                     _ => {
                         return Err(cerr(format!(

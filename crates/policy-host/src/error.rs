@@ -1,5 +1,6 @@
 //! Errors at load time and causes of per-frame failures.
 
+use crate::settings::{SchemaError, SettingsProblem};
 use crate::text::{MAX_CAUSE_BYTES, bounded, bounded_tail, has_control};
 use std::path::PathBuf;
 use std::time::Duration;
@@ -48,8 +49,11 @@ pub enum LoadError {
     Link { path: PathBuf, message: String },
     #[error("plugin {path}: `metadata` failed: {cause}")]
     Metadata { path: PathBuf, cause: FailureCause },
-    #[error("plugin {path}: invalid metadata: {message}")]
-    BadMetadata { path: PathBuf, message: String },
+    #[error("plugin {path}: invalid metadata: {problem}")]
+    BadMetadata {
+        path: PathBuf,
+        problem: MetadataError,
+    },
     #[error("plugin {path}: settings could not be serialized: {message}")]
     Settings { path: PathBuf, message: String },
     #[error(
@@ -59,7 +63,7 @@ pub enum LoadError {
     SettingsRejected {
         path: PathBuf,
         name: String,
-        problems: Vec<crate::SettingsProblem>,
+        problems: Vec<SettingsProblem>,
     },
     #[error("plugin {path} (`{name}`): `init` refused the settings/assets: {cause}")]
     Init {
@@ -67,8 +71,29 @@ pub enum LoadError {
         name: String,
         cause: FailureCause,
     },
-    #[error("policy host: {0}")]
-    Engine(String),
+    #[error("policy host: cannot build the wasmtime engine: {0}")]
+    Engine(wasmtime::Error),
+    #[error("policy host: cannot start the epoch ticker: {0}")]
+    Ticker(std::io::Error),
+}
+
+/// What is wrong with the metadata a plugin gives about itself.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum MetadataError {
+    /// Its name or version is empty, longer than `max` bytes or holds control characters
+    /// (`value` is escaped and cut).
+    #[error("{what} `{value}` must be 1 to {max} bytes of text without control characters")]
+    Name {
+        what: &'static str,
+        value: String,
+        max: usize,
+    },
+    /// It lists no level.
+    #[error("supports no classifier level")]
+    NoLevel,
+    /// Its settings schema is unusable.
+    #[error(transparent)]
+    Schema(#[from] SchemaError),
 }
 
 /// Why one frame got the fail-safe decision.

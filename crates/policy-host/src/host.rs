@@ -3,17 +3,17 @@
 
 use crate::bindings::{Plugin as PluginBindings, PluginIndices, PluginPre};
 use crate::config::PluginConfig;
+use crate::error::MetadataError;
 use crate::error::{FailureCause, LoadError};
-use crate::plugin::{Init, Plugin, PluginStats};
-use crate::snapshot::{self, InitMode, SnapshotError};
+use crate::plugin::{Init, Plugin};
+use crate::snapshot::{self, SnapshotError};
+use crate::store::{Sandbox, StoreState, Ticker};
 use crate::validate::check_metadata;
-use crate::wasi::{DenyAllWasi, add_bounded_calls, is_allowed_wasi_import};
+use crate::wasi::{add_bounded_calls, is_allowed_wasi_import};
 use crate::{ACCEPTED_WIT_VERSIONS, Asset, POLICY_INTERFACE, PluginMetadata, sha256_hex};
 use std::hash::{Hash, Hasher};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::thread::JoinHandle;
 use std::time::Duration;
 use wasmtime::component::{Component, Instance, Linker};
 use wasmtime::{Config, Engine, InstanceAllocationStrategy, PoolingAllocationConfig};
@@ -64,20 +64,6 @@ impl Default for HostOptions {
     }
 }
 
-pub(crate) struct Ticker {
-    stop: Arc<AtomicBool>,
-    handle: Option<JoinHandle<()>>,
-}
-
-impl Drop for Ticker {
-    fn drop(&mut self) {
-        self.stop.store(true, Ordering::Relaxed);
-        if let Some(h) = self.handle.take() {
-            let _ = h.join();
-        }
-    }
-}
-
 /// Owns the wasmtime engine and the epoch ticker thread; loads plugins.
 ///
 /// Every [`Plugin`] loaded holds the ticker too: the thread runs (and wall-clock budgets
@@ -86,7 +72,7 @@ pub struct PolicyHost {
     engine: Engine,
     options: HostOptions,
     engine_key: String,
-    _ticker: Arc<Ticker>,
+    ticker: Arc<Ticker>,
 }
 
 impl std::fmt::Debug for PolicyHost {
@@ -95,98 +81,6 @@ impl std::fmt::Debug for PolicyHost {
             .field("options", &self.options)
             .field("engine_key", &self.engine_key)
             .finish_non_exhaustive()
-    }
-}
-
-/// What a plugin's imports ask of the host.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Sandbox {
-    /// It imports nothing (plugins built with the SDK): no WASI at all.
-    Pure,
-    /// It imports WASI 0.2 interfaces only (a Python or JavaScript runtime): it runs
-    /// in the deny-all WASI context of [`crate::wasi`].
-    DenyAllWasi,
-}
-
-impl Sandbox {
-    /// Lowercase name, for inspection output.
-    pub fn name(self) -> &'static str {
-        match self {
-            Sandbox::Pure => "pure (no imports)",
-            Sandbox::DenyAllWasi => {
-                "deny-all WASI 0.2 (no files, no network, fixed clock, seeded random)"
-            }
-        }
-    }
-}
-
-/// Per-store state: the memory cap and, for WASI plugins, their deny-all context.
-pub(crate) struct StoreState {
-    pub(crate) limits: Limits,
-    pub(crate) wasi: Option<DenyAllWasi>,
-}
-
-impl wasmtime_wasi::WasiView for StoreState {
-    fn ctx(&mut self) -> wasmtime_wasi::WasiCtxView<'_> {
-        // Only the linker of a WASI plugin calls this, and its stores always carry a
-        // context; a fresh deny-all one is the safe answer should that ever change.
-        let w = self.wasi.get_or_insert_with(|| DenyAllWasi::new(0, 0));
-        wasmtime_wasi::WasiCtxView {
-            ctx: &mut w.ctx,
-            table: &mut w.table,
-        }
-    }
-}
-
-/// The memory cap of one store.
-pub(crate) struct Limits {
-    pub(crate) memory_limit: usize,
-    /// Set when a growth was refused (the trap's cause).
-    pub(crate) refused: Option<(usize, usize)>,
-}
-
-#[derive(Debug)]
-pub(crate) struct MemoryRefused {
-    pub(crate) requested: usize,
-    pub(crate) limit: usize,
-}
-
-impl std::fmt::Display for MemoryRefused {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(
-            f,
-            "memory growth to {} bytes refused (cap {} bytes)",
-            self.requested, self.limit
-        )
-    }
-}
-
-impl std::error::Error for MemoryRefused {}
-
-impl wasmtime::ResourceLimiter for Limits {
-    fn memory_growing(
-        &mut self,
-        _current: usize,
-        desired: usize,
-        _maximum: Option<usize>,
-    ) -> wasmtime::Result<bool> {
-        if desired > self.memory_limit {
-            self.refused = Some((desired, self.memory_limit));
-            return Err(wasmtime::Error::new(MemoryRefused {
-                requested: desired,
-                limit: self.memory_limit,
-            }));
-        }
-        Ok(true)
-    }
-
-    fn table_growing(
-        &mut self,
-        _current: usize,
-        desired: usize,
-        _maximum: Option<usize>,
-    ) -> wasmtime::Result<bool> {
-        Ok(desired <= 100_000)
     }
 }
 
@@ -214,31 +108,17 @@ impl PolicyHost {
                 .pagemap_scan(wasmtime::Enabled::Auto);
             cfg.allocation_strategy(InstanceAllocationStrategy::Pooling(pool));
         }
-        let engine = Engine::new(&cfg)
-            .map_err(|e| LoadError::Engine(format!("cannot build the wasmtime engine: {e}")))?;
+        let engine = Engine::new(&cfg).map_err(LoadError::Engine)?;
         let mut h = std::collections::hash_map::DefaultHasher::new();
         engine.precompile_compatibility_hash().hash(&mut h);
         let engine_key = format!("{:016x}", h.finish());
 
-        let stop = Arc::new(AtomicBool::new(false));
-        let (e2, s2, tick) = (engine.clone(), stop.clone(), options.epoch_tick);
-        let handle = std::thread::Builder::new()
-            .name("rgs-policy-epoch".to_string())
-            .spawn(move || {
-                while !s2.load(Ordering::Relaxed) {
-                    std::thread::sleep(tick);
-                    e2.increment_epoch();
-                }
-            })
-            .map_err(|e| LoadError::Engine(format!("cannot start the epoch ticker: {e}")))?;
+        let ticker = Ticker::start(&engine, options.epoch_tick).map_err(LoadError::Ticker)?;
         Ok(PolicyHost {
             engine,
             options,
             engine_key,
-            _ticker: Arc::new(Ticker {
-                stop,
-                handle: Some(handle),
-            }),
+            ticker: Arc::new(ticker),
         })
     }
 
@@ -276,15 +156,15 @@ impl PolicyHost {
         }
         let mut plugin = self.prepare(cfg, &bytes, &actual)?;
         // The host checks the settings against the plugin's declared schema itself.
-        let problems = crate::settings::problems(&plugin.metadata.settings_schema, &cfg.settings)
-            .map_err(|message| LoadError::BadMetadata {
-            path: path.clone(),
-            message,
-        })?;
+        let problems = crate::settings::problems(&plugin.metadata().settings_schema, &cfg.settings)
+            .map_err(|e| LoadError::BadMetadata {
+                path: path.clone(),
+                problem: MetadataError::Schema(e),
+            })?;
         if !problems.is_empty() {
             return Err(LoadError::SettingsRejected {
                 path,
-                name: plugin.metadata.name.clone(),
+                name: plugin.metadata().name.clone(),
                 problems,
             });
         }
@@ -292,29 +172,27 @@ impl PolicyHost {
         // load time; its initialised state becomes every frame's image where it can.
         let init_error = |plugin: &Plugin, cause| LoadError::Init {
             path: cfg.wasm_path.clone(),
-            name: plugin.metadata.name.clone(),
+            name: plugin.metadata().name.clone(),
             cause,
         };
         let why = if !self.options.init_once {
             "the host runs init per frame (HostOptions::init_once is off)".to_string()
-        } else if plugin.sandbox != Sandbox::Pure {
+        } else if plugin.sandbox() != Sandbox::Pure {
             "it imports WASI: state init leaves may hold host resources of its own store"
                 .to_string()
         } else {
             match self.init_and_snapshot(&plugin, &bytes) {
                 Ok(Ok(pre)) => {
-                    plugin.pre = pre;
-                    plugin.init = Init::Once;
-                    plugin.init_mode = InitMode::Once;
-                    tracing::debug!(plugin = %plugin.metadata.name, "init ran once; frames start from its snapshot");
+                    plugin.start_initialised(pre);
+                    tracing::debug!(plugin = %plugin.metadata().name, "init ran once; frames start from its snapshot");
                     return Ok(plugin);
                 }
                 Ok(Err(e)) => e.to_string(),
                 Err(cause) => return Err(init_error(&plugin, cause)),
             }
         };
-        tracing::debug!(plugin = %plugin.metadata.name, "init runs on every frame: {why}");
-        let (settings, assets) = plugin.init.settings_and_assets();
+        tracing::debug!(plugin = %plugin.metadata().name, "init runs on every frame: {why}");
+        let (settings, assets) = plugin.init_inputs();
         plugin
             .run(load_budget(cfg), 0, |p, store| {
                 Ok(p.rgs_policy_policy()
@@ -322,7 +200,7 @@ impl PolicyHost {
                     .map_err(FailureCause::InitFailed))
             })
             .map_err(|cause| init_error(&plugin, cause))?;
-        plugin.init_mode = InitMode::EveryFrame { why };
+        plugin.init_every_frame(why);
         Ok(plugin)
     }
 
@@ -335,7 +213,7 @@ impl PolicyHost {
         plugin: &Plugin,
         original: &[u8],
     ) -> Result<Result<PluginPre<StoreState>, SnapshotError>, FailureCause> {
-        let path = &plugin.path;
+        let path = plugin.path();
         let instrumented = match snapshot::instrument(original) {
             Ok(i) => i,
             Err(e) => return Ok(Err(e)),
@@ -353,8 +231,8 @@ impl PolicyHost {
             Ok(p) => p,
             Err(e) => return Ok(Err(e)),
         };
-        let (settings, assets) = plugin.init.settings_and_assets();
-        let budget = load_budget(&plugin.cfg);
+        let (settings, assets) = plugin.init_inputs();
+        let budget = load_budget(plugin.config());
         let image = plugin.run_in(
             budget,
             0,
@@ -372,7 +250,7 @@ impl PolicyHost {
                     return Ok(Err(FailureCause::InitFailed(e)));
                 }
                 // Reading the state back is the host's work, not the plugin's budget.
-                let _ = store.set_fuel(plugin.cfg.fuel_per_call);
+                let _ = store.set_fuel(plugin.config().fuel_per_call);
                 store.set_epoch_deadline(plugin.deadline_ticks(budget));
                 Ok(Ok(instrumented.snapshot(store, *instance)))
             },
@@ -389,7 +267,7 @@ impl PolicyHost {
         })?;
         let sha = sha256_hex(&bytes);
         let p = self.prepare(cfg, &bytes, &sha)?;
-        Ok((p.wit_version, p.metadata))
+        Ok((p.wit_version().to_string(), p.metadata().clone()))
     }
 
     /// Everything of loading but the `init` probe.
@@ -446,29 +324,15 @@ impl PolicyHost {
                 bytes: bytes.clone(),
             })
             .collect();
-        let mut plugin = Plugin {
+        let mut plugin = Plugin::new(
             pre,
-            path: path.clone(),
-            sha256: sha.to_string(),
+            cfg,
+            sha,
             wit_version,
             sandbox,
-            metadata: PluginMetadata {
-                name: String::new(),
-                version: String::new(),
-                levels: Vec::new(),
-                settings_schema: String::new(),
-                needs_alpha: false,
-            },
-            init: Init::EveryFrame { settings, assets },
-            init_mode: InitMode::EveryFrame {
-                why: "not initialised yet".to_string(),
-            },
-            cfg: cfg.clone(),
-            stats: PluginStats::default(),
-            consecutive_failures: 0,
-            epoch_tick: self.options.epoch_tick,
-            _ticker: Arc::clone(&self._ticker),
-        };
+            Init::EveryFrame { settings, assets },
+            Arc::clone(&self.ticker),
+        );
         let metadata = plugin
             .run(load_budget(cfg), 0, |p, store| {
                 p.rgs_policy_policy().call_metadata(store).map(Ok)
@@ -477,11 +341,11 @@ impl PolicyHost {
                 path: path.clone(),
                 cause,
             })?;
-        check_metadata(&metadata).map_err(|message| LoadError::BadMetadata {
+        check_metadata(&metadata).map_err(|problem| LoadError::BadMetadata {
             path: path.clone(),
-            message,
+            problem,
         })?;
-        plugin.metadata = metadata;
+        plugin.set_metadata(metadata);
         Ok(plugin)
     }
 
@@ -520,23 +384,40 @@ impl PolicyHost {
             }
         }
         let component = compile()?;
-        let write = || -> Result<(), String> {
-            std::fs::create_dir_all(dir).map_err(|e| e.to_string())?;
-            let art = component.serialize().map_err(|e| e.to_string())?;
+        let write = || -> Result<(), CacheWriteError> {
+            std::fs::create_dir_all(dir)?;
+            let art = component.serialize().map_err(CacheWriteError::Serialize)?;
             let tmp = dir.join(format!(
                 "{sha}-{}.cwasm.tmp{}",
                 self.engine_key,
                 std::process::id()
             ));
-            std::fs::write(&tmp, &art).map_err(|e| e.to_string())?;
-            std::fs::write(&sum_file, sha256_hex(&art)).map_err(|e| e.to_string())?;
-            std::fs::rename(&tmp, &file).map_err(|e| e.to_string())?;
+            std::fs::write(&tmp, &art)?;
+            std::fs::write(&sum_file, sha256_hex(&art))?;
+            std::fs::rename(&tmp, &file)?;
             Ok(())
         };
         if let Err(e) = write() {
             tracing::warn!(cache = %dir.display(), "cannot write the precompiled plugin cache: {e}");
         }
         Ok(component)
+    }
+}
+
+/// Why a compiled plugin could not be written to the precompiled cache (the load goes on).
+#[derive(Debug, thiserror::Error)]
+enum CacheWriteError {
+    /// The component could not be serialized.
+    #[error("{0}")]
+    Serialize(wasmtime::Error),
+    /// The cache folder or a file in it could not be written.
+    #[error("{0}")]
+    Io(std::io::Error),
+}
+
+impl From<std::io::Error> for CacheWriteError {
+    fn from(e: std::io::Error) -> Self {
+        CacheWriteError::Io(e)
     }
 }
 

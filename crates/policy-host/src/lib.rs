@@ -42,17 +42,19 @@ mod plugin;
 pub mod scaffold;
 mod settings;
 pub mod snapshot;
+mod store;
 pub mod text;
 mod validate;
 pub mod wasi;
 
 pub use config::{FailSafe, PluginConfig};
-pub use error::{FailureCause, LoadError};
-pub use host::{HostOptions, PolicyHost, Sandbox};
+pub use error::{FailureCause, LoadError, MetadataError};
+pub use host::{HostOptions, PolicyHost};
 pub use inspect::{Inspection, inspect_file};
 pub use plugin::{Outcome, Plugin, PluginStats};
-pub use settings::SettingsProblem;
+pub use settings::{SchemaError, SettingsProblem};
 pub use snapshot::{InitMode, SnapshotError};
+pub use store::Sandbox;
 pub use text::MAX_CAUSE_BYTES;
 pub use validate::{MAX_NAME_BYTES, MAX_REASON_BYTES, ProfileCheckError};
 
@@ -83,13 +85,23 @@ pub fn level_name(l: Level) -> &'static str {
     }
 }
 
+/// A core module that could not be made a component: the encoder's message, with its
+/// causes.
+#[derive(Debug, thiserror::Error)]
+#[error("cannot make a component of the core module: {reason}")]
+pub struct ComponentizeError {
+    reason: String,
+}
+
 /// Wraps a core module built with the SDK (it carries wit-bindgen's
 /// `component-type` section) into a component.
-pub fn componentize(core: &[u8]) -> Result<Vec<u8>, String> {
+pub fn componentize(core: &[u8]) -> Result<Vec<u8>, ComponentizeError> {
     wit_component::ComponentEncoder::default()
         .module(core)
         .and_then(|e| e.validate(true).encode())
-        .map_err(|e| format!("cannot make a component of the core module: {e:#}"))
+        .map_err(|e| ComponentizeError {
+            reason: format!("{e:#}"),
+        })
 }
 
 /// sha256 of `bytes`, lowercase hex.

@@ -4,12 +4,12 @@
 use crate::bindings::{Plugin as PluginBindings, PluginPre};
 use crate::config::{FailSafe, PluginConfig};
 use crate::error::FailureCause;
-use crate::host::{Limits, MemoryRefused, Sandbox, StoreState, Ticker};
 use crate::snapshot::InitMode;
-use crate::text::{MAX_OUTPUT_LOG_BYTES, bounded};
-use crate::validate::check_decision;
+use crate::store::{MemoryRefused, Sandbox, StoreState, Ticker};
+use crate::text::{MAX_OUTPUT_LOG_BYTES, bounded, has_control};
+use crate::validate::{MAX_REASON_BYTES, ProfileCheckError, check_decision};
 use crate::wasi::{DenyAllWasi, HostCallRefused};
-use crate::{Asset, Decision, FrameAnalysis, PluginMetadata, SideDecision};
+use crate::{Asset, Decision, FrameAnalysis, Level, PluginMetadata, SideDecision, level_name};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -66,22 +66,22 @@ impl Init {
 
 /// A loaded, checked, pre-instantiated plugin.
 pub struct Plugin {
-    pub(crate) pre: PluginPre<StoreState>,
-    pub(crate) path: PathBuf,
-    pub(crate) sha256: String,
-    pub(crate) wit_version: String,
-    pub(crate) sandbox: Sandbox,
-    pub(crate) metadata: PluginMetadata,
+    pre: PluginPre<StoreState>,
+    path: PathBuf,
+    sha256: String,
+    wit_version: String,
+    sandbox: Sandbox,
+    metadata: PluginMetadata,
     /// Whether `pre` starts initialised, or `init` (with these inputs) runs per frame.
-    pub(crate) init: Init,
-    pub(crate) init_mode: InitMode,
-    pub(crate) cfg: PluginConfig,
-    pub(crate) stats: PluginStats,
-    pub(crate) consecutive_failures: u32,
-    pub(crate) epoch_tick: Duration,
-    /// Keeps the engine's epoch ticker running while this plugin can be called, even
-    /// after the [`PolicyHost`] that loaded it is dropped.
-    pub(crate) _ticker: Arc<Ticker>,
+    init: Init,
+    init_mode: InitMode,
+    cfg: PluginConfig,
+    stats: PluginStats,
+    consecutive_failures: u32,
+    /// The engine's epoch ticker: its period turns budgets into deadlines, and holding it
+    /// keeps it running while this plugin can be called, even after the
+    /// [`crate::PolicyHost`] that loaded it is dropped.
+    ticker: Arc<Ticker>,
 }
 
 impl std::fmt::Debug for Plugin {
@@ -99,6 +99,71 @@ impl std::fmt::Debug for Plugin {
 }
 
 impl Plugin {
+    /// A pre-instantiated component `cfg` names, accepted under `wit_version` with what its
+    /// imports ask (`sandbox`), before its first call: its metadata is not asked yet, and
+    /// `init` (with `init`'s inputs) runs in every frame's instance until
+    /// [`Self::start_initialised`].
+    pub(crate) fn new(
+        pre: PluginPre<StoreState>,
+        cfg: &PluginConfig,
+        sha256: &str,
+        wit_version: String,
+        sandbox: Sandbox,
+        init: Init,
+        ticker: Arc<Ticker>,
+    ) -> Plugin {
+        Plugin {
+            pre,
+            path: cfg.wasm_path.clone(),
+            sha256: sha256.to_string(),
+            wit_version,
+            sandbox,
+            metadata: PluginMetadata {
+                name: String::new(),
+                version: String::new(),
+                levels: Vec::new(),
+                settings_schema: String::new(),
+                needs_alpha: false,
+            },
+            init,
+            init_mode: InitMode::EveryFrame {
+                why: "not initialised yet".to_string(),
+            },
+            cfg: cfg.clone(),
+            stats: PluginStats::default(),
+            consecutive_failures: 0,
+            ticker,
+        }
+    }
+
+    /// Sets the metadata the plugin gave (checked).
+    pub(crate) fn set_metadata(&mut self, metadata: PluginMetadata) {
+        self.metadata = metadata;
+    }
+
+    /// From now on every frame's instance starts from `pre`, the image `init` left: a frame
+    /// runs `decide` only.
+    pub(crate) fn start_initialised(&mut self, pre: PluginPre<StoreState>) {
+        self.pre = pre;
+        self.init = Init::Once;
+        self.init_mode = InitMode::Once;
+    }
+
+    /// `init` stays in every frame's instance, for the reason given.
+    pub(crate) fn init_every_frame(&mut self, why: String) {
+        self.init_mode = InitMode::EveryFrame { why };
+    }
+
+    /// The inputs of `init` (empty once the plugin is initialised).
+    pub(crate) fn init_inputs(&self) -> (&str, &[Asset]) {
+        self.init.settings_and_assets()
+    }
+
+    /// The component file.
+    pub(crate) fn path(&self) -> &std::path::Path {
+        &self.path
+    }
+
     /// The plugin's own description.
     pub fn metadata(&self) -> &PluginMetadata {
         &self.metadata
@@ -160,13 +225,7 @@ impl Plugin {
             .then(|| DenyAllWasi::new(self.cfg.random_seed, frame_index));
         let mut store = Store::new(
             self.pre.engine(),
-            StoreState {
-                limits: Limits {
-                    memory_limit: self.cfg.memory_limit_bytes,
-                    refused: None,
-                },
-                wasi,
-            },
+            StoreState::new(self.cfg.memory_limit_bytes, wasi),
         );
         store.limiter(|s| &mut s.limits);
         // Fuel is enabled on the engine, so this cannot fail.
@@ -202,7 +261,7 @@ impl Plugin {
     }
 
     pub(crate) fn epoch_tick(&self) -> Duration {
-        self.epoch_tick
+        self.ticker.tick()
     }
 
     pub(crate) fn classify(
@@ -236,6 +295,34 @@ impl Plugin {
         }
     }
 
+    /// What `rgs validate` checks of a profile's use of this plugin (settings were
+    /// already validated by the plugin's `init` at load).
+    pub fn check_profile(&self, level: Level, alpha: Option<f32>) -> Result<(), ProfileCheckError> {
+        let m = self.metadata();
+        if !m.levels.contains(&level) {
+            return Err(ProfileCheckError::Level {
+                plugin: m.name.clone(),
+                level: level_name(level),
+                supported: m
+                    .levels
+                    .iter()
+                    .map(|l| level_name(*l))
+                    .collect::<Vec<_>>()
+                    .join(", "),
+            });
+        }
+        match alpha {
+            None if m.needs_alpha => Err(ProfileCheckError::AlphaMissing {
+                plugin: m.name.clone(),
+            }),
+            Some(a) if !(0.0..=1.0).contains(&a) => Err(ProfileCheckError::AlphaRange {
+                plugin: m.name.clone(),
+                alpha: a,
+            }),
+            _ => Ok(()),
+        }
+    }
+
     /// Decides one frame: a fresh instance (initialised, or running `init` first, see
     /// [`Self::init_mode`]), `decide`, checks. Never fails: any fault gives the fail-safe
     /// decision with its cause.
@@ -256,8 +343,8 @@ impl Plugin {
             check_decision(&d, analysis).map_err(FailureCause::bounded)?;
             // Checked to be at most MAX_REASON_BYTES; escaped, it stays one line (and
             // is cut again should escaping have made it longer).
-            if crate::text::has_control(&d.reason) {
-                d.reason = bounded(&d.reason, crate::MAX_REASON_BYTES);
+            if has_control(&d.reason) {
+                d.reason = bounded(&d.reason, MAX_REASON_BYTES);
             }
             Ok(d)
         });
@@ -332,8 +419,8 @@ pub fn fail_safe_decision(
         "fail-safe ({}): {cause}",
         if deploy { "deploy" } else { "no deploy" }
     );
-    if reason.len() > crate::MAX_REASON_BYTES {
-        let mut cut = crate::MAX_REASON_BYTES;
+    if reason.len() > MAX_REASON_BYTES {
+        let mut cut = MAX_REASON_BYTES;
         while !reason.is_char_boundary(cut) {
             cut -= 1;
         }

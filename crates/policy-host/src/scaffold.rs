@@ -49,11 +49,24 @@ pub fn check_name(name: &str) -> Result<(), ScaffoldError> {
 const LIB_RS: &str = r##"//! Policy `{{name}}`: deploy iff the mean `deploy` probability over all patches
 //! exceeds alpha. Replace with your rule; keep the tests passing.
 
-use rgs_policy_sdk::{Asset, Decision, FrameAnalysis, Level, Metadata, Policy};
+use rgs_policy_sdk::{Asset, Decision, FrameAnalysis, FrameError, Level, Metadata, Policy};
 
 pub struct MeanDeploy;
 
+/// Why the policy cannot start or decide (the host gets the message).
+#[derive(Debug, thiserror::Error)]
+pub enum MeanDeployError {
+    /// Settings other than none.
+    #[error("this policy takes no settings, got {0}")]
+    Settings(String),
+    /// The frame analysis is malformed, lacks alpha or the `deploy` class.
+    #[error(transparent)]
+    Frame(#[from] FrameError),
+}
+
 impl Policy for MeanDeploy {
+    type Error = MeanDeployError;
+
     fn metadata() -> Metadata {
         Metadata {
             name: "{{name}}".to_string(),
@@ -64,15 +77,15 @@ impl Policy for MeanDeploy {
         }
     }
 
-    fn init(settings: &str, _assets: Vec<Asset>) -> Result<Self, String> {
+    fn init(settings: &str, _assets: Vec<Asset>) -> Result<Self, MeanDeployError> {
         let s = settings.trim();
         if !(s.is_empty() || s == "{}") {
-            return Err(format!("this policy takes no settings, got {s}"));
+            return Err(MeanDeployError::Settings(s.to_string()));
         }
         Ok(MeanDeploy)
     }
 
-    fn decide(&mut self, frame: &FrameAnalysis) -> Result<Decision, String> {
+    fn decide(&mut self, frame: &FrameAnalysis) -> Result<Decision, MeanDeployError> {
         frame.check()?;
         let alpha = frame.require_alpha()?;
         let k = frame.class_index("deploy")?;
@@ -161,7 +174,7 @@ pub fn new_plugin(dir: &Path, name: &str, sdk: &Path) -> Result<Vec<PathBuf>, Sc
     let cargo = format!(
         "[package]\nname = \"{name}\"\nversion = \"0.1.0\"\nedition = \"2024\"\npublish = false\n\n\
          [lib]\ncrate-type = [\"cdylib\", \"rlib\"]\n\n\
-         [dependencies]\nrgs-policy-sdk = {{ path = {:?} }}\n\n\
+         [dependencies]\nrgs-policy-sdk = {{ path = {:?} }}\nthiserror = \"2\"\n\n\
          # A standalone crate, not a member of an enclosing workspace.\n[workspace]\n",
         sdk.display().to_string()
     );
@@ -238,7 +251,7 @@ pub fn build_component(dir: &Path, target_dir: Option<&Path>) -> Result<PathBuf,
         .join("release")
         .join(format!("{}.wasm", name.replace('-', "_")));
     let core = std::fs::read(&core_path).map_err(io(&core_path))?;
-    let component = crate::componentize(&core).map_err(berr)?;
+    let component = crate::componentize(&core).map_err(|e| berr(e.to_string()))?;
     let out = dir.join(format!("{name}.wasm"));
     std::fs::write(&out, component).map_err(io(&out))?;
     Ok(out)

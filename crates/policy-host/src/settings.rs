@@ -25,24 +25,40 @@ impl std::fmt::Display for SettingsProblem {
     }
 }
 
+/// Why a plugin's declared settings schema is unusable. What it quotes of the schema (the
+/// plugin's text) is escaped and cut like any plugin-supplied text.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum SchemaError {
+    /// The schema text does not parse as JSON (the parser's message).
+    #[error("settings schema is not JSON: {0}")]
+    NotJson(String),
+    /// It is JSON, but neither an object nor a boolean.
+    #[error("settings schema is not a JSON Schema (object or boolean)")]
+    NotASchema,
+    /// The validator refuses it (its message).
+    #[error("settings schema is not a valid JSON Schema: {0}")]
+    Invalid(String),
+}
+
+/// The part of [`MAX_CAUSE_BYTES`] left to a quote after the longest message prefix.
+const QUOTE_BYTES: usize = MAX_CAUSE_BYTES - "settings schema is not a valid JSON Schema: ".len();
+
 /// Compiles a declared schema (draft taken from its `$schema`, 2020-12 otherwise).
-fn compile(schema_text: &str) -> Result<jsonschema::Validator, String> {
-    // The schema is the plugin's text: what the parser or the validator quote of it is
-    // escaped and cut like any plugin-supplied text.
-    let quoted = |m: String| bounded(&m, MAX_CAUSE_BYTES);
+fn compile(schema_text: &str) -> Result<jsonschema::Validator, SchemaError> {
+    let quoted = |m: String| bounded(&m, QUOTE_BYTES);
     let schema: Value = serde_json::from_str(schema_text)
-        .map_err(|e| quoted(format!("settings schema is not JSON: {e}")))?;
+        .map_err(|e| SchemaError::NotJson(quoted(e.to_string())))?;
     if !matches!(schema, Value::Object(_) | Value::Bool(_)) {
-        return Err("settings schema is not a JSON Schema (object or boolean)".to_string());
+        return Err(SchemaError::NotASchema);
     }
     jsonschema::options()
         .with_draft(jsonschema::Draft::Draft202012)
         .build(&schema)
-        .map_err(|e| quoted(format!("settings schema is not a valid JSON Schema: {e}")))
+        .map_err(|e| SchemaError::Invalid(quoted(e.to_string())))
 }
 
 /// Whether a declared schema is usable.
-pub(crate) fn check_schema(schema_text: &str) -> Result<(), String> {
+pub(crate) fn check_schema(schema_text: &str) -> Result<(), SchemaError> {
     compile(schema_text).map(|_| ())
 }
 
@@ -50,7 +66,7 @@ pub(crate) fn check_schema(schema_text: &str) -> Result<(), String> {
 pub(crate) fn problems(
     schema_text: &str,
     settings: &Value,
-) -> Result<Vec<SettingsProblem>, String> {
+) -> Result<Vec<SettingsProblem>, SchemaError> {
     let validator = compile(schema_text)?;
     let mut out: Vec<SettingsProblem> = validator
         .iter_errors(settings)
@@ -96,18 +112,28 @@ mod tests {
 
     #[test]
     fn broken_schemas_are_reported() {
-        assert!(check_schema("{").unwrap_err().contains("not JSON"));
-        assert!(
-            check_schema("[1]")
-                .unwrap_err()
-                .contains("object or boolean")
-        );
-        assert!(
-            check_schema(r#"{"type": "no-such-type"}"#)
-                .unwrap_err()
-                .contains("not a valid JSON Schema")
-        );
+        let e = check_schema("{").unwrap_err();
+        assert!(matches!(e, SchemaError::NotJson(_)), "{e}");
+        assert!(e.to_string().contains("not JSON"), "{e}");
+        let e = check_schema("[1]").unwrap_err();
+        assert_eq!(e, SchemaError::NotASchema);
+        assert!(e.to_string().contains("object or boolean"), "{e}");
+        let e = check_schema(r#"{"type": "no-such-type"}"#).unwrap_err();
+        assert!(matches!(e, SchemaError::Invalid(_)), "{e}");
+        assert!(e.to_string().contains("not a valid JSON Schema"), "{e}");
         assert!(check_schema("true").is_ok());
+    }
+
+    #[test]
+    fn what_a_broken_schema_quotes_is_bounded() {
+        let long = format!("{{\"type\": \"{}\"}}", "x\n".repeat(4000));
+        let e = check_schema(&long).unwrap_err();
+        let m = e.to_string();
+        assert!(
+            m.len() <= MAX_CAUSE_BYTES && !m.contains('\n'),
+            "{} bytes: {m}",
+            m.len()
+        );
     }
 
     #[test]

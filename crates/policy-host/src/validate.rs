@@ -1,7 +1,9 @@
 //! Checks on what a plugin returns, and on a profile's use of a plugin.
 
-use crate::error::FailureCause;
-use crate::{Decision, FrameAnalysis, Level, PluginMetadata, level_name};
+use crate::error::{FailureCause, MetadataError};
+use crate::settings::check_schema;
+use crate::text::{bounded, has_control};
+use crate::{Decision, FrameAnalysis, PluginMetadata};
 
 /// Longest reason accepted (an operator reads it on the boat).
 pub const MAX_REASON_BYTES: usize = 512;
@@ -63,19 +65,20 @@ pub const MAX_NAME_BYTES: usize = 64;
 
 /// Checks the metadata a plugin gives about itself. Its name and version are printed in
 /// log lines, so they must be short and free of control characters.
-pub(crate) fn check_metadata(m: &PluginMetadata) -> Result<(), String> {
+pub(crate) fn check_metadata(m: &PluginMetadata) -> Result<(), MetadataError> {
     for (what, v) in [("name", &m.name), ("version", &m.version)] {
-        if v.trim().is_empty() || v.len() > MAX_NAME_BYTES || crate::text::has_control(v) {
-            return Err(format!(
-                "{what} `{}` must be 1 to {MAX_NAME_BYTES} bytes of text without control characters",
-                crate::text::bounded(v, MAX_NAME_BYTES + 2 * MAX_NAME_BYTES)
-            ));
+        if v.trim().is_empty() || v.len() > MAX_NAME_BYTES || has_control(v) {
+            return Err(MetadataError::Name {
+                what,
+                value: bounded(v, MAX_NAME_BYTES + 2 * MAX_NAME_BYTES),
+                max: MAX_NAME_BYTES,
+            });
         }
     }
     if m.levels.is_empty() {
-        return Err("supports no classifier level".to_string());
+        return Err(MetadataError::NoLevel);
     }
-    crate::settings::check_schema(&m.settings_schema)
+    Ok(check_schema(&m.settings_schema)?)
 }
 
 /// A profile asks something of a plugin that it does not offer.
@@ -91,34 +94,4 @@ pub enum ProfileCheckError {
     AlphaMissing { plugin: String },
     #[error("policy `{plugin}`: alpha {alpha} is outside [0, 1]")]
     AlphaRange { plugin: String, alpha: f32 },
-}
-
-impl crate::Plugin {
-    /// What `rgs validate` checks of a profile's use of this plugin (settings were
-    /// already validated by the plugin's `init` at load).
-    pub fn check_profile(&self, level: Level, alpha: Option<f32>) -> Result<(), ProfileCheckError> {
-        let m = self.metadata();
-        if !m.levels.contains(&level) {
-            return Err(ProfileCheckError::Level {
-                plugin: m.name.clone(),
-                level: level_name(level),
-                supported: m
-                    .levels
-                    .iter()
-                    .map(|l| level_name(*l))
-                    .collect::<Vec<_>>()
-                    .join(", "),
-            });
-        }
-        match alpha {
-            None if m.needs_alpha => Err(ProfileCheckError::AlphaMissing {
-                plugin: m.name.clone(),
-            }),
-            Some(a) if !(0.0..=1.0).contains(&a) => Err(ProfileCheckError::AlphaRange {
-                plugin: m.name.clone(),
-                alpha: a,
-            }),
-            _ => Ok(()),
-        }
-    }
 }

@@ -2,8 +2,8 @@
 //! set with a GPS fix, with its decision, coverage and frames, and a LineString of the track.
 //! QGIS and other GIS tools open it directly.
 
-use crate::record::DecisionRecord;
 use geojson::{Feature, FeatureCollection, Geometry, JsonObject};
+use rgs_log::DecisionRecord;
 use serde_json::json;
 
 /// The track as a GeoJSON FeatureCollection.

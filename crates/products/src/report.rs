@@ -7,8 +7,8 @@
 
 pub mod plot;
 
-use crate::record::DecisionRecord;
 use maud::{DOCTYPE, Markup, PreEscaped, html};
+use rgs_log::DecisionRecord;
 
 /// What the report needs besides the records.
 #[derive(Debug, Clone, Default)]

@@ -15,6 +15,38 @@ use std::borrow::Cow;
 use std::fmt;
 use std::net::{IpAddr, SocketAddr};
 
+/// Why a value of the `gps:` section was refused. The message reads after the key path and
+/// position that `rgs validate` puts in front of it.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum GpsError {
+    /// A sender with port 0.
+    #[error(
+        "`{}`: port 0 is no sender's port (leave the port out to accept any)",
+        .0.escape_debug()
+    )]
+    SenderPortZero(String),
+    /// A sender that is not an IP address with an optional port.
+    #[error(
+        "`{}` is not an IP address with an optional port (like `10.0.0.5`, `10.0.0.5:10110` or `[fd00::5]:10110`); a sender is named by its address, not a host name",
+        .0.escape_debug()
+    )]
+    InvalidSender(String),
+    /// A [`MaxSpeedMps`] outside (0, [`MaxSpeedMps::MAX`]].
+    #[error(
+        "must be more than 0 and at most {max} m/s (the fastest the boat can go), got {0}",
+        max = MaxSpeedMps::MAX
+    )]
+    MaxSpeedOutOfRange(f64),
+    /// Both `nmea_udp` and `nmea_serial`.
+    #[error("give one GPS input, `nmea_udp` or `nmea_serial`, not both")]
+    TwoInputs,
+    /// Neither `nmea_udp` nor `nmea_serial`.
+    #[error(
+        "the GPS needs its input: `nmea_udp: \"host:port\"` or `nmea_serial: {{device: /dev/ttyUSB0, baud: 4800}}`"
+    )]
+    NoInput,
+}
+
 /// The boat's GPS: NMEA 0183 `GGA` and `RMC` sentences (any talker: `GP`, `GN`, `GL`, ...),
 /// each checked against its checksum; a sentence without a valid fix is no position. A
 /// frame is placed at the fix nearest its time, interpolated between the two fixes around
@@ -168,8 +200,8 @@ impl SenderAddr {
 }
 
 impl TryFrom<String> for SenderAddr {
-    type Error = String;
-    fn try_from(v: String) -> Result<Self, String> {
+    type Error = GpsError;
+    fn try_from(v: String) -> Result<Self, GpsError> {
         let bracketed = v.strip_prefix('[').and_then(|r| r.strip_suffix(']'));
         let parsed = if let Ok(a) = v.parse::<SocketAddr>() {
             Some(SenderAddr {
@@ -185,15 +217,9 @@ impl TryFrom<String> for SenderAddr {
                 .map(|ip| SenderAddr { ip, port: None })
         };
         match parsed {
-            Some(SenderAddr { port: Some(0), .. }) => Err(format!(
-                "`{}`: port 0 is no sender's port (leave the port out to accept any)",
-                v.escape_debug()
-            )),
+            Some(SenderAddr { port: Some(0), .. }) => Err(GpsError::SenderPortZero(v)),
             Some(a) => Ok(a),
-            None => Err(format!(
-                "`{}` is not an IP address with an optional port (like `10.0.0.5`, `10.0.0.5:10110` or `[fd00::5]:10110`); a sender is named by its address, not a host name",
-                v.escape_debug()
-            )),
+            None => Err(GpsError::InvalidSender(v)),
         }
     }
 }
@@ -250,15 +276,12 @@ impl Default for MaxSpeedMps {
     }
 }
 impl TryFrom<f64> for MaxSpeedMps {
-    type Error = String;
-    fn try_from(v: f64) -> Result<Self, String> {
+    type Error = GpsError;
+    fn try_from(v: f64) -> Result<Self, GpsError> {
         if v.is_finite() && v > 0.0 && v <= MaxSpeedMps::MAX {
             Ok(MaxSpeedMps(v))
         } else {
-            Err(format!(
-                "must be more than 0 and at most {} m/s (the fastest the boat can go), got {v}",
-                MaxSpeedMps::MAX
-            ))
+            Err(GpsError::MaxSpeedOutOfRange(v))
         }
     }
 }
@@ -322,20 +345,13 @@ struct GpsSection {
 }
 
 impl TryFrom<GpsSection> for Gps {
-    type Error = String;
-    fn try_from(s: GpsSection) -> Result<Self, String> {
+    type Error = GpsError;
+    fn try_from(s: GpsSection) -> Result<Self, GpsError> {
         let input = match (s.nmea_udp, s.nmea_serial) {
             (Some(udp), None) => GpsInput::NmeaUdp(udp),
             (None, Some(serial)) => GpsInput::NmeaSerial(serial),
-            (Some(_), Some(_)) => {
-                return Err("give one GPS input, `nmea_udp` or `nmea_serial`, not both".to_string());
-            }
-            (None, None) => {
-                return Err(
-                    "the GPS needs its input: `nmea_udp: \"host:port\"` or `nmea_serial: {device: /dev/ttyUSB0, baud: 4800}`"
-                        .to_string(),
-                );
-            }
+            (Some(_), Some(_)) => return Err(GpsError::TwoInputs),
+            (None, None) => return Err(GpsError::NoInput),
         };
         Ok(Gps {
             input,
@@ -383,16 +399,16 @@ impl JsonSchema for Gps {
 mod tests {
     use super::*;
 
-    fn parse(json: serde_json::Value) -> Result<Gps, String> {
-        serde_json::from_value(json).map_err(|e| e.to_string())
+    fn parse(json: serde_json::Value) -> Result<Gps, serde_json::Error> {
+        serde_json::from_value(json)
     }
 
     #[test]
     fn one_input_and_a_default_age() {
         let udp = parse(serde_json::json!({"nmea_udp": "0.0.0.0:10110"}));
         assert_eq!(
-            udp.as_ref().map(|g| g.max_fix_age_ms.get()),
-            Ok(2000),
+            udp.as_ref().ok().map(|g| g.max_fix_age_ms.get()),
+            Some(2000),
             "{udp:?}"
         );
         let serial = parse(
@@ -411,7 +427,7 @@ mod tests {
         }
         let both = parse(serde_json::json!({"nmea_udp": "0.0.0.0:10110",
             "nmea_serial": {"device": "/dev/ttyUSB0"}}));
-        assert!(both.is_err_and(|e| e.contains("not both")));
+        assert!(both.is_err_and(|e| e.to_string().contains("not both")));
         assert!(parse(serde_json::json!({"max_fix_age_ms": 5})).is_err());
         assert!(parse(serde_json::json!({"nmea_udp": "0.0.0.0:1", "baud": 4800})).is_err());
     }
@@ -425,7 +441,7 @@ mod tests {
             back,
             serde_json::json!({"nmea_serial": {"device": "/dev/ttyS0", "baud": 38400}, "max_fix_age_ms": 2000, "max_speed_mps": 10.0})
         );
-        assert_eq!(parse(back), Ok(g));
+        assert_eq!(parse(back).ok(), Some(g));
     }
 
     #[test]
@@ -452,7 +468,7 @@ mod tests {
         // Round trips in both forms.
         for g in [plain, g] {
             let back = serde_json::to_value(&g).expect("serialises");
-            assert_eq!(parse(back), Ok(g));
+            assert_eq!(parse(back).ok(), Some(g));
         }
         for bad in [
             serde_json::json!({"nmea_udp": {"listen": "0.0.0.0:1", "senders": ["plotter.local"]}}),

@@ -22,13 +22,13 @@ pub use checked::{
     Checked, LoadError, Loaded, ProfileInput, Unloadable, check as check_profile, load, load_source,
 };
 pub use diagnostic::{Diagnostic, Pass, Position, Severity};
-pub use gps::{Gps, GpsInput, MaxSpeedMps, NmeaSerial, NmeaUdp, SenderAddr};
+pub use gps::{Gps, GpsError, GpsInput, MaxSpeedMps, NmeaSerial, NmeaUdp, SenderAddr};
 pub use load::{ParsedProfile, ReadError, SourceText, parse, read_file, read_stream};
 pub use model::*;
 pub use newtypes::{
     BaudRate, CORAL_CLASS, ClassList, DEPLOY_CLASS, DevicePath, FixAgeMs, HostPort, Id, Label,
     NonNegative, PROFILE_VERSION, Positive, RelPath, STANDARD_BAUD_RATES, Sha256, UnitInterval,
-    Version,
+    ValueError, Version,
 };
-pub use retention::{ByteSize, Retention};
+pub use retention::{ByteSize, ByteSizeError, Retention};
 pub use semantic::{MAX_PINNED_BYTES, Pinned, SemanticOptions, SemanticReport, check, sha256_file};

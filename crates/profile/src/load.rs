@@ -24,14 +24,14 @@ pub struct SourceText {
 /// Why a file could not be read at all (`rgs validate` exits 2 on these).
 #[derive(Debug, thiserror::Error)]
 pub enum ReadError {
-    /// The file could not be opened or read.
-    #[error("cannot read {path}: {source}")]
+    /// The file could not be opened or read (the message quotes the I/O error, which is
+    /// therefore not also exposed as the error's source).
+    #[error("cannot read {path}: {error}")]
     Io {
         /// The file.
         path: PathBuf,
         /// The cause.
-        #[source]
-        source: std::io::Error,
+        error: std::io::Error,
     },
     /// The path is not a regular file (a FIFO, socket, device or directory): refused before
     /// it is opened for reading, so that nothing blocks on it.
@@ -69,9 +69,9 @@ fn kind_of_file(ft: std::fs::FileType) -> &'static str {
 /// than the budget is read (a file that grows meanwhile is still refused as too large).
 pub fn read_file(path: &Path) -> Result<SourceText, ReadError> {
     use std::os::unix::fs::OpenOptionsExt;
-    let io = |source| ReadError::Io {
+    let io = |error| ReadError::Io {
         path: path.to_path_buf(),
-        source,
+        error,
     };
     let not_regular = |ft: std::fs::FileType| ReadError::NotRegular {
         path: path.to_path_buf(),
@@ -138,9 +138,9 @@ pub fn read_stream(
     (&mut reader)
         .take(MAX_PROFILE_BYTES as u64 + 1)
         .read_to_end(&mut bytes)
-        .map_err(|source| ReadError::Io {
+        .map_err(|error| ReadError::Io {
             path: PathBuf::from(name),
-            source,
+            error,
         })?;
     let text = if bytes.len() > MAX_PROFILE_BYTES {
         Err(too_big(bytes.len() as u64))

@@ -13,6 +13,97 @@ use std::path::{Path, PathBuf};
 /// The profile format version this runtime reads.
 pub const PROFILE_VERSION: u64 = 1;
 
+/// Why a value was refused by its type. The message reads after the key path and position
+/// that `rgs validate` puts in front of it.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ValueError {
+    /// `version:` other than [`PROFILE_VERSION`].
+    #[error("unsupported profile version {0}: this runtime reads version {PROFILE_VERSION}")]
+    UnsupportedVersion(u64),
+    /// A [`UnitInterval`] outside [0, 1].
+    #[error("must be between 0 and 1, got {0}")]
+    OutsideUnitInterval(f64),
+    /// A [`Positive`] that is not a finite number > 0.
+    #[error("must be greater than 0, got {0}")]
+    NotPositive(f64),
+    /// A [`NonNegative`] that is not a finite number >= 0.
+    #[error("must be 0 or more, got {0}")]
+    Negative(f64),
+    /// An [`Id`] outside its alphabet or length.
+    #[error(
+        "`{}` is not a valid id: use 1-64 lowercase letters, digits, `-` or `_`, starting with a letter or digit",
+        .0.escape_debug()
+    )]
+    InvalidId(String),
+    /// A [`ClassList`] of fewer than two names.
+    #[error("needs at least 2 class names in model output order, got {0}")]
+    TooFewClasses(usize),
+    /// A class name that is not snake_case.
+    #[error(
+        "class `{}` is not a valid class name: use snake_case (lowercase letters, digits, `_`)",
+        .0.escape_debug()
+    )]
+    InvalidClassName(String),
+    /// A class named twice.
+    #[error("class `{0}` is listed twice")]
+    DuplicateClass(String),
+    /// A class list without exactly one [`DEPLOY_CLASS`].
+    #[error(
+        "exactly one class must be `{DEPLOY_CLASS}` (the class that triggers a drop), found {0}"
+    )]
+    DeployClassCount(usize),
+    /// A [`Sha256`] that is not 64 lowercase hex characters.
+    #[error(
+        "`{}` is not a sha256: expected 64 lowercase hex characters (`sha256sum FILE`)",
+        .0.escape_debug()
+    )]
+    InvalidSha256(String),
+    /// A [`RelPath`] that is empty or blank.
+    #[error("path is empty")]
+    EmptyPath,
+    /// A [`RelPath`] with a NUL character.
+    #[error("path contains a NUL character")]
+    NulInPath,
+    /// A [`Label`] that is empty or blank.
+    #[error("must not be empty")]
+    EmptyLabel,
+    /// A [`Label`] longer than 200 characters (the length is given).
+    #[error("is {0} characters long; at most 200")]
+    LabelTooLong(usize),
+    /// A [`Label`] of more than one line.
+    #[error("must be a single line")]
+    MultilineLabel,
+    /// A [`HostPort`] that is not `host:port`, and why.
+    #[error(
+        "`{}` is not host:port (like `0.0.0.0:10110`): {why}",
+        .value.escape_debug()
+    )]
+    InvalidHostPort {
+        /// The text as written.
+        value: String,
+        /// Which rule it breaks.
+        why: &'static str,
+    },
+    /// A [`DevicePath`] that is not absolute.
+    #[error(
+        "`{}` is not an absolute device path (like `/dev/ttyUSB0`)",
+        .0.escape_debug()
+    )]
+    RelativeDevicePath(String),
+    /// A [`DevicePath`] with a NUL character.
+    #[error("device path contains a NUL character")]
+    NulInDevicePath,
+    /// A [`BaudRate`] that is not one of [`STANDARD_BAUD_RATES`].
+    #[error(
+        "{0} is not a standard baud rate: use one of {rates}",
+        rates = STANDARD_BAUD_RATES.map(|r| r.to_string()).join(", ")
+    )]
+    NonStandardBaudRate(u64),
+    /// A [`FixAgeMs`] outside 1 to [`FixAgeMs::MAX`].
+    #[error("must be from 1 to {} ms, got {}", FixAgeMs::MAX, .0)]
+    FixAgeOutOfRange(u64),
+}
+
 macro_rules! schema_impl {
     ($ty:ty, $name:literal, $schema:tt) => {
         impl JsonSchema for $ty {
@@ -32,14 +123,12 @@ macro_rules! schema_impl {
 pub struct Version;
 
 impl TryFrom<u64> for Version {
-    type Error = String;
-    fn try_from(v: u64) -> Result<Self, String> {
+    type Error = ValueError;
+    fn try_from(v: u64) -> Result<Self, ValueError> {
         if v == PROFILE_VERSION {
             Ok(Version)
         } else {
-            Err(format!(
-                "unsupported profile version {v}: this runtime reads version {PROFILE_VERSION}"
-            ))
+            Err(ValueError::UnsupportedVersion(v))
         }
     }
 }
@@ -69,12 +158,12 @@ impl UnitInterval {
     }
 }
 impl TryFrom<f64> for UnitInterval {
-    type Error = String;
-    fn try_from(v: f64) -> Result<Self, String> {
+    type Error = ValueError;
+    fn try_from(v: f64) -> Result<Self, ValueError> {
         if (0.0..=1.0).contains(&v) {
             Ok(UnitInterval(v))
         } else {
-            Err(format!("must be between 0 and 1, got {v}"))
+            Err(ValueError::OutsideUnitInterval(v))
         }
     }
 }
@@ -103,12 +192,12 @@ impl Positive {
     }
 }
 impl TryFrom<f64> for Positive {
-    type Error = String;
-    fn try_from(v: f64) -> Result<Self, String> {
+    type Error = ValueError;
+    fn try_from(v: f64) -> Result<Self, ValueError> {
         if v.is_finite() && v > 0.0 {
             Ok(Positive(v))
         } else {
-            Err(format!("must be greater than 0, got {v}"))
+            Err(ValueError::NotPositive(v))
         }
     }
 }
@@ -133,12 +222,12 @@ impl NonNegative {
     }
 }
 impl TryFrom<f64> for NonNegative {
-    type Error = String;
-    fn try_from(v: f64) -> Result<Self, String> {
+    type Error = ValueError;
+    fn try_from(v: f64) -> Result<Self, ValueError> {
         if v.is_finite() && v >= 0.0 {
             Ok(NonNegative(v))
         } else {
-            Err(format!("must be 0 or more, got {v}"))
+            Err(ValueError::Negative(v))
         }
     }
 }
@@ -173,15 +262,12 @@ impl Id {
     }
 }
 impl TryFrom<String> for Id {
-    type Error = String;
-    fn try_from(v: String) -> Result<Self, String> {
+    type Error = ValueError;
+    fn try_from(v: String) -> Result<Self, ValueError> {
         if is_id(&v) {
             Ok(Id(v))
         } else {
-            Err(format!(
-                "`{}` is not a valid id: use 1-64 lowercase letters, digits, `-` or `_`, starting with a letter or digit",
-                v.escape_debug()
-            ))
+            Err(ValueError::InvalidId(v))
         }
     }
 }
@@ -230,30 +316,22 @@ impl ClassList {
     }
 }
 impl TryFrom<Vec<String>> for ClassList {
-    type Error = String;
-    fn try_from(v: Vec<String>) -> Result<Self, String> {
+    type Error = ValueError;
+    fn try_from(v: Vec<String>) -> Result<Self, ValueError> {
         if v.len() < 2 {
-            return Err(format!(
-                "needs at least 2 class names in model output order, got {}",
-                v.len()
-            ));
+            return Err(ValueError::TooFewClasses(v.len()));
         }
         for (i, c) in v.iter().enumerate() {
             if !is_class_name(c) {
-                return Err(format!(
-                    "class `{}` is not a valid class name: use snake_case (lowercase letters, digits, `_`)",
-                    c.escape_debug()
-                ));
+                return Err(ValueError::InvalidClassName(c.clone()));
             }
             if v[..i].contains(c) {
-                return Err(format!("class `{c}` is listed twice"));
+                return Err(ValueError::DuplicateClass(c.clone()));
             }
         }
         let deploys = v.iter().filter(|c| *c == DEPLOY_CLASS).count();
         if deploys != 1 {
-            return Err(format!(
-                "exactly one class must be `{DEPLOY_CLASS}` (the class that triggers a drop), found {deploys}"
-            ));
+            return Err(ValueError::DeployClassCount(deploys));
         }
         Ok(ClassList(v))
     }
@@ -286,18 +364,15 @@ impl Sha256 {
     }
 }
 impl TryFrom<String> for Sha256 {
-    type Error = String;
-    fn try_from(v: String) -> Result<Self, String> {
+    type Error = ValueError;
+    fn try_from(v: String) -> Result<Self, ValueError> {
         if v.len() == 64
             && v.bytes()
                 .all(|c| c.is_ascii_digit() || (b'a'..=b'f').contains(&c))
         {
             Ok(Sha256(v))
         } else {
-            Err(format!(
-                "`{}` is not a sha256: expected 64 lowercase hex characters (`sha256sum FILE`)",
-                v.escape_debug()
-            ))
+            Err(ValueError::InvalidSha256(v))
         }
     }
 }
@@ -337,12 +412,12 @@ impl RelPath {
     }
 }
 impl TryFrom<String> for RelPath {
-    type Error = String;
-    fn try_from(v: String) -> Result<Self, String> {
+    type Error = ValueError;
+    fn try_from(v: String) -> Result<Self, ValueError> {
         if v.trim().is_empty() {
-            Err("path is empty".to_string())
+            Err(ValueError::EmptyPath)
         } else if v.contains('\0') {
-            Err("path contains a NUL character".to_string())
+            Err(ValueError::NulInPath)
         } else {
             Ok(RelPath(v))
         }
@@ -375,17 +450,14 @@ impl Label {
     }
 }
 impl TryFrom<String> for Label {
-    type Error = String;
-    fn try_from(v: String) -> Result<Self, String> {
+    type Error = ValueError;
+    fn try_from(v: String) -> Result<Self, ValueError> {
         if v.trim().is_empty() {
-            Err("must not be empty".to_string())
+            Err(ValueError::EmptyLabel)
         } else if v.chars().count() > 200 {
-            Err(format!(
-                "is {} characters long; at most 200",
-                v.chars().count()
-            ))
+            Err(ValueError::LabelTooLong(v.chars().count()))
         } else if v.contains(['\n', '\r']) {
-            Err("must be a single line".to_string())
+            Err(ValueError::MultilineLabel)
         } else {
             Ok(Label(v))
         }
@@ -458,14 +530,11 @@ fn host_port_problem(s: &str) -> Option<&'static str> {
 }
 
 impl TryFrom<String> for HostPort {
-    type Error = String;
-    fn try_from(v: String) -> Result<Self, String> {
+    type Error = ValueError;
+    fn try_from(v: String) -> Result<Self, ValueError> {
         match host_port_problem(&v) {
             None => Ok(HostPort(v)),
-            Some(why) => Err(format!(
-                "`{}` is not host:port (like `0.0.0.0:10110`): {why}",
-                v.escape_debug()
-            )),
+            Some(why) => Err(ValueError::InvalidHostPort { value: v, why }),
         }
     }
 }
@@ -501,15 +570,12 @@ impl DevicePath {
     }
 }
 impl TryFrom<String> for DevicePath {
-    type Error = String;
-    fn try_from(v: String) -> Result<Self, String> {
+    type Error = ValueError;
+    fn try_from(v: String) -> Result<Self, ValueError> {
         if !v.starts_with('/') {
-            Err(format!(
-                "`{}` is not an absolute device path (like `/dev/ttyUSB0`)",
-                v.escape_debug()
-            ))
+            Err(ValueError::RelativeDevicePath(v))
         } else if v.contains('\0') {
-            Err("device path contains a NUL character".to_string())
+            Err(ValueError::NulInDevicePath)
         } else {
             Ok(DevicePath(v))
         }
@@ -554,14 +620,11 @@ impl Default for BaudRate {
     }
 }
 impl TryFrom<u64> for BaudRate {
-    type Error = String;
-    fn try_from(v: u64) -> Result<Self, String> {
+    type Error = ValueError;
+    fn try_from(v: u64) -> Result<Self, ValueError> {
         match STANDARD_BAUD_RATES.iter().find(|r| u64::from(**r) == v) {
             Some(r) => Ok(BaudRate(*r)),
-            None => Err(format!(
-                "{v} is not a standard baud rate: use one of {}",
-                STANDARD_BAUD_RATES.map(|r| r.to_string()).join(", ")
-            )),
+            None => Err(ValueError::NonStandardBaudRate(v)),
         }
     }
 }
@@ -598,11 +661,11 @@ impl Default for FixAgeMs {
     }
 }
 impl TryFrom<u64> for FixAgeMs {
-    type Error = String;
-    fn try_from(v: u64) -> Result<Self, String> {
+    type Error = ValueError;
+    fn try_from(v: u64) -> Result<Self, ValueError> {
         match u32::try_from(v) {
             Ok(ms) if (1..=FixAgeMs::MAX).contains(&ms) => Ok(FixAgeMs(ms)),
-            _ => Err(format!("must be from 1 to {} ms, got {v}", FixAgeMs::MAX)),
+            _ => Err(ValueError::FixAgeOutOfRange(v)),
         }
     }
 }

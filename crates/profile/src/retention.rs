@@ -34,6 +34,23 @@ impl fmt::Display for ByteSize {
     }
 }
 
+/// Why a [`ByteSize`] was refused.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum ByteSizeError {
+    /// Text that is not a number with an optional unit.
+    #[error(
+        "`{0}` is not a byte size: write a whole number of bytes, or a number and a unit ({units}), e.g. 2GiB",
+        units = UNITS.map(|(u, _)| u).join(", ")
+    )]
+    NotASize(String),
+    /// More bytes than a `u64` holds.
+    #[error("`{0}` is too large a byte size")]
+    TooLarge(String),
+    /// A budget of 0 bytes.
+    #[error("a byte budget of 0 keeps nothing: give at least 1 byte")]
+    Zero,
+}
+
 /// What a profile may write for a [`ByteSize`].
 #[derive(Deserialize)]
 #[serde(untagged)]
@@ -55,26 +72,21 @@ const UNITS: [(&str, u64); 9] = [
 ];
 
 impl TryFrom<ByteSizeInput> for ByteSize {
-    type Error = String;
-    fn try_from(v: ByteSizeInput) -> Result<Self, String> {
+    type Error = ByteSizeError;
+    fn try_from(v: ByteSizeInput) -> Result<Self, ByteSizeError> {
         let bytes = match v {
             ByteSizeInput::Bytes(b) => b,
             ByteSizeInput::Text(t) => parse_size(&t)?,
         };
         if bytes == 0 {
-            return Err("a byte budget of 0 keeps nothing: give at least 1 byte".to_string());
+            return Err(ByteSizeError::Zero);
         }
         Ok(ByteSize(bytes))
     }
 }
 
-fn parse_size(text: &str) -> Result<u64, String> {
-    let bad = || {
-        format!(
-            "`{text}` is not a byte size: write a whole number of bytes, or a number and a unit ({}), e.g. 2GiB",
-            UNITS.map(|(u, _)| u).join(", ")
-        )
-    };
+fn parse_size(text: &str) -> Result<u64, ByteSizeError> {
+    let bad = || ByteSizeError::NotASize(text.to_string());
     let t = text.trim();
     let split = t
         .find(|c: char| !(c.is_ascii_digit() || c == '.'))
@@ -92,7 +104,7 @@ fn parse_size(text: &str) -> Result<u64, String> {
     let value: f64 = number.parse().map_err(|_| bad())?;
     let bytes = value * factor as f64;
     if !bytes.is_finite() || bytes >= u64::MAX as f64 {
-        return Err(format!("`{text}` is too large a byte size"));
+        return Err(ByteSizeError::TooLarge(text.to_string()));
     }
     Ok(bytes.round() as u64)
 }
@@ -122,7 +134,7 @@ impl JsonSchema for ByteSize {
 mod tests {
     use super::*;
 
-    fn size(t: &str) -> Result<u64, String> {
+    fn size(t: &str) -> Result<u64, ByteSizeError> {
         ByteSize::try_from(ByteSizeInput::Text(t.to_string())).map(ByteSize::get)
     }
 
@@ -131,8 +143,13 @@ mod tests {
         assert_eq!(size("2GiB"), Ok(2 << 30));
         assert_eq!(size("1.5 MB"), Ok(1_500_000));
         assert_eq!(size("4096"), Ok(4096));
-        assert!(size("2 gigs").unwrap_err().contains("not a byte size"));
-        assert!(size("0KiB").unwrap_err().contains("0"));
+        assert!(
+            size("2 gigs")
+                .unwrap_err()
+                .to_string()
+                .contains("not a byte size")
+        );
+        assert_eq!(size("0KiB"), Err(ByteSizeError::Zero));
         assert!(size("-1GiB").is_err());
     }
 }

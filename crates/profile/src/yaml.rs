@@ -284,9 +284,14 @@ impl<'de> Deserialize<'de> for Node {
     }
 }
 
+/// A value that could not be written as YAML.
+#[derive(Debug, thiserror::Error)]
+#[error("cannot write the value as YAML: {0}")]
+pub struct ToYamlError(serde_saphyr::SerializeError);
+
 /// Serializes a value as YAML (used for round-trip checks and `rgs` tooling).
-pub fn to_yaml<T: serde::Serialize>(value: &T) -> Result<String, String> {
-    serde_saphyr::to_string(value).map_err(|e| e.to_string())
+pub fn to_yaml<T: serde::Serialize>(value: &T) -> Result<String, ToYamlError> {
+    serde_saphyr::to_string(value).map_err(ToYamlError)
 }
 
 #[cfg(test)]

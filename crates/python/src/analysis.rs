@@ -4,8 +4,8 @@
 use numpy::{PyArray1, PyArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
-use rgs::run::analyse::CameraResult;
-use rgs_survey::PolicyDecision;
+use rgs_engine::analyse::CameraResult;
+use rgs_log::PolicyDecision;
 
 /// One frame as the model saw it.
 #[pyclass(frozen, module = "rgs")]

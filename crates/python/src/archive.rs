@@ -4,11 +4,11 @@
 //! symbolic links as the profile's camera `symlinks` allows), an object-store entry
 //! checked by the same rules from its metadata, and each survey id's folder name.
 
-use crate::errors::{FrameError, chain};
+use crate::errors::FrameError;
 use pyo3::prelude::*;
-use rgs::plan::RunPlan;
-use rgs_survey::frames::files::{self, FolderOptions, Refusal};
-use rgs_survey::frames::{self, Frame};
+use rgs_engine::plan::RunPlan;
+use rgs_frames::files::{self, FolderOptions, Refusal};
+use rgs_frames::{self as frames, Frame};
 use std::path::Path;
 
 /// A [`FrameError`] for a frame the reader refused or could not read, with the message
@@ -40,7 +40,7 @@ pub fn options(plan: &RunPlan, camera: Option<&str>) -> PyResult<FolderOptions> 
                 .join(", ")
         ))
     })?;
-    Ok(rgs::run::sources::folder_options(plan, cam))
+    Ok(rgs_engine::plan::folder_options(plan, cam))
 }
 
 /// Reads a frame file: with `root`, as an entry of that folder (`lstat`, links as the
@@ -83,6 +83,30 @@ pub fn check_object(kind: &str, size: Option<u64>, max_bytes: u64) -> Option<Ref
     }
 }
 
+/// Why a survey folder could not be listed.
+#[derive(Debug, thiserror::Error)]
+pub enum ScanError {
+    /// Several cameras, and no sub-folder named for any of them.
+    #[error(
+        "{}: a survey folder for a profile with several cameras needs one sub-folder per camera ({cameras})",
+        folder.display()
+    )]
+    NoCameraFolders {
+        /// The survey folder.
+        folder: std::path::PathBuf,
+        /// The profile's cameras.
+        cameras: String,
+    },
+    /// A camera's folder could not be listed.
+    #[error("camera `{camera}`: {error}")]
+    Camera {
+        /// The camera.
+        camera: String,
+        /// Why.
+        error: frames::SourceError,
+    },
+}
+
 /// A survey folder's frames, listed as `rgs run` lists a camera's folder: one sub-folder
 /// per camera id, or the frames themselves when the profile has one camera and the folder
 /// has no such sub-folder. With `root` (the archive), the survey folder is an entry of it
@@ -93,7 +117,7 @@ pub fn scan_survey(
     plan: &RunPlan,
     folder: &Path,
     root: Option<&Path>,
-) -> Result<Vec<Frame>, String> {
+) -> Result<Vec<Frame>, ScanError> {
     let cams = &plan.profile.cameras;
     let mut folder = folder.to_path_buf();
     if let Some(root) = root {
@@ -125,7 +149,7 @@ pub fn scan_survey(
         sub.is_dir() || (root.is_some() && sub.is_symlink())
     });
     for cam in cams {
-        let o = rgs::run::sources::folder_options(plan, cam);
+        let o = rgs_engine::plan::folder_options(plan, cam);
         let dir = if has_sub {
             let sub = folder.join(cam.id.as_str());
             if std::fs::symlink_metadata(&sub).is_err() {
@@ -143,31 +167,33 @@ pub fn scan_survey(
         } else if cams.len() == 1 {
             folder.clone()
         } else {
-            return Err(format!(
-                "{}: a survey folder for a profile with several cameras needs one sub-folder per camera ({})",
-                folder.display(),
-                cams.iter()
+            return Err(ScanError::NoCameraFolders {
+                folder,
+                cameras: cams
+                    .iter()
                     .map(|c| c.id.to_string())
                     .collect::<Vec<_>>()
-                    .join(", ")
-            ));
+                    .join(", "),
+            });
         };
         if !dir.is_dir() {
             continue;
         }
-        out.extend(
-            frames::folder(cam.id.as_str(), &dir, &o)
-                .map_err(|e| format!("camera `{}`: {}", cam.id, chain(&e)))?,
-        );
+        out.extend(frames::folder(cam.id.as_str(), &dir, &o).map_err(|error| {
+            ScanError::Camera {
+                camera: cam.id.to_string(),
+                error,
+            }
+        })?);
     }
     Ok(out)
 }
 
 /// The folder name of a survey id under `--out/surveys/` (see
-/// [`rgs::batch::survey_folder`]): injective, one path component, never `.`, `..` or
-/// empty, at most `rgs::batch::MAX_FOLDER_NAME` bytes. Raises `ValueError` for an empty id.
+/// [`rgs_engine::batch::survey_folder`]): injective, one path component, never `.`, `..` or
+/// empty, at most `rgs_engine::batch::MAX_FOLDER_NAME` bytes. Raises `ValueError` for an empty id.
 #[pyfunction]
 pub fn survey_folder(id: &str) -> PyResult<String> {
-    rgs::batch::survey_folder(id)
+    rgs_engine::batch::survey_folder(id)
         .map_err(|e| pyo3::exceptions::PyValueError::new_err(format!("{e} ({id:?})")))
 }

@@ -5,7 +5,7 @@
 use pyo3::create_exception;
 use pyo3::exceptions::PyException;
 use pyo3::prelude::*;
-use rgs::validate::FileReport;
+use rgs_engine::file_report::FileReport;
 
 create_exception!(rgs, RgsError, PyException, "An error of the RGS runtime.");
 create_exception!(
@@ -121,8 +121,8 @@ pub fn profile_error(py: Python<'_>, report: &FileReport) -> PyErr {
         report.errors()
     );
     let err = ProfileError::new_err(msg);
-    let text = rgs::report::render(
-        rgs::report::Format::Human,
+    let text = rgs_engine::report::render(
+        rgs_engine::report::Format::Human,
         std::slice::from_ref(report),
         false,
     );

@@ -1,8 +1,8 @@
 //! `import rgs`: the RGS runtime for Python (PyO3, built by maturin). Every call goes
-//! through the same library code as the `rgs` binary: [`rgs::plan::prepare`] loads, checks
+//! through the same library code as the `rgs` binary: [`rgs_engine::plan::prepare`] loads, checks
 //! and plans a profile as `rgs validate` and `rgs run` do, frames are analysed by the same
-//! engine and frame reader, decisions by the same [`rgs::decide::Policies`], and an archived
-//! survey is re-decided by [`rgs::batch::decide_survey`], which builds its records as
+//! engine and frame reader, decisions by the same [`rgs_engine::decide::Policies`], and an archived
+//! survey is re-decided by [`rgs_engine::batch::decide_survey`], which builds its records as
 //! `rgs run` does. The GIL is released while a model or a policy runs.
 //!
 //! The Python side (`python/rgs/`) adds what is Python's own: finding the ONNX Runtime of

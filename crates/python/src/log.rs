@@ -4,7 +4,7 @@
 use crate::errors::rgs_err;
 use crate::plan::{Plan, to_py};
 use pyo3::prelude::*;
-use rgs_survey::LogReader;
+use rgs_log::LogReader;
 use std::path::PathBuf;
 use std::sync::Mutex;
 
@@ -61,7 +61,7 @@ pub fn replay(
     out: Option<PathBuf>,
 ) -> PyResult<Py<PyAny>> {
     let rep = py
-        .detach(|| rgs::replay::replay(&log, &plan.plan, out.as_deref()))
+        .detach(|| rgs_engine::replay::replay(&log, &plan.plan, out.as_deref()))
         .map_err(|e| rgs_err(&e))?;
     let v = to_py(py, &rep)?;
     v.bind(py).set_item("identical", rep.identical())?;
@@ -80,15 +80,16 @@ pub fn eval_decisions(
     logs: Vec<PathBuf>,
     labels: PathBuf,
 ) -> PyResult<Py<PyAny>> {
-    let r = py.detach(|| -> Result<_, String> {
+    let r = py.detach(|| -> PyResult<_> {
         let mut frames = Vec::new();
         for log in &logs {
             frames.extend(
-                rgs::eval::labelled_from_log(log, &labels).map_err(|e| crate::errors::chain(&e))?,
+                rgs_engine::eval::labelled_from_log(log, &labels)
+                    .map_err(|e| crate::errors::rgs_err(&e))?,
             );
         }
-        let (conf, sweep) =
-            rgs::eval::decisions(&plan.plan, &frames).map_err(|e| crate::errors::chain(&e))?;
+        let (conf, sweep) = rgs_engine::eval::decisions(&plan.plan, &frames)
+            .map_err(|e| crate::errors::rgs_err(&e))?;
         let d = conf.class(1);
         Ok(serde_json::json!({
             "kind": "decisions",
@@ -99,6 +100,5 @@ pub fn eval_decisions(
             "sweep": sweep,
         }))
     });
-    let v = r.map_err(crate::errors::RgsError::new_err)?;
-    to_py(py, &v)
+    to_py(py, &r?)
 }

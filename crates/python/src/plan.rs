@@ -8,14 +8,14 @@ use numpy::{PyReadonlyArray1, PyReadonlyArray3, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 use pyo3::pybacked::PyBackedBytes;
 use pyo3::types::{PyBytes, PyDict, PyList};
-use rgs::batch::{ArchivedFrame, decide_survey};
-use rgs::decide::Policies;
-use rgs::plan::{PlanError, RunPlan};
-use rgs::run::analyse::{CameraResult, analyse_frame, assemble};
-use rgs::run::survey_loop::camera_sides;
+use rgs_engine::analyse::camera_sides;
+use rgs_engine::analyse::{AnalysisFault, CameraResult, ReportedFault, analyse_frame, assemble};
+use rgs_engine::batch::{ArchivedFrame, decide_survey};
+use rgs_engine::decide::Policies;
+use rgs_engine::plan::{PlanError, RunPlan};
+use rgs_frames::{Frame, Payload};
+use rgs_log::{Gps, StageLatency};
 use rgs_profile::ProfileInput;
-use rgs_survey::frames::{Frame, Payload};
-use rgs_survey::{Gps, StageLatency};
 use std::path::PathBuf;
 use std::sync::Mutex;
 
@@ -43,7 +43,7 @@ impl std::fmt::Debug for Plan {
 #[pyo3(signature = (path, onnxruntime=None))]
 pub fn load(py: Python<'_>, path: PathBuf, onnxruntime: Option<PathBuf>) -> PyResult<Plan> {
     let input = ProfileInput::from_arg(&path);
-    match py.detach(|| rgs::plan::prepare(&input)) {
+    match py.detach(|| rgs_engine::plan::prepare(&input)) {
         Ok(plan) => Ok(Plan {
             plan,
             ort: onnxruntime,
@@ -78,7 +78,7 @@ impl Plan {
     fn with_policies<R>(
         &self,
         f: impl FnOnce(&mut Policies) -> R,
-    ) -> Result<R, rgs::decide::PolicyLoadError> {
+    ) -> Result<R, rgs_engine::decide::PolicyLoadError> {
         let mut g = lock(&self.policies);
         if g.is_none() {
             *g = Some(Policies::load(&self.plan)?);
@@ -204,7 +204,7 @@ fn archived_frame(row: &Bound<'_, PyAny>) -> PyResult<ArchivedFrame> {
     let lon = get("lon")?.map(|v| v.extract::<f64>()).transpose()?;
     let gps = lat.zip(lon).map(|(lat, lon)| Gps { lat, lon });
     let result = if let Some(e) = get("error")? {
-        Err(e.extract::<String>()?)
+        Err(ReportedFault(e.extract::<String>()?))
     } else {
         let probs = need("probs")?;
         let probs: Vec<f32> = if let Ok(a) = probs.extract::<PyReadonlyArray1<'_, f32>>() {
@@ -372,7 +372,7 @@ impl Plan {
             .map_err(|e| rgs_err(&e))?;
         match r {
             Ok(a) => Ok(self.analysis(camera, source, CameraResult::of(&a.analysis))),
-            Err(msg) => Err(FrameError::new_err(msg)),
+            Err(fault) => Err(FrameError::new_err(fault.to_string())),
         }
     }
 
@@ -396,7 +396,7 @@ impl Plan {
                 analyses.extract()?
             };
         let ids = self.camera_ids();
-        let results: Vec<(String, Result<CameraResult, String>)> = list
+        let results: Vec<(String, Result<CameraResult, AnalysisFault>)> = list
             .iter()
             .enumerate()
             .map(|(i, a)| {
@@ -456,13 +456,10 @@ impl Plan {
             rows.push(archived_frame(&row?)?);
         }
         let provider = provider.unwrap_or_else(|| "cpu".to_string());
-        let summary = py
-            .detach(|| -> Result<_, String> {
-                let mut policies = Policies::load(&self.plan).map_err(|e| chain(&e))?;
-                decide_survey(&self.plan, &mut policies, &provider, rows, &log)
-                    .map_err(|e| chain(&e))
-            })
-            .map_err(crate::errors::RgsError::new_err)?;
+        let summary = py.detach(|| -> PyResult<_> {
+            let mut policies = Policies::load(&self.plan).map_err(|e| rgs_err(&e))?;
+            decide_survey(&self.plan, &mut policies, &provider, rows, &log).map_err(|e| rgs_err(&e))
+        })?;
         let d = PyDict::new(py);
         d.set_item("frame_sets", summary.sets)?;
         d.set_item("deploy_decisions", summary.deploy_decisions)?;
@@ -487,7 +484,7 @@ impl Plan {
     fn scan(&self, py: Python<'_>, folder: PathBuf, root: Option<PathBuf>) -> PyResult<Py<PyAny>> {
         let listed = py
             .detach(|| archive::scan_survey(&self.plan, &folder, root.as_deref()))
-            .map_err(crate::errors::RgsError::new_err)?;
+            .map_err(|e| rgs_err(&e))?;
         let out = PyList::empty(py);
         for f in listed {
             let d = PyDict::new(py);

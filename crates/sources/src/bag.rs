@@ -1,8 +1,8 @@
 //! Recorded ROS 2 bags in MCAP: `sensor_msgs/msg/CompressedImage` and `sensor_msgs/msg/Image`
-//! messages, CDR-encoded ([`super::cdr`]), as frames.
+//! messages, CDR-encoded ([`crate::cdr`]), as frames.
 //!
 //! A bag is *listed* once, record by record, and its messages are *read* one at a time when
-//! their frame is analysed ([`BagMessage::read`]): a frame of a bag holds where its message
+//! their frame is analysed ([`BagMessage::read_message`], through [`rgs_frames::Deferred`]): a frame of a bag holds where its message
 //! lies, never its bytes, so a run holds a few messages in memory whatever the bag's size.
 //!
 //! Listing trusts no length: every record's claimed length is checked against the file's
@@ -18,13 +18,13 @@
 //! Frames come in log-time order (messages with the same log time in file order);
 //! `bag.mcap#topic@index` counts the topic's messages, damaged ones included, in that order.
 
-use super::cdr::{self, FrameLimits, Kind};
-use super::{Frame, FrameError, Payload};
+use crate::cdr::{self, FrameLimits, Kind};
 use mcap::records::{MessageHeader, Record, op};
 use mcap::sans_io::{
     LinearReadEvent, LinearReader, LinearReaderOptions, SummaryReadEvent, SummaryReader,
     SummaryReaderOptions,
 };
+use rgs_frames::{Deferred, Frame, Payload, ReadError, SourceError};
 use std::collections::{BTreeSet, HashMap, HashSet};
 use std::io::{Read, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
@@ -37,6 +37,60 @@ const MESSAGE_HEAD: u64 = 2 + 4 + 8 + 8;
 const META_LIMIT: u64 = 16 << 20;
 /// The most bytes of the summary section's records.
 const SUMMARY_LIMIT: u64 = 256 << 20;
+
+/// Why a part of a bag could not be read.
+#[derive(Debug, thiserror::Error)]
+pub enum BagError {
+    /// Reading the file failed.
+    #[error("{0}")]
+    Io(std::io::Error),
+    /// Reading the file at a byte failed.
+    #[error("byte {offset}: {error}")]
+    IoAt {
+        /// Where.
+        offset: u64,
+        /// Why.
+        error: std::io::Error,
+    },
+    /// The MCAP reader refused a record.
+    #[error("{0}")]
+    Mcap(mcap::McapError),
+    /// The message is not an image the runtime reads.
+    #[error(transparent)]
+    Cdr(#[from] cdr::CdrError),
+    /// A message longer than the frame limits allow.
+    #[error("a message of {0} bytes is over the limit")]
+    OverLimit(u64),
+    /// The file is shorter now than when it was listed.
+    #[error("the bag is {size} bytes now, too short for this message (byte {offset}, {len} bytes)")]
+    Truncated {
+        /// The file's size now.
+        size: u64,
+        /// The message's first byte.
+        offset: u64,
+        /// The message's length.
+        len: u64,
+    },
+    /// A compressed chunk could not be read.
+    #[error("the chunk at byte {chunk}: {why}")]
+    Chunk {
+        /// The chunk's first byte.
+        chunk: u64,
+        /// Why.
+        why: Box<BagError>,
+    },
+    /// A message of a compressed chunk that listing did not read.
+    #[error("not read")]
+    NotRead,
+    /// The chunk no longer holds the listed message.
+    #[error("the chunk at byte {chunk} no longer holds this message (record {record})")]
+    Moved {
+        /// The chunk's first byte.
+        chunk: u64,
+        /// The message's record in it.
+        record: u64,
+    },
+}
 
 /// Where a listed message lies in its bag, to be read when its frame is analysed.
 #[derive(Debug, Clone, PartialEq)]
@@ -58,6 +112,18 @@ enum At {
     Chunk { chunk: u64, len: u64, record: u64 },
 }
 
+impl Deferred for BagMessage {
+    fn read(&self) -> Result<Payload, ReadError> {
+        self.read_message().map_err(|e| ReadError(e.to_string()))
+    }
+    fn len(&self) -> u64 {
+        self.len
+    }
+    fn as_any(&self) -> &dyn std::any::Any {
+        self
+    }
+}
+
 impl BagMessage {
     /// The message's CDR bytes.
     pub fn len(&self) -> u64 {
@@ -71,28 +137,29 @@ impl BagMessage {
 
     /// Reads and decodes the message (its size checked again against the file and the
     /// limits before it is read): [`Payload::Encoded`] or [`Payload::Raw`].
-    pub fn read(&self) -> Result<Payload, String> {
-        let file = open(&self.path).map_err(|e| e.to_string())?;
-        let size = file.metadata().map_err(|e| e.to_string())?.len();
+    pub fn read_message(&self) -> Result<Payload, BagError> {
+        let file = open(&self.path).map_err(BagError::Io)?;
+        let size = file.metadata().map_err(BagError::Io)?.len();
         let data = self.bytes(&file, size)?;
-        cdr::into_payload(self.kind, data, &self.limits)
+        Ok(cdr::into_payload(self.kind, data, &self.limits)?)
     }
 
-    fn bytes(&self, file: &impl ReadAt, size: u64) -> Result<Vec<u8>, String> {
+    fn bytes(&self, file: &impl ReadAt, size: u64) -> Result<Vec<u8>, BagError> {
         if self.len > self.limits.message_bytes() {
-            return Err(format!("a message of {} bytes is over the limit", self.len));
+            return Err(BagError::OverLimit(self.len));
         }
         match self.at {
             At::File(offset) => {
                 if offset.checked_add(self.len).is_none_or(|end| end > size) {
-                    return Err(format!(
-                        "the bag is {size} bytes now, too short for this message (byte {offset}, {} bytes)",
-                        self.len
-                    ));
+                    return Err(BagError::Truncated {
+                        size,
+                        offset,
+                        len: self.len,
+                    });
                 }
                 let mut data = vec![0; self.len as usize];
                 file.read_exact_at(&mut data, offset)
-                    .map_err(|e| e.to_string())?;
+                    .map_err(BagError::Io)?;
                 Ok(data)
             }
             At::Chunk { chunk, len, record } => {
@@ -105,16 +172,17 @@ impl BagMessage {
                     }
                     true
                 })
-                .map_err(|e| format!("the chunk at byte {chunk}: {e}"))?;
+                .map_err(|e| BagError::Chunk {
+                    chunk,
+                    why: Box::new(e),
+                })?;
                 match found {
                     Some((op::MESSAGE, data)) if data.len() as u64 >= MESSAGE_HEAD => {
                         let mut data = data;
                         data.drain(..MESSAGE_HEAD as usize);
                         Ok(data)
                     }
-                    _ => Err(format!(
-                        "the chunk at byte {chunk} no longer holds this message (record {record})"
-                    )),
+                    _ => Err(BagError::Moved { chunk, record }),
                 }
             }
         }
@@ -182,7 +250,7 @@ fn compressed_records(
     end: u64,
     limits: &FrameLimits,
     mut f: impl FnMut(u64, u8, &[u8]) -> bool,
-) -> Result<(), String> {
+) -> Result<(), BagError> {
     let limit = limits
         .message_bytes()
         .saturating_add(MESSAGE_HEAD)
@@ -196,11 +264,11 @@ fn compressed_records(
     let mut pos = chunk;
     let mut k = 0;
     while let Some(event) = reader.next_event() {
-        match event.map_err(|e| e.to_string())? {
+        match event.map_err(BagError::Mcap)? {
             LinearReadEvent::ReadRequest(need) => {
                 let n = (need as u64).min(end.saturating_sub(pos)) as usize;
                 file.read_exact_at(&mut reader.insert(n)[..n], pos)
-                    .map_err(|e| e.to_string())?;
+                    .map_err(BagError::Io)?;
                 reader.notify_read(n);
                 pos += n as u64;
             }
@@ -216,7 +284,7 @@ fn compressed_records(
 }
 
 /// The image messages of one topic in a ROS 2 bag (MCAP, CDR), in log-time order, each
-/// read only when its frame is analysed ([`Payload::Message`]); damaged messages and
+/// read only when its frame is analysed ([`Payload::Deferred`]); damaged messages and
 /// chunks as error frames ([`Payload::Refused`]). Refused whole: a file that is not MCAP,
 /// a bag without the topic, a topic that is not an image topic.
 pub fn mcap(
@@ -224,8 +292,8 @@ pub fn mcap(
     path: &Path,
     topic: &str,
     limits: &FrameLimits,
-) -> Result<Vec<Frame>, FrameError> {
-    let io = |source| FrameError::Io {
+) -> Result<Vec<Frame>, SourceError> {
+    let io = |source| SourceError::Io {
         path: path.to_path_buf(),
         source,
     };
@@ -290,8 +358,8 @@ fn list<R: ReadAt>(
     limits: &FrameLimits,
     file: &R,
     len: u64,
-) -> Result<Vec<Frame>, FrameError> {
-    let bad = |message: String| FrameError::Mcap {
+) -> Result<Vec<Frame>, SourceError> {
+    let bad = |message: String| SourceError::Mcap {
         path: path.to_path_buf(),
         message,
     };
@@ -324,7 +392,7 @@ fn expected(s: &mcap::Summary, topic: &str) -> u64 {
 }
 
 /// The bag's summary section, when it has one.
-fn read_summary<R: ReadAt>(file: &R, len: u64) -> Result<Option<mcap::Summary>, String> {
+fn read_summary<R: ReadAt>(file: &R, len: u64) -> Result<Option<mcap::Summary>, BagError> {
     let mut cursor = Cursor {
         inner: file,
         pos: 0,
@@ -336,15 +404,13 @@ fn read_summary<R: ReadAt>(file: &R, len: u64) -> Result<Option<mcap::Summary>, 
             .with_record_length_limit(len.min(SUMMARY_LIMIT) as usize),
     );
     while let Some(event) = reader.next_event() {
-        match event.map_err(|e| e.to_string())? {
+        match event.map_err(BagError::Mcap)? {
             SummaryReadEvent::ReadRequest(need) => {
-                let n = cursor
-                    .read(reader.insert(need))
-                    .map_err(|e| e.to_string())?;
+                let n = cursor.read(reader.insert(need)).map_err(BagError::Io)?;
                 reader.notify_read(n);
             }
             SummaryReadEvent::SeekRequest(to) => {
-                let at = cursor.seek(to).map_err(|e| e.to_string())?;
+                let at = cursor.seek(to).map_err(BagError::Io)?;
                 reader.notify_seeked(at);
             }
         }
@@ -458,11 +524,11 @@ impl<'a, R: ReadAt> Lister<'a, R> {
         });
     }
 
-    fn read(&mut self, offset: u64, n: u64) -> Result<&[u8], String> {
+    fn read(&mut self, offset: u64, n: u64) -> Result<&[u8], BagError> {
         self.buf.resize(n as usize, 0);
         self.file
             .read_exact_at(&mut self.buf, offset)
-            .map_err(|e| format!("byte {offset}: {e}"))?;
+            .map_err(|error| BagError::IoAt { offset, error })?;
         Ok(&self.buf)
     }
 
@@ -489,7 +555,7 @@ impl<'a, R: ReadAt> Lister<'a, R> {
             }
             let (opcode, rlen) = match self.read(pos, RECORD_HEAD) {
                 Ok(h) => (h[0], u64_at(h, 1)),
-                Err(e) => return self.lost(None, e),
+                Err(e) => return self.lost(None, e.to_string()),
             };
             let body = pos + RECORD_HEAD;
             let end = body.checked_add(rlen).filter(|e| *e <= self.len);
@@ -555,7 +621,7 @@ impl<'a, R: ReadAt> Lister<'a, R> {
                 }
                 let parsed = match self.read(body, rlen) {
                     Ok(b) => mcap::parse_record(opcode, b).map(|r| r.into_owned()),
-                    Err(e) => return self.lost(None, e),
+                    Err(e) => return self.lost(None, e.to_string()),
                 };
                 match parsed {
                     Ok(r) => self.meta(r),
@@ -571,7 +637,7 @@ impl<'a, R: ReadAt> Lister<'a, R> {
                 }
                 let h = match self.read(body, MESSAGE_HEAD) {
                     Ok(b) => message_header(b),
-                    Err(e) => return self.lost(None, e),
+                    Err(e) => return self.lost(None, e.to_string()),
                 };
                 let at = body + MESSAGE_HEAD;
                 self.message(h, rlen - MESSAGE_HEAD, At::File(at), None);
@@ -629,7 +695,7 @@ impl<'a, R: ReadAt> Lister<'a, R> {
         let kind = match Kind::of(&c.encoding, &c.schema) {
             Ok(k) => k,
             Err(e) => {
-                self.not_images.get_or_insert(e);
+                self.not_images.get_or_insert(e.to_string());
                 return;
             }
         };
@@ -644,15 +710,15 @@ impl<'a, R: ReadAt> Lister<'a, R> {
             );
         }
         let checked = match (data, at) {
-            (Some(d), _) => cdr::check(kind, d, &self.limits),
+            (Some(d), _) => cdr::check(kind, d, &self.limits).map_err(BagError::Cdr),
             (None, At::File(offset)) => {
                 let limits = self.limits;
                 match self.read(offset, len) {
-                    Ok(d) => cdr::check(kind, d, &limits),
+                    Ok(d) => cdr::check(kind, d, &limits).map_err(BagError::Cdr),
                     Err(e) => Err(e),
                 }
             }
-            (None, At::Chunk { .. }) => Err("not read".into()),
+            (None, At::Chunk { .. }) => Err(BagError::NotRead),
         };
         match checked {
             Ok(c) => self.found.push(Found {
@@ -664,7 +730,7 @@ impl<'a, R: ReadAt> Lister<'a, R> {
                     stamp_ms: c.stamp_ms,
                 },
             }),
-            Err(e) => self.damaged(t, e),
+            Err(e) => self.damaged(t, e.to_string()),
         }
         // A large message's buffer is not kept for the rest of the listing.
         if self.buf.capacity() > 1 << 20 {

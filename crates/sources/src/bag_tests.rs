@@ -1,5 +1,13 @@
 use super::*;
-use crate::frames::encode_compressed_image;
+use crate::encode_compressed_image;
+
+/// The bag message behind a deferred payload.
+fn message(p: &Payload) -> Option<&BagMessage> {
+    match p {
+        Payload::Deferred(d) => d.0.as_any().downcast_ref::<BagMessage>(),
+        _ => None,
+    }
+}
 use std::cell::Cell;
 
 const LIMITS: FrameLimits = FrameLimits {
@@ -76,12 +84,12 @@ fn mixed_bag(big: usize, opts: mcap::WriteOptions) -> Vec<u8> {
 fn payloads(bag: &Counting, frames: &[Frame]) -> Vec<Payload> {
     frames
         .iter()
-        .map(|f| match &f.payload {
-            Payload::Message(m) => {
+        .map(|f| match message(&f.payload) {
+            Some(m) => {
                 let data = m.bytes(bag, bag.bytes.len() as u64).expect("bytes");
                 cdr::into_payload(m.kind, data, &m.limits).expect("decodes")
             }
-            p => panic!("{p:?}"),
+            None => panic!("{:?}", f.payload),
         })
         .collect()
 }
@@ -139,8 +147,8 @@ fn only_the_chunks_of_the_topic_are_read() {
     };
     let zstd = list("cam", Path::new("b.mcap"), "/cam", &LIMITS, &file, len).expect("frames");
     assert!(matches!(
-        &zstd[0].payload,
-        Payload::Message(BagMessage {
+        message(&zstd[0].payload),
+        Some(BagMessage {
             at: At::Chunk { .. },
             ..
         })

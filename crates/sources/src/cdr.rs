@@ -7,7 +7,7 @@
 //! payload ([`into_payload`]) only when the frame is analysed, reusing the message's own
 //! buffer for the image bytes.
 
-use super::Payload;
+use rgs_frames::Payload;
 
 /// Which image message a channel carries.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -18,20 +18,77 @@ pub enum Kind {
     Raw,
 }
 
+/// Why a message is not an image the runtime reads.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum CdrError {
+    /// A channel whose messages are not CDR.
+    #[error("message encoding `{0}`; only ROS 2 `cdr` is read")]
+    Encoding(String),
+    /// A channel of another message type.
+    #[error("schema `{0}`; expected sensor_msgs/msg/CompressedImage or sensor_msgs/msg/Image")]
+    Schema(String),
+    /// Fewer bytes than the encapsulation header.
+    #[error("message shorter than its CDR header")]
+    Short,
+    /// An encapsulation kind other than CDR or PL_CDR.
+    #[error("unknown CDR encapsulation kind {0}")]
+    Encapsulation(u8),
+    /// The message does not decode as its type.
+    #[error("malformed CDR: {0}")]
+    Malformed(String),
+    /// The image's byte sequence would start inside the header.
+    #[error("malformed CDR: the image bytes overlap the header")]
+    Overlap,
+    /// An encoded image over `max_bytes`.
+    #[error(
+        "a {bytes}-byte image, more than the limit of {max} bytes (classifier.frame_limits.max_bytes)"
+    )]
+    TooManyBytes {
+        /// The image's bytes.
+        bytes: u64,
+        /// The limit.
+        max: u64,
+    },
+    /// A raw image over `max_pixels`.
+    #[error(
+        "a {width}x{height} image ({pixels} pixels), more than the limit of {max} pixels (classifier.frame_limits.max_pixels)"
+    )]
+    TooManyPixels {
+        /// Width.
+        width: u32,
+        /// Height.
+        height: u32,
+        /// Width x height.
+        pixels: u64,
+        /// The limit.
+        max: u64,
+    },
+    /// A raw image with fewer bytes than its rows need.
+    #[error("{width}x{height} image with step {step} needs {need} bytes, has {has}")]
+    ShortImage {
+        /// Width.
+        width: u32,
+        /// Height.
+        height: u32,
+        /// Bytes per row.
+        step: u32,
+        /// Bytes the rows need.
+        need: u64,
+        /// Bytes there are.
+        has: usize,
+    },
+}
+
 impl Kind {
     /// The kind of a channel's messages, from its encoding and schema name.
-    pub fn of(encoding: &str, schema: &str) -> Result<Kind, String> {
+    pub fn of(encoding: &str, schema: &str) -> Result<Kind, CdrError> {
         if encoding != "cdr" {
-            return Err(format!(
-                "message encoding `{encoding}`; only ROS 2 `cdr` is read"
-            ));
+            return Err(CdrError::Encoding(encoding.to_string()));
         }
         match schema {
             "sensor_msgs/msg/CompressedImage" => Ok(Kind::Compressed),
             "sensor_msgs/msg/Image" => Ok(Kind::Raw),
-            other => Err(format!(
-                "schema `{other}`; expected sensor_msgs/msg/CompressedImage or sensor_msgs/msg/Image"
-            )),
+            other => Err(CdrError::Schema(other.to_string())),
         }
     }
 }
@@ -125,22 +182,20 @@ struct Image {
 fn from_cdr<'de, T: serde::Deserialize<'de>>(
     data: &'de [u8],
     span: impl Fn(&T) -> usize,
-) -> Result<(T, std::ops::Range<usize>), String> {
+) -> Result<(T, std::ops::Range<usize>), CdrError> {
     if data.len() < 4 {
-        return Err("message shorter than its CDR header".into());
+        return Err(CdrError::Short);
     }
     let body = &data[4..];
     let read = match data[1] {
         0x01 | 0x03 => cdr_encoding::from_bytes::<T, byteorder::LittleEndian>(body),
         0x00 | 0x02 => cdr_encoding::from_bytes::<T, byteorder::BigEndian>(body),
-        k => return Err(format!("unknown CDR encapsulation kind {k}")),
+        k => return Err(CdrError::Encapsulation(k)),
     };
-    let (msg, used) = read.map_err(|e| format!("malformed CDR: {e}"))?;
+    let (msg, used) = read.map_err(|e| CdrError::Malformed(e.to_string()))?;
     let len = span(&msg);
     let end = 4 + used;
-    let start = end
-        .checked_sub(len)
-        .ok_or_else(|| "malformed CDR: the image bytes overlap the header".to_string())?;
+    let start = end.checked_sub(len).ok_or(CdrError::Overlap)?;
     Ok((msg, start..end))
 }
 
@@ -152,16 +207,16 @@ pub struct Checked {
 }
 
 /// Decodes the message in place (nothing copied) and checks it against `limits`.
-pub fn check(kind: Kind, data: &[u8], limits: &FrameLimits) -> Result<Checked, String> {
+pub fn check(kind: Kind, data: &[u8], limits: &FrameLimits) -> Result<Checked, CdrError> {
     match kind {
         Kind::Compressed => {
             let (m, span) = from_cdr(data, |m: &CompressedImage| m.data.0)?;
             let n = span.len() as u64;
             if n > limits.max_bytes {
-                return Err(format!(
-                    "a {n}-byte image, more than the limit of {} bytes (classifier.frame_limits.max_bytes)",
-                    limits.max_bytes
-                ));
+                return Err(CdrError::TooManyBytes {
+                    bytes: n,
+                    max: limits.max_bytes,
+                });
             }
             Ok(Checked {
                 stamp_ms: m.header.ms(),
@@ -172,17 +227,22 @@ pub fn check(kind: Kind, data: &[u8], limits: &FrameLimits) -> Result<Checked, S
             let (width, height, step) = (m.width, m.height, m.step);
             let pixels = u64::from(width) * u64::from(height);
             if pixels > limits.max_pixels {
-                return Err(format!(
-                    "a {width}x{height} image ({pixels} pixels), more than the limit of {} pixels (classifier.frame_limits.max_pixels)",
-                    limits.max_pixels
-                ));
+                return Err(CdrError::TooManyPixels {
+                    width,
+                    height,
+                    pixels,
+                    max: limits.max_pixels,
+                });
             }
             let need = u64::from(step) * u64::from(height);
             if need > span.len() as u64 {
-                return Err(format!(
-                    "{width}x{height} image with step {step} needs {need} bytes, has {}",
-                    span.len()
-                ));
+                return Err(CdrError::ShortImage {
+                    width,
+                    height,
+                    step,
+                    need,
+                    has: span.len(),
+                });
             }
             Ok(Checked {
                 stamp_ms: m.header.ms(),
@@ -197,7 +257,7 @@ pub fn into_payload(
     kind: Kind,
     mut data: Vec<u8>,
     limits: &FrameLimits,
-) -> Result<Payload, String> {
+) -> Result<Payload, CdrError> {
     check(kind, &data, limits)?;
     match kind {
         Kind::Compressed => {
@@ -307,7 +367,7 @@ mod tests {
         max_pixels: 1 << 20,
     };
 
-    fn decode(compressed: bool, m: &[u8]) -> Result<Payload, String> {
+    fn decode(compressed: bool, m: &[u8]) -> Result<Payload, CdrError> {
         let kind = if compressed {
             Kind::Compressed
         } else {
@@ -403,13 +463,18 @@ mod tests {
             max_bytes: 2,
             max_pixels: 1,
         };
-        let e = check(Kind::Compressed, &msg, &small).expect_err("over max_bytes");
+        let e = check(Kind::Compressed, &msg, &small)
+            .expect_err("over max_bytes")
+            .to_string();
         assert!(e.contains("classifier.frame_limits.max_bytes"), "{e}");
-        let e = check(Kind::Raw, &raw, &small).expect_err("over max_pixels");
+        let e = check(Kind::Raw, &raw, &small)
+            .expect_err("over max_pixels")
+            .to_string();
         assert!(e.contains("2x1 image (2 pixels)"), "{e}");
         assert!(
             Kind::of("cdr", "std_msgs/msg/String")
                 .expect_err("not an image")
+                .to_string()
                 .contains("std_msgs/msg/String")
         );
     }

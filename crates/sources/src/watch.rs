@@ -1,10 +1,10 @@
 //! A watched folder (live mode): frames taken as the camera writes them, on the OS's file
 //! events through `notify` (debounced), or by polling where those cannot be had. What is
-//! accepted and refused is the same as for a folder ([`super::files`]).
+//! accepted and refused is the same as for a folder ([`rgs_frames::files`]).
 
-use super::files::{FolderOptions, file_frame, is_image, warn_skipped};
-use super::{Frame, FrameError};
 use notify_debouncer_full::notify;
+use rgs_frames::files::{FolderOptions, file_frame, is_image, warn_skipped};
+use rgs_frames::{Frame, SourceError};
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -227,8 +227,8 @@ impl Watch {
         self.running.as_ref().map(|r| r.watcher.backend())
     }
 
-    fn io(&self, source: std::io::Error) -> FrameError {
-        FrameError::Io {
+    fn io(&self, source: std::io::Error) -> SourceError {
+        SourceError::Io {
             path: self.dir.clone(),
             source,
         }
@@ -238,7 +238,7 @@ impl Watch {
     fn start(
         &mut self,
         events: impl FnOnce(&Path, EventSender) -> notify::Result<Watcher>,
-    ) -> Result<(), FrameError> {
+    ) -> Result<(), SourceError> {
         // A folder that is not there says so as listing it does.
         std::fs::read_dir(&self.dir).map_err(|e| self.io(e))?;
         let (tx, rx) = std::sync::mpsc::channel();
@@ -263,7 +263,7 @@ impl Watch {
 
     /// Lists the folder: every entry not heard of yet waits to settle; a file heard of as
     /// being written settles again (its close may have been lost).
-    fn list(&mut self, now: Instant) -> Result<(), FrameError> {
+    fn list(&mut self, now: Instant) -> Result<(), SourceError> {
         let rd = std::fs::read_dir(&self.dir).map_err(|e| self.io(e))?;
         for e in rd.flatten() {
             let p = e.path();
@@ -307,7 +307,7 @@ impl Watch {
     }
 
     /// Takes in one debounced event.
-    fn apply(&mut self, ev: notify_debouncer_full::DebouncedEvent) -> Result<(), FrameError> {
+    fn apply(&mut self, ev: notify_debouncer_full::DebouncedEvent) -> Result<(), SourceError> {
         use notify::EventKind;
         use notify::event::{AccessKind, AccessMode, ModifyKind, RenameMode};
         if ev.event.need_rescan() {
@@ -462,14 +462,14 @@ impl Watch {
 
     /// The next complete frame (or refused entry), waiting for it; `None` when the watch
     /// has ended.
-    pub fn next_frame(&mut self) -> Result<Option<Frame>, FrameError> {
+    pub fn next_frame(&mut self) -> Result<Option<Frame>, SourceError> {
         self.next_frame_with(events_watcher)
     }
 
     fn next_frame_with(
         &mut self,
         events: impl FnOnce(&Path, EventSender) -> notify::Result<Watcher>,
-    ) -> Result<Option<Frame>, FrameError> {
+    ) -> Result<Option<Frame>, SourceError> {
         if self.running.is_none() {
             self.start(events)?;
         }
@@ -525,7 +525,7 @@ impl Watch {
     fn take_in(
         &mut self,
         batch: notify_debouncer_full::DebounceEventResult,
-    ) -> Result<(), FrameError> {
+    ) -> Result<(), SourceError> {
         match batch {
             Ok(events) => {
                 for ev in events {

@@ -2,8 +2,9 @@
 //! watched folders with what they refuse (symbolic links, FIFOs, directories, files over
 //! the size limit) and skip (other extensions).
 
-use rgs_survey::frames::WatchBackend;
-use rgs_survey::frames::{self, FolderOptions, Frame, Payload, Refusal, Symlinks, Watch};
+use rgs_frames::{self as frames, FolderOptions, Frame, Payload, Refusal, Symlinks};
+use rgs_sources::Watch;
+use rgs_sources::WatchBackend;
 use std::collections::BTreeMap;
 use std::io::Write;
 use std::path::Path;
@@ -12,19 +13,19 @@ use std::time::{Duration, Instant};
 const MAX: u64 = 128 << 20;
 
 /// The shipped profile's frame limits.
-const LIMITS: frames::FrameLimits = frames::FrameLimits {
+const LIMITS: rgs_sources::FrameLimits = rgs_sources::FrameLimits {
     max_bytes: MAX,
     max_pixels: 64_000_000,
 };
 
-fn bag_frames(camera: &str, bag: &Path, topic: &str) -> Result<Vec<Frame>, frames::FrameError> {
-    frames::mcap(camera, bag, topic, &LIMITS)
+fn bag_frames(camera: &str, bag: &Path, topic: &str) -> Result<Vec<Frame>, frames::SourceError> {
+    rgs_sources::mcap(camera, bag, topic, &LIMITS)
 }
 
 /// A bag frame's message, read (as a run reads it when the frame is analysed).
 fn read(f: &Frame) -> Payload {
     match &f.payload {
-        Payload::Message(m) => m.read().unwrap_or_else(|e| panic!("{}: {e}", f.source)),
+        Payload::Deferred(m) => m.read().unwrap_or_else(|e| panic!("{}: {e}", f.source)),
         p => panic!("{}: not a bag message: {p:?}", f.source),
     }
 }
@@ -54,7 +55,7 @@ fn mcap_bag_with_compressed_and_raw_image_topics() {
             .expect("channel");
         for i in 0..3u32 {
             let t = 1_700_000_000_000 + i64::from(i) * 200;
-            let data = frames::encode_compressed_image(
+            let data = rgs_sources::encode_compressed_image(
                 t,
                 "port",
                 "jpeg",
@@ -70,7 +71,7 @@ fn mcap_bag_with_compressed_and_raw_image_topics() {
                 &data,
             )
             .expect("write");
-            let raw = frames::encode_image(t + 5, "starboard", 2, 2, "rgb8", &[i as u8; 12]);
+            let raw = rgs_sources::encode_image(t + 5, "starboard", 2, 2, "rgb8", &[i as u8; 12]);
             w.write_to_known_channel(
                 &mcap::records::MessageHeader {
                     channel_id: stbd,
@@ -364,7 +365,7 @@ fn bag_out_of_order(path: &Path, opts: mcap::WriteOptions, messages: &[(u64, u8)
         .expect("channel");
     for (i, (t, marker)) in messages.iter().enumerate() {
         // header stamp 0: the frame time is the log time
-        let data = frames::encode_compressed_image(0, "cam", "jpeg", &[0xff, 0xd8, *marker]);
+        let data = rgs_sources::encode_compressed_image(0, "cam", "jpeg", &[0xff, 0xd8, *marker]);
         let header = |channel_id, log_time| mcap::records::MessageHeader {
             channel_id,
             sequence: i as u32,
@@ -439,7 +440,7 @@ fn mcap_frames_come_in_log_time_order_whatever_the_write_order() {
         // the other topic is there, but is no image topic
         let err = bag_frames("cam", &bag, "/other").expect_err("not images");
         assert!(
-            matches!(&err, frames::FrameError::Message { index: 0, message, .. } if message.contains("std_msgs/msg/String")),
+            matches!(&err, frames::SourceError::Message { index: 0, message, .. } if message.contains("std_msgs/msg/String")),
             "{name}: {err}"
         );
     }
@@ -483,7 +484,7 @@ fn a_big_bag_gives_only_its_topic_and_a_bad_message_by_its_log_time_index() {
                     35 => (25, true),
                     _ => (i, false),
                 };
-                let mut data = frames::encode_compressed_image(0, "cam", "jpeg", &[1, 2, 3]);
+                let mut data = rgs_sources::encode_compressed_image(0, "cam", "jpeg", &[1, 2, 3]);
                 if cut {
                     data.truncate(data.len() - 2);
                 }

@@ -7,7 +7,7 @@
 //! decision is the argmax of the mean over all cameras.
 
 use rgs_policy_sdk::{
-    Asset, Decision, FrameAnalysis, Level, Metadata, Policy, SideDecision, argmax,
+    Asset, Decision, FrameAnalysis, FrameError, Level, Metadata, Policy, SideDecision, argmax,
 };
 use serde::Deserialize;
 
@@ -51,12 +51,28 @@ pub struct ImageLevel {
     settings: Settings,
 }
 
+/// Why the image-level policy cannot start or decide.
+#[derive(Debug, thiserror::Error)]
+pub enum ImageLevelError {
+    /// The settings text is not a [`Settings`] object.
+    #[error("invalid settings: {0}")]
+    Settings(serde_json::Error),
+    /// The frame analysis is malformed or lacks a class the settings name.
+    #[error(transparent)]
+    Frame(#[from] FrameError),
+    /// A mean probability vector without values.
+    #[error("empty probability vector")]
+    EmptyProbabilities,
+}
+
 /// Parses a settings text: empty means all defaults.
-pub fn parse_settings<T: for<'de> Deserialize<'de> + Default>(text: &str) -> Result<T, String> {
+pub fn parse_settings<T: for<'de> Deserialize<'de> + Default>(
+    text: &str,
+) -> Result<T, ImageLevelError> {
     if text.trim().is_empty() {
         return Ok(T::default());
     }
-    serde_json::from_str(text).map_err(|e| format!("invalid settings: {e}"))
+    serde_json::from_str(text).map_err(ImageLevelError::Settings)
 }
 
 fn mean_vector(frame: &FrameAnalysis, side: Option<&str>) -> Vec<f32> {
@@ -81,6 +97,8 @@ fn mean_vector(frame: &FrameAnalysis, side: Option<&str>) -> Vec<f32> {
 }
 
 impl Policy for ImageLevel {
+    type Error = ImageLevelError;
+
     fn metadata() -> Metadata {
         Metadata {
             name: "image-level".to_string(),
@@ -91,17 +109,17 @@ impl Policy for ImageLevel {
         }
     }
 
-    fn init(settings: &str, _assets: Vec<Asset>) -> Result<Self, String> {
+    fn init(settings: &str, _assets: Vec<Asset>) -> Result<Self, ImageLevelError> {
         let settings: Settings = parse_settings(settings)?;
         Ok(ImageLevel { settings })
     }
 
-    fn decide(&mut self, frame: &FrameAnalysis) -> Result<Decision, String> {
+    fn decide(&mut self, frame: &FrameAnalysis) -> Result<Decision, ImageLevelError> {
         frame.check()?;
         let k_deploy = frame.class_index(&self.settings.deploy_class)?;
         let k_coral = frame.class_index(&self.settings.coral_class).ok();
-        let verdict = |v: &[f32]| -> Result<(bool, f32, usize), String> {
-            let top = argmax(v).ok_or("empty probability vector")?;
+        let verdict = |v: &[f32]| -> Result<(bool, f32, usize), ImageLevelError> {
+            let top = argmax(v).ok_or(ImageLevelError::EmptyProbabilities)?;
             Ok((top == k_deploy, v[k_deploy].clamp(0.0, 1.0), top))
         };
         let all = mean_vector(frame, None);
@@ -215,11 +233,16 @@ mod tests {
 
     #[test]
     fn bad_settings_and_missing_class_are_errors() {
-        let e = ImageLevel::init(r#"{"threshold": 1}"#, vec![]).unwrap_err();
-        assert!(e.contains("threshold"), "{e}");
+        let e = ImageLevel::init(r#"{"threshold": 1}"#, vec![])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with("invalid settings: ") && e.contains("threshold"),
+            "{e}"
+        );
         let mut p = ImageLevel::init("", vec![]).unwrap();
         let f = frame(&["a", "b", "c"], &[("port", [0.1, 0.1, 0.8])]);
-        let e = p.decide(&f).unwrap_err();
+        let e = p.decide(&f).unwrap_err().to_string();
         assert!(e.contains("`deploy`"), "{e}");
     }
 }

@@ -13,7 +13,7 @@
 //! Coverage is the fraction of patches whose argmax is `coral`.
 
 use rgs_policy_sdk::{
-    Asset, Decision, FrameAnalysis, Level, Metadata, Policy, SideDecision, argmax,
+    Asset, Decision, FrameAnalysis, FrameError, Level, Metadata, Policy, SideDecision, argmax,
 };
 use serde::Deserialize;
 
@@ -63,6 +63,17 @@ pub struct PatchThreshold {
     settings: Settings,
 }
 
+/// Why the patch-threshold policy cannot start or decide.
+#[derive(Debug, thiserror::Error)]
+pub enum PatchThresholdError {
+    /// The settings text is not a [`Settings`] object.
+    #[error("invalid settings: {0}")]
+    Settings(serde_json::Error),
+    /// The frame analysis is malformed, lacks alpha or one of the three classes.
+    #[error(transparent)]
+    Frame(#[from] FrameError),
+}
+
 /// Patch counts by argmax class.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct Counts {
@@ -89,11 +100,11 @@ impl Counts {
     }
 }
 
-fn parse_settings(text: &str) -> Result<Settings, String> {
+fn parse_settings(text: &str) -> Result<Settings, PatchThresholdError> {
     if text.trim().is_empty() {
         return Ok(Settings::default());
     }
-    serde_json::from_str(text).map_err(|e| format!("invalid settings: {e}"))
+    serde_json::from_str(text).map_err(PatchThresholdError::Settings)
 }
 
 struct Idx {
@@ -124,6 +135,8 @@ fn count(frame: &FrameAnalysis, idx: &Idx, side: Option<&str>) -> Counts {
 }
 
 impl Policy for PatchThreshold {
+    type Error = PatchThresholdError;
+
     fn metadata() -> Metadata {
         Metadata {
             name: "patch-threshold".to_string(),
@@ -134,13 +147,13 @@ impl Policy for PatchThreshold {
         }
     }
 
-    fn init(settings: &str, _assets: Vec<Asset>) -> Result<Self, String> {
+    fn init(settings: &str, _assets: Vec<Asset>) -> Result<Self, PatchThresholdError> {
         Ok(PatchThreshold {
             settings: parse_settings(settings)?,
         })
     }
 
-    fn decide(&mut self, frame: &FrameAnalysis) -> Result<Decision, String> {
+    fn decide(&mut self, frame: &FrameAnalysis) -> Result<Decision, PatchThresholdError> {
         frame.check()?;
         let alpha = frame.require_alpha()?;
         let idx = Idx {
@@ -292,11 +305,19 @@ mod tests {
 
     #[test]
     fn errors_name_the_problem() {
-        let e = PatchThreshold::init(r#"{"ratio": "median"}"#, vec![]).unwrap_err();
-        assert!(e.contains("median"), "{e}");
+        let e = PatchThreshold::init(r#"{"ratio": "median"}"#, vec![])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with("invalid settings: ") && e.contains("median"),
+            "{e}"
+        );
         let mut p = PatchThreshold::init("", vec![]).unwrap();
         let mut f = frame(0.4, vec![grid("port", 9, 5)]);
         f.alpha = None;
-        assert!(p.decide(&f).unwrap_err().contains("alpha"));
+        assert!(matches!(
+            p.decide(&f),
+            Err(PatchThresholdError::Frame(FrameError::NoAlpha))
+        ));
     }
 }

@@ -5,13 +5,14 @@
 //! implements [`Policy`], then export it with [`register_policy!`]:
 //!
 //! ```ignore
-//! use rgs_policy_sdk::{Decision, FrameAnalysis, Level, Metadata, Policy, Asset};
+//! use rgs_policy_sdk::{Asset, Decision, FrameAnalysis, FrameError, Level, Metadata, Policy};
 //!
 //! struct AlwaysNo;
 //! impl Policy for AlwaysNo {
+//!     type Error = FrameError;
 //!     fn metadata() -> Metadata { /* ... */ }
-//!     fn init(_settings: &str, _assets: Vec<Asset>) -> Result<Self, String> { Ok(AlwaysNo) }
-//!     fn decide(&mut self, _frame: &FrameAnalysis) -> Result<Decision, String> { /* ... */ }
+//!     fn init(_settings: &str, _assets: Vec<Asset>) -> Result<Self, FrameError> { Ok(AlwaysNo) }
+//!     fn decide(&mut self, frame: &FrameAnalysis) -> Result<Decision, FrameError> { /* ... */ }
 //! }
 //! rgs_policy_sdk::register_policy!(AlwaysNo);
 //! ```
@@ -34,12 +35,15 @@ pub const WIT_VERSION: &str = "1.0.0";
 /// decide frame after frame (the host may create a fresh one for every frame:
 /// keep no state between frames that changes decisions).
 pub trait Policy: Sized + 'static {
+    /// Why `init` or `decide` failed. Its `Display` text is the whole message the host
+    /// receives (the WIT functions' error string), so it quotes its cause, if it has one.
+    type Error: std::fmt::Display;
     /// Static description: name, version, levels, settings schema, needs alpha.
     fn metadata() -> Metadata;
     /// Builds the policy from its settings (JSON object text) and assets.
-    fn init(settings: &str, assets: Vec<Asset>) -> Result<Self, String>;
+    fn init(settings: &str, assets: Vec<Asset>) -> Result<Self, Self::Error>;
     /// Decides from one frame analysis.
-    fn decide(&mut self, frame: &FrameAnalysis) -> Result<Decision, String>;
+    fn decide(&mut self, frame: &FrameAnalysis) -> Result<Decision, Self::Error>;
 }
 
 /// Generated guest bindings and the glue between them and [`Policy`].
@@ -66,17 +70,21 @@ pub mod bindings {
             const { std::cell::RefCell::new(None) };
     }
 
-    fn level_out(l: t::Level) -> w::Level {
-        match l {
-            t::Level::Patch => w::Level::Patch,
-            t::Level::Image => w::Level::Image,
+    impl From<t::Level> for w::Level {
+        fn from(l: t::Level) -> w::Level {
+            match l {
+                t::Level::Patch => w::Level::Patch,
+                t::Level::Image => w::Level::Image,
+            }
         }
     }
 
-    fn level_in(l: w::Level) -> t::Level {
-        match l {
-            w::Level::Patch => t::Level::Patch,
-            w::Level::Image => t::Level::Image,
+    impl From<w::Level> for t::Level {
+        fn from(l: w::Level) -> t::Level {
+            match l {
+                w::Level::Patch => t::Level::Patch,
+                w::Level::Image => t::Level::Image,
+            }
         }
     }
 
@@ -86,13 +94,14 @@ pub mod bindings {
         w::PluginMetadata {
             name: m.name,
             version: m.version,
-            levels: m.levels.into_iter().map(level_out).collect(),
+            levels: m.levels.into_iter().map(w::Level::from).collect(),
             settings_schema: m.settings_schema,
             needs_alpha: m.needs_alpha,
         }
     }
 
-    /// `init` export: builds and keeps the policy value.
+    /// `init` export: builds and keeps the policy value. The `String` error is the WIT
+    /// `init` function's `result<_, string>`.
     pub fn init<P: crate::Policy>(settings: String, assets: Vec<w::Asset>) -> Result<(), String> {
         let assets = assets
             .into_iter()
@@ -101,17 +110,18 @@ pub mod bindings {
                 bytes: a.bytes,
             })
             .collect();
-        let p = P::init(&settings, assets)?;
+        let p = P::init(&settings, assets).map_err(|e| e.to_string())?;
         STATE.with(|s| *s.borrow_mut() = Some(Box::new(p)));
         Ok(())
     }
 
-    /// `decide` export: decides with the value `init` built.
+    /// `decide` export: decides with the value `init` built. The `String` error is the WIT
+    /// `decide` function's `result<decision, string>`.
     pub fn decide<P: crate::Policy>(a: w::FrameAnalysis) -> Result<w::Decision, String> {
         let frame = t::FrameAnalysis {
             frame_index: a.frame_index,
             timestamp_ns: a.timestamp_ns,
-            level: level_in(a.level),
+            level: a.level.into(),
             classes: a.classes,
             alpha: a.alpha,
             cameras: a
@@ -132,7 +142,7 @@ pub mod bindings {
                 .as_mut()
                 .and_then(|b| b.downcast_mut::<P>())
                 .ok_or_else(|| "decide called before a successful init".to_string())?;
-            p.decide(&frame)
+            p.decide(&frame).map_err(|e| e.to_string())
         })?;
         Ok(w::Decision {
             deploy: d.deploy,
@@ -185,4 +195,82 @@ macro_rules! register_policy {
             $crate::bindings::__export_plugin!(Export with_types_in $crate::bindings);
         }
     };
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use bindings::exports::rgs::policy::policy as w;
+
+    /// Fails `init` with settings other than `ok`, and every `decide`.
+    struct Refuses;
+
+    impl Policy for Refuses {
+        type Error = FrameError;
+        fn metadata() -> Metadata {
+            Metadata {
+                name: "refuses".to_string(),
+                version: "0".to_string(),
+                levels: vec![Level::Image],
+                settings_schema: "{}".to_string(),
+                needs_alpha: true,
+            }
+        }
+        fn init(settings: &str, _assets: Vec<Asset>) -> Result<Self, FrameError> {
+            match settings {
+                "ok" => Ok(Refuses),
+                _ => Err(FrameError::NoCameras),
+            }
+        }
+        fn decide(&mut self, frame: &FrameAnalysis) -> Result<Decision, FrameError> {
+            frame.require_alpha()?;
+            Err(FrameError::AlphaNotFinite(f32::NAN))
+        }
+    }
+
+    fn analysis(alpha: Option<f32>) -> w::FrameAnalysis {
+        w::FrameAnalysis {
+            frame_index: 0,
+            timestamp_ns: None,
+            level: w::Level::Image,
+            classes: vec!["deploy".to_string()],
+            alpha,
+            cameras: Vec::new(),
+        }
+    }
+
+    #[test]
+    fn the_wit_error_string_is_the_errors_message() {
+        assert_eq!(
+            bindings::init::<Refuses>("no".to_string(), Vec::new()),
+            Err("frame analysis has no cameras".to_string())
+        );
+        assert_eq!(
+            bindings::decide::<Refuses>(analysis(Some(0.5))).map(|_| ()),
+            Err("decide called before a successful init".to_string())
+        );
+        assert_eq!(
+            bindings::init::<Refuses>("ok".to_string(), Vec::new()),
+            Ok(())
+        );
+        assert_eq!(
+            bindings::decide::<Refuses>(analysis(None)).map(|_| ()),
+            Err("this policy needs alpha, and the frame analysis has none".to_string())
+        );
+        assert_eq!(
+            bindings::decide::<Refuses>(analysis(Some(0.5))).map(|_| ()),
+            Err("alpha is not finite (NaN)".to_string())
+        );
+    }
+
+    #[test]
+    fn levels_convert_both_ways() {
+        for l in [Level::Patch, Level::Image] {
+            assert_eq!(Level::from(w::Level::from(l)), l);
+        }
+        assert_eq!(
+            bindings::metadata::<Refuses>().levels,
+            vec![w::Level::Image]
+        );
+    }
 }

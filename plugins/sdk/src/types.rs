@@ -1,6 +1,61 @@
 //! Plain-Rust mirror of the WIT types, with helpers that every policy needs.
 
-/// Classifier level the frame analysis comes from.
+/// What is wrong with a frame analysis, as the SDK's checks find it.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum FrameError {
+    /// The analysis names no class.
+    #[error("frame analysis has no classes")]
+    NoClasses,
+    /// The analysis has no camera.
+    #[error("frame analysis has no cameras")]
+    NoCameras,
+    /// A camera's probabilities do not fill its grid.
+    #[error(
+        "camera `{camera}`: {got} probabilities for a {rows}x{cols} grid of {classes} classes (expected {expected})"
+    )]
+    GridSize {
+        /// The camera's id.
+        camera: String,
+        /// Values it holds.
+        got: usize,
+        /// Grid rows.
+        rows: u32,
+        /// Grid columns.
+        cols: u32,
+        /// Classes per patch.
+        classes: usize,
+        /// `rows * cols * classes`.
+        expected: usize,
+    },
+    /// A camera's probability that is NaN or infinite.
+    #[error("camera `{camera}`: probability {index} is not finite ({value})")]
+    NotFinite {
+        /// The camera's id.
+        camera: String,
+        /// Index into its flat `probs`.
+        index: usize,
+        /// The value.
+        value: f32,
+    },
+    /// A class the policy looks for by name is not in the analysis.
+    #[error("class `{name}` is not among the analysis classes [{}]", .classes.join(", "))]
+    UnknownClass {
+        /// The class looked for.
+        name: String,
+        /// The analysis' classes.
+        classes: Vec<String>,
+    },
+    /// The analysis' alpha is NaN or infinite.
+    #[error("alpha is not finite ({0})")]
+    AlphaNotFinite(f32),
+    /// The policy needs alpha and the analysis has none.
+    #[error("this policy needs alpha, and the frame analysis has none")]
+    NoAlpha,
+}
+
+/// Classifier level the frame analysis comes from: the guest's mirror of the WIT `level`
+/// (the host's counterpart is the classifier level of the profile); the SDK's bindings
+/// convert between the two with `From`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Level {
     /// One probability vector per patch of a rows x cols grid.
@@ -77,27 +132,27 @@ impl Camera {
     }
 
     /// Checks that `probs` holds `rows * cols * n_classes` finite values.
-    pub fn check(&self, n_classes: usize) -> Result<(), String> {
+    pub fn check(&self, n_classes: usize) -> Result<(), FrameError> {
         let want = self.patch_count() * n_classes;
         if n_classes == 0 {
-            return Err("frame analysis has no classes".to_string());
+            return Err(FrameError::NoClasses);
         }
         if self.probs.len() != want {
-            return Err(format!(
-                "camera `{}`: {} probabilities for a {}x{} grid of {} classes (expected {})",
-                self.id,
-                self.probs.len(),
-                self.rows,
-                self.cols,
-                n_classes,
-                want
-            ));
+            return Err(FrameError::GridSize {
+                camera: self.id.clone(),
+                got: self.probs.len(),
+                rows: self.rows,
+                cols: self.cols,
+                classes: n_classes,
+                expected: want,
+            });
         }
         if let Some(i) = self.probs.iter().position(|p| !p.is_finite()) {
-            return Err(format!(
-                "camera `{}`: probability {} is not finite ({})",
-                self.id, i, self.probs[i]
-            ));
+            return Err(FrameError::NotFinite {
+                camera: self.id.clone(),
+                index: i,
+                value: self.probs[i],
+            });
         }
         Ok(())
     }
@@ -122,19 +177,20 @@ pub fn argmax(v: &[f32]) -> Option<usize> {
 
 impl FrameAnalysis {
     /// Index of class `name` in [`FrameAnalysis::classes`], or an error naming it.
-    pub fn class_index(&self, name: &str) -> Result<usize, String> {
-        self.classes.iter().position(|c| c == name).ok_or_else(|| {
-            format!(
-                "class `{name}` is not among the analysis classes [{}]",
-                self.classes.join(", ")
-            )
-        })
+    pub fn class_index(&self, name: &str) -> Result<usize, FrameError> {
+        self.classes
+            .iter()
+            .position(|c| c == name)
+            .ok_or_else(|| FrameError::UnknownClass {
+                name: name.to_string(),
+                classes: self.classes.clone(),
+            })
     }
 
     /// Checks every camera's grid (see [`Camera::check`]) and that there is one.
-    pub fn check(&self) -> Result<(), String> {
+    pub fn check(&self) -> Result<(), FrameError> {
         if self.cameras.is_empty() {
-            return Err("frame analysis has no cameras".to_string());
+            return Err(FrameError::NoCameras);
         }
         for c in &self.cameras {
             c.check(self.classes.len())?;
@@ -154,11 +210,11 @@ impl FrameAnalysis {
     }
 
     /// The alpha, or an error saying the policy needs one.
-    pub fn require_alpha(&self) -> Result<f32, String> {
+    pub fn require_alpha(&self) -> Result<f32, FrameError> {
         match self.alpha {
             Some(a) if a.is_finite() => Ok(a),
-            Some(a) => Err(format!("alpha is not finite ({a})")),
-            None => Err("this policy needs alpha, and the frame analysis has none".to_string()),
+            Some(a) => Err(FrameError::AlphaNotFinite(a)),
+            None => Err(FrameError::NoAlpha),
         }
     }
 }
@@ -196,10 +252,10 @@ mod tests {
         let ok = frame(vec![0.1, 0.2, 0.7, 0.3, 0.3, 0.4]);
         assert!(ok.check().is_ok());
         let short = frame(vec![0.1, 0.2, 0.7]);
-        let e = short.check().unwrap_err();
+        let e = short.check().unwrap_err().to_string();
         assert!(e.contains("expected 6"), "{e}");
         let nan = frame(vec![0.1, f32::NAN, 0.7, 0.3, 0.3, 0.4]);
-        let e = nan.check().unwrap_err();
+        let e = nan.check().unwrap_err().to_string();
         assert!(e.contains("probability 1 is not finite"), "{e}");
     }
 
@@ -207,7 +263,7 @@ mod tests {
     fn class_index_by_name() {
         let f = frame(vec![]);
         assert_eq!(f.class_index("deploy"), Ok(2));
-        let e = f.class_index("sand").unwrap_err();
+        let e = f.class_index("sand").unwrap_err().to_string();
         assert!(e.contains("`sand`"), "{e}");
     }
 

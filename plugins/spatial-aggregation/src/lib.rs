@@ -14,11 +14,12 @@
 pub mod net;
 pub mod weights;
 
-use net::Net;
+use net::{Net, NetError};
 use rgs_policy_sdk::{
-    Asset, Decision, FrameAnalysis, Level, Metadata, Policy, SideDecision, argmax,
+    Asset, Decision, FrameAnalysis, FrameError, Level, Metadata, Policy, SideDecision, argmax,
 };
 use serde::Deserialize;
+use weights::WeightsError;
 
 /// Settings (JSON object); every key is optional.
 #[derive(Debug, Clone, Deserialize)]
@@ -58,16 +59,47 @@ pub struct SpatialAggregation {
     net: Net,
 }
 
-fn parse_settings(text: &str) -> Result<Settings, String> {
+/// Why the spatial-aggregation policy cannot start or decide.
+#[derive(Debug, thiserror::Error)]
+pub enum SpatialAggregationError {
+    /// The settings text is not a [`Settings`] object.
+    #[error("invalid settings: {0}")]
+    Settings(serde_json::Error),
+    /// No asset of the name the settings give.
+    #[error(
+        "spatial-aggregation needs the weights asset `{wanted}` (got: [{}])",
+        .given.join(", ")
+    )]
+    MissingWeights {
+        /// The asset name from the settings.
+        wanted: String,
+        /// The names of the assets given.
+        given: Vec<String>,
+    },
+    /// The weights asset is not `RGSW` v1.
+    #[error(transparent)]
+    Weights(#[from] WeightsError),
+    /// The weights do not make the network, or a grid does not fit it.
+    #[error(transparent)]
+    Net(#[from] NetError),
+    /// The frame analysis is malformed, lacks alpha or one of the three classes.
+    #[error(transparent)]
+    Frame(#[from] FrameError),
+}
+
+fn parse_settings(text: &str) -> Result<Settings, SpatialAggregationError> {
     if text.trim().is_empty() {
         return Ok(Settings::default());
     }
-    serde_json::from_str(text).map_err(|e| format!("invalid settings: {e}"))
+    serde_json::from_str(text).map_err(SpatialAggregationError::Settings)
 }
 
 impl SpatialAggregation {
     /// Deploy probability of each camera, in camera order.
-    pub fn camera_scores(&self, frame: &FrameAnalysis) -> Result<Vec<f32>, String> {
+    pub fn camera_scores(
+        &self,
+        frame: &FrameAnalysis,
+    ) -> Result<Vec<f32>, SpatialAggregationError> {
         let order = [
             frame.class_index("no_deploy")?,
             frame.class_index("coral")?,
@@ -93,6 +125,8 @@ impl SpatialAggregation {
 }
 
 impl Policy for SpatialAggregation {
+    type Error = SpatialAggregationError;
+
     fn metadata() -> Metadata {
         Metadata {
             name: "spatial-aggregation".to_string(),
@@ -103,28 +137,21 @@ impl Policy for SpatialAggregation {
         }
     }
 
-    fn init(settings: &str, assets: Vec<Asset>) -> Result<Self, String> {
+    fn init(settings: &str, assets: Vec<Asset>) -> Result<Self, SpatialAggregationError> {
         let settings = parse_settings(settings)?;
         let asset = assets
             .iter()
             .find(|a| a.name == settings.weights_asset)
-            .ok_or_else(|| {
-                format!(
-                    "spatial-aggregation needs the weights asset `{}` (got: [{}])",
-                    settings.weights_asset,
-                    assets
-                        .iter()
-                        .map(|a| a.name.as_str())
-                        .collect::<Vec<_>>()
-                        .join(", ")
-                )
+            .ok_or_else(|| SpatialAggregationError::MissingWeights {
+                wanted: settings.weights_asset.clone(),
+                given: assets.iter().map(|a| a.name.clone()).collect(),
             })?;
         let tensors = weights::parse(&asset.bytes)?;
         let net = Net::from_tensors(&tensors)?;
         Ok(SpatialAggregation { settings, net })
     }
 
-    fn decide(&mut self, frame: &FrameAnalysis) -> Result<Decision, String> {
+    fn decide(&mut self, frame: &FrameAnalysis) -> Result<Decision, SpatialAggregationError> {
         frame.check()?;
         let alpha = frame.require_alpha()?;
         let scores = self.camera_scores(frame)?;

@@ -30,6 +30,53 @@ const _: () = {
     }
 };
 
+/// Why named tensors do not make the network, or an input does not fit it.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum NetError {
+    /// A tensor the network needs is absent.
+    #[error("weights asset lacks tensor `{0}`")]
+    MissingTensor(String),
+    /// A tensor of the wrong shape.
+    #[error("weights tensor `{name}` has shape {got:?}, expected {expected:?}")]
+    Shape {
+        /// The tensor.
+        name: String,
+        /// Its shape.
+        got: Vec<usize>,
+        /// The shape the network needs.
+        expected: Vec<usize>,
+    },
+    /// A tensor holding NaN or an infinity.
+    #[error("weights tensor `{name}` has a non-finite value at {index}")]
+    NonFinite {
+        /// The tensor.
+        name: String,
+        /// Index of the first such value.
+        index: usize,
+    },
+    /// A batch norm's running variance below 0.
+    #[error("weights tensor `bn{layer}.running_var` is negative at {index}")]
+    NegativeVariance {
+        /// The block, from 1.
+        layer: usize,
+        /// The channel.
+        index: usize,
+    },
+    /// A tensor that is no part of the network.
+    #[error("weights asset has an unexpected tensor `{0}`")]
+    UnexpectedTensor(String),
+    /// An input grid of the wrong size.
+    #[error("network input has {got} values, expected 3 x {rows} x {cols}")]
+    InputSize {
+        /// Values given.
+        got: usize,
+        /// Grid rows.
+        rows: usize,
+        /// Grid columns.
+        cols: usize,
+    },
+}
+
 /// A conv block with its batch norm folded in.
 #[derive(Debug, Clone)]
 struct Conv {
@@ -61,20 +108,22 @@ fn get<'a>(
     t: &'a BTreeMap<String, Tensor>,
     name: &str,
     dims: &[usize],
-) -> Result<&'a [f32], String> {
+) -> Result<&'a [f32], NetError> {
     let x = t
         .get(name)
-        .ok_or_else(|| format!("weights asset lacks tensor `{name}`"))?;
+        .ok_or_else(|| NetError::MissingTensor(name.to_string()))?;
     if x.dims != dims {
-        return Err(format!(
-            "weights tensor `{name}` has shape {:?}, expected {:?}",
-            x.dims, dims
-        ));
+        return Err(NetError::Shape {
+            name: name.to_string(),
+            got: x.dims.clone(),
+            expected: dims.to_vec(),
+        });
     }
-    if let Some(i) = x.data.iter().position(|v| !v.is_finite()) {
-        return Err(format!(
-            "weights tensor `{name}` has a non-finite value at {i}"
-        ));
+    if let Some(index) = x.data.iter().position(|v| !v.is_finite()) {
+        return Err(NetError::NonFinite {
+            name: name.to_string(),
+            index,
+        });
     }
     Ok(&x.data)
 }
@@ -82,7 +131,7 @@ fn get<'a>(
 impl Net {
     /// Builds the network from named tensors (`conv1.weight`, `bn1.running_var`, ...,
     /// `fc3.bias`; see README.md), checking every shape. Unknown tensors are refused.
-    pub fn from_tensors(t: &BTreeMap<String, Tensor>) -> Result<Net, String> {
+    pub fn from_tensors(t: &BTreeMap<String, Tensor>) -> Result<Net, NetError> {
         let mut expected = Vec::new();
         let mut convs = Vec::new();
         for i in 0..3 {
@@ -108,9 +157,7 @@ impl Net {
             let mut fb = vec![0.0; cout];
             for o in 0..cout {
                 if var[o] < 0.0 {
-                    return Err(format!(
-                        "weights tensor `bn{l}.running_var` is negative at {o}"
-                    ));
+                    return Err(NetError::NegativeVariance { layer: l, index: o });
                 }
                 let scale = g[o] / (var[o] + BN_EPS).sqrt();
                 for x in &mut fw[o * cin * 9..(o + 1) * cin * 9] {
@@ -156,20 +203,21 @@ impl Net {
             });
         }
         if let Some(extra) = t.keys().find(|k| !expected.contains(k)) {
-            return Err(format!("weights asset has an unexpected tensor `{extra}`"));
+            return Err(NetError::UnexpectedTensor(extra.clone()));
         }
         Ok(Net { convs, fcs })
     }
 
     /// Deploy probability for a `[3, rows, cols]` grid (channels in class order
     /// no_deploy, coral, deploy), flat channel-major.
-    pub fn forward(&self, grid: &[f32], rows: usize, cols: usize) -> Result<f32, String> {
+    pub fn forward(&self, grid: &[f32], rows: usize, cols: usize) -> Result<f32, NetError> {
         let hw = rows * cols;
         if hw == 0 || grid.len() != CONV_CHANNELS[0] * hw {
-            return Err(format!(
-                "network input has {} values, expected 3 x {rows} x {cols}",
-                grid.len()
-            ));
+            return Err(NetError::InputSize {
+                got: grid.len(),
+                rows,
+                cols,
+            });
         }
         let mut x = conv3x3_relu(&self.convs[0], grid, rows, cols);
         for c in &self.convs[1..] {

@@ -156,16 +156,20 @@ fn policy_decides_from_the_asset() {
 
 #[test]
 fn malformed_assets_are_refused_with_the_reason() {
-    let e = weights::parse(b"NOPE").unwrap_err();
+    let e = weights::parse(b"NOPE").unwrap_err().to_string();
     assert!(e.contains("magic"), "{e}");
-    let e = weights::parse(b"RGSW\x01\0\0\0\x01\0\0\0\x05\0conv1").unwrap_err();
+    let e = weights::parse(b"RGSW\x01\0\0\0\x01\0\0\0\x05\0conv1")
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("truncated"), "{e}");
     let dir = tempfile::tempdir().expect("tempdir");
     let bytes = convert(dir.path(), 5);
     let mut t = weights::parse(&bytes).expect("parses");
     t.get_mut("fc2.weight").expect("fc2").dims = vec![128, 64];
-    let e = Net::from_tensors(&t).unwrap_err();
+    let e = Net::from_tensors(&t).unwrap_err().to_string();
     assert!(e.contains("fc2.weight") && e.contains("shape"), "{e}");
-    let e = SpatialAggregation::init("", vec![]).unwrap_err();
+    let e = SpatialAggregation::init("", vec![])
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("weights"), "{e}");
 }

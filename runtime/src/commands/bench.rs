@@ -2,11 +2,14 @@
 //! decode, tile+resize+normalize, inference, total), frames/s, peak RSS, the provider, and the
 //! Python research path on the same frames and model in the same run, as a ratio.
 
+mod measure;
+mod report;
+
 use super::analyze::ModelFlags;
 use anyhow::Result;
-use rgs::progress::Progress;
+use measure::{BenchOptions, BenchStep};
+use rgs_engine::progress::Progress;
 use rgs_infer::InferenceConfig;
-use rgs_infer::bench::{BenchOptions, BenchStep};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -37,8 +40,8 @@ pub struct BenchArgs {
     #[arg(long)]
     pub depth: Option<usize>,
     /// Progress on stderr, a display per stage.
-    #[arg(long, value_enum, default_value_t = rgs::progress::Mode::Auto)]
-    pub progress: rgs::progress::Mode,
+    #[arg(long, value_enum, default_value_t = rgs_engine::progress::Mode::Auto)]
+    pub progress: rgs_engine::progress::Mode,
 }
 
 /// Runs `rgs bench`.
@@ -75,7 +78,7 @@ pub fn run(args: &BenchArgs, cfg_from_profile: Option<InferenceConfig>) -> Resul
             }
         }
     };
-    let result = rgs_infer::bench::run_observed(&cfg, &args.frames_dir, &opts, &mut observe);
+    let result = measure::run(&cfg, &args.frames_dir, &opts, &mut observe);
     if let Some(b) = bar.take() {
         b.finish();
     }

@@ -17,7 +17,7 @@ mod estimate;
 mod probes;
 
 use anyhow::Result;
-use rgs::plan::RunPlan;
+use rgs_engine::plan::RunPlan;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -432,9 +432,9 @@ fn classifier(
     {
         Some(root) => {
             let release = library.version.as_deref().unwrap_or("unknown");
-            let v = rgs_infer::providers::tensorrt_version(release);
+            let v = rgs_infer::engine_cache::tensorrt_version(release);
             (
-                Some(rgs_infer::providers::engine_cache_dir(
+                Some(rgs_infer::engine_cache::engine_cache_dir(
                     root,
                     &plan.hashes.model,
                     &v,
@@ -489,7 +489,7 @@ fn classifier(
 }
 
 fn disk(args: &DoctorArgs, plan: &RunPlan, checks: &mut Vec<Check>) -> Option<Disk> {
-    let out = rgs::run::OutputPaths::from_plan(plan, args.out.as_deref());
+    let out = rgs_engine::summary::OutputPaths::from_plan(plan, args.out.as_deref());
     let folder = match &args.out {
         Some(d) => d.clone(),
         None => out
@@ -508,7 +508,7 @@ fn disk(args: &DoctorArgs, plan: &RunPlan, checks: &mut Vec<Check>) -> Option<Di
         return None;
     };
     if let Err(e) = probes::writable(&measured_at) {
-        check(checks, "outputs", Status::Fail, e);
+        check(checks, "outputs", Status::Fail, e.to_string());
     }
     let estimate = estimate::estimate(plan, out.overlays.is_some());
     let (free_bytes, total_bytes) = match probes::free_space(&measured_at) {

@@ -2,7 +2,8 @@
 //! policy, as a readable table or `--format json` (shape in docs/eval-json.md).
 
 use anyhow::{Context, Result, bail};
-use rgs::eval::{self, LabelMap};
+use rgs_engine::eval::{self, LabelMap};
+use rgs_products::report::plot::{self, PlotError, PrPoint};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -51,8 +52,8 @@ pub enum EvalCmd {
         #[arg(long, value_enum, default_value_t = EvalFormat::Table)]
         format: EvalFormat,
         /// Progress on stderr (rate, ETA): auto (when a terminal), always, never.
-        #[arg(long, value_enum, default_value_t = rgs::progress::Mode::Auto)]
-        progress: rgs::progress::Mode,
+        #[arg(long, value_enum, default_value_t = rgs_engine::progress::Mode::Auto)]
+        progress: rgs_engine::progress::Mode,
     },
     /// Deployment decisions (Table III), the α sweep and the PR curve over the decision score
     /// threshold; an image-level model's class metrics when the CSV has a `class` column.
@@ -81,8 +82,8 @@ pub enum EvalCmd {
         #[arg(long, value_enum, default_value_t = EvalFormat::Table)]
         format: EvalFormat,
         /// Progress on stderr (rate, ETA): auto (when a terminal), always, never.
-        #[arg(long, value_enum, default_value_t = rgs::progress::Mode::Auto)]
-        progress: rgs::progress::Mode,
+        #[arg(long, value_enum, default_value_t = rgs_engine::progress::Mode::Auto)]
+        progress: rgs_engine::progress::Mode,
     },
     /// Coral coverage per frame against point annotations, and its mean absolute error.
     Coverage {
@@ -105,8 +106,8 @@ pub enum EvalCmd {
         #[arg(long, value_enum, default_value_t = EvalFormat::Table)]
         format: EvalFormat,
         /// Progress on stderr (rate, ETA): auto (when a terminal), always, never.
-        #[arg(long, value_enum, default_value_t = rgs::progress::Mode::Auto)]
-        progress: rgs::progress::Mode,
+        #[arg(long, value_enum, default_value_t = rgs_engine::progress::Mode::Auto)]
+        progress: rgs_engine::progress::Mode,
     },
 }
 
@@ -132,9 +133,9 @@ fn write_plots(dir: &std::path::Path, name: &str, e: &eval::DecisionEval) -> Res
     write("pr-curve.csv", eval::pr_curve_csv(&e.pr_curve).as_bytes())?;
     write(
         "pr-curve.svg",
-        eval::pr_curve_svg(&e.pr_curve, &title)?.as_bytes(),
+        pr_curve_svg(&e.pr_curve, &title)?.as_bytes(),
     )?;
-    write("pr-curve.png", &eval::pr_curve_png(&e.pr_curve, &title)?)?;
+    write("pr-curve.png", &pr_curve_png(&e.pr_curve, &title)?)?;
     if !e.alpha_sweep.is_empty() {
         let title = format!("{name}: deploy PR over alpha");
         write(
@@ -143,11 +144,53 @@ fn write_plots(dir: &std::path::Path, name: &str, e: &eval::DecisionEval) -> Res
         )?;
         write(
             "alpha-sweep.svg",
-            eval::sweep_svg(&e.alpha_sweep, &title)?.as_bytes(),
+            sweep_svg(&e.alpha_sweep, &title)?.as_bytes(),
         )?;
-        write("alpha-sweep.png", &eval::sweep_png(&e.alpha_sweep, &title)?)?;
+        write("alpha-sweep.png", &sweep_png(&e.alpha_sweep, &title)?)?;
     }
     Ok(())
+}
+
+fn sweep_points(sweep: &[eval::SweepPoint]) -> Vec<PrPoint> {
+    sweep
+        .iter()
+        .map(|p| PrPoint {
+            alpha: f64::from(p.alpha),
+            precision: p.precision,
+            recall: p.recall,
+        })
+        .collect()
+}
+
+fn threshold_points(curve: &[eval::ThresholdPoint]) -> Vec<PrPoint> {
+    curve
+        .iter()
+        .map(|p| PrPoint {
+            alpha: f64::from(p.threshold),
+            precision: p.precision,
+            recall: p.recall,
+        })
+        .collect()
+}
+
+/// The α sweep as an SVG plot (recall on x, precision on y, α labels), drawn by plotters.
+fn sweep_svg(sweep: &[eval::SweepPoint], title: &str) -> Result<String, PlotError> {
+    plot::pr_curve_svg(&sweep_points(sweep), title)
+}
+
+/// The same plot as [`sweep_svg`], as a PNG image.
+fn sweep_png(sweep: &[eval::SweepPoint], title: &str) -> Result<Vec<u8>, PlotError> {
+    plot::pr_curve_png(&sweep_points(sweep), title)
+}
+
+/// The PR curve over the score threshold as an SVG plot (threshold labels).
+fn pr_curve_svg(curve: &[eval::ThresholdPoint], title: &str) -> Result<String, PlotError> {
+    plot::threshold_pr_curve_svg(&threshold_points(curve), title)
+}
+
+/// The same plot as [`pr_curve_svg`], as a PNG image.
+fn pr_curve_png(curve: &[eval::ThresholdPoint], title: &str) -> Result<Vec<u8>, PlotError> {
+    plot::threshold_pr_curve_png(&threshold_points(curve), title)
 }
 
 /// The point-level output of `rgs eval patches --points`.

@@ -12,8 +12,8 @@ pub mod schema;
 pub mod validate;
 
 use anyhow::Result;
-use rgs::plan::{PlanError, RunPlan};
-use rgs::report::{self, Format};
+use rgs_engine::plan::{PlanError, RunPlan};
+use rgs_engine::report::{self, Format};
 use rgs_profile::ProfileInput;
 use std::io::IsTerminal;
 use std::path::Path;
@@ -22,7 +22,7 @@ use std::path::Path;
 /// input). A profile the validator refuses stops here: its report (file:line:column, key
 /// path, the line) goes to stderr as `rgs validate` prints it, and the error says so once.
 pub fn plan_profile(path: &Path) -> Result<RunPlan> {
-    match rgs::plan::prepare(&ProfileInput::from_arg(path)) {
+    match rgs_engine::plan::prepare(&ProfileInput::from_arg(path)) {
         Ok(plan) => {
             for w in &plan.warnings {
                 tracing::warn!(profile = %plan.source, key = %w.path, "{}", w.message);

@@ -23,16 +23,16 @@ pub struct ReplayArgs {
     #[arg(long)]
     pub check: bool,
     /// Progress on stderr (count, rate): auto (when a terminal), always, never.
-    #[arg(long, value_enum, default_value_t = rgs::progress::Mode::Auto)]
-    pub progress: rgs::progress::Mode,
+    #[arg(long, value_enum, default_value_t = rgs_engine::progress::Mode::Auto)]
+    pub progress: rgs_engine::progress::Mode,
 }
 
 /// Runs `rgs replay`: exit 0, or with `--check` 1 when a decision differs; 2 when it could
 /// not run.
 pub fn run(args: &ReplayArgs) -> Result<ExitCode> {
     let plan = super::plan_profile(&args.profile)?;
-    let progress = rgs::progress::Progress::new(args.progress, None, "frame sets");
-    let rep = rgs::replay::replay_with(&args.log, &plan, args.out.as_deref(), &progress)?;
+    let progress = rgs_engine::progress::Progress::new(args.progress, None, "frame sets");
+    let rep = rgs_engine::replay::replay_with(&args.log, &plan, args.out.as_deref(), &progress)?;
     progress.finish();
     if args.json {
         println!("{}", serde_json::to_string_pretty(&rep)?);

@@ -35,8 +35,8 @@ pub struct RunArgs {
     #[arg(long)]
     pub onnxruntime: Option<PathBuf>,
     /// Progress bar on stderr (rate, ETA): auto (when a terminal), always, never.
-    #[arg(long, value_enum, default_value_t = rgs::progress::Mode::Auto)]
-    pub progress: rgs::progress::Mode,
+    #[arg(long, value_enum, default_value_t = rgs_engine::progress::Mode::Auto)]
+    pub progress: rgs_engine::progress::Mode,
     /// Pause this many ms after each frame set (for tests that interrupt a run).
     #[arg(long, hide = true)]
     pub throttle_ms: Option<u64>,

@@ -2,8 +2,8 @@
 //! the check could not run (unreadable file, bad arguments).
 
 use anyhow::{Context, Result};
-use rgs::report::{self, Format};
-use rgs::validate::{self, ValidateOptions};
+use rgs_engine::report::{self, Format};
+use rgs_engine::validate::{self, ValidateOptions};
 use std::io::{IsTerminal, Write};
 use std::path::PathBuf;
 use std::process::ExitCode;

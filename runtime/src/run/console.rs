@@ -3,10 +3,10 @@
 //! force from the very next frame set, and a frame set's actuation and record are never split
 //! by a control.
 
-use super::analyse::CameraFrame;
-use crate::plan::RunPlan;
 use rgs_console::{ConsoleConfig, ControlOutcome, Controls, LiveFrame};
-use rgs_survey::{ControlAction, ControlRecord, DecisionLog, DecisionRecord, LogError};
+use rgs_engine::analyse::CameraFrame;
+use rgs_engine::plan::RunPlan;
+use rgs_log::{ControlAction, ControlRecord, DecisionLog, DecisionRecord, LogError};
 use std::net::SocketAddr;
 use std::sync::{Mutex, MutexGuard, PoisonError};
 
@@ -95,8 +95,8 @@ impl CrewLog {
 }
 
 impl Controls for CrewLog {
-    fn control(&self, action: ControlAction, client: &str) -> Result<ControlOutcome, String> {
-        self.apply(action, client).map_err(|e| e.to_string())
+    fn control(&self, action: ControlAction, client: &str) -> Result<ControlOutcome, LogError> {
+        self.apply(action, client)
     }
 }
 

@@ -3,32 +3,31 @@
 //! decision is taken, logged and counted, and the next frame set goes on.
 //!
 //! The modules follow the data flow: [`sources`] (frame sets from folders, lists, bags, or a
-//! live watch thread), [`analyse`] (a frame set through the model), [`crate::decide`] (the
-//! policies), [`actuate`] (dispensers and triggers, the latency deadline), [`products`]
-//! (overlays, GeoJSON, report) and [`survey_loop`] (the loop that ties them together and
-//! writes the decision log).
+//! live watch thread), [`rgs_engine::analyse`] (a frame set through the model),
+//! [`rgs_engine::decide`] (the policies), [`rgs_engine::actuate`] (dispensers and triggers,
+//! the latency deadline), [`position`] (the boat's GPS), [`products`] (overlays, GeoJSON,
+//! report) and [`survey_loop`] (the loop that ties them together and writes the decision
+//! log).
 
-pub mod actuate;
-pub mod analyse;
 pub mod console;
 pub mod outputs;
 pub mod position;
 pub mod products;
-pub mod record;
 pub mod service;
 pub mod sources;
 pub mod survey_loop;
 pub mod version;
 
-use crate::decide::{Policies, PolicyLoadError};
-use crate::plan::RunPlan;
-use rgs_survey::{LogError, frames, sink};
+use rgs_dispense::sink;
+use rgs_engine::decide::{Policies, PolicyLoadError};
+use rgs_engine::plan::RunPlan;
+use rgs_log::LogError;
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Duration;
 
-pub use analyse::raw_to_rgb;
-pub use survey_loop::RunSummary;
+pub use rgs_engine::analyse::raw_to_rgb;
+pub use rgs_engine::summary::{OutputPaths, RunSummary};
 
 /// Errors that stop a run before it starts, or stop it early (a run that has started never
 /// stops on a frame's or a plugin's fault; it stops on an output it cannot write).
@@ -47,7 +46,7 @@ pub enum RunError {
         camera: String,
         /// Why.
         #[source]
-        source: frames::FrameError,
+        source: rgs_frames::SourceError,
     },
     /// The decision log could not be opened or written.
     #[error(transparent)]
@@ -83,66 +82,6 @@ pub enum RunError {
     },
 }
 
-/// Where the outputs of a run go.
-#[derive(Debug, Clone, PartialEq)]
-pub struct OutputPaths {
-    /// The decision log.
-    pub decision_log: PathBuf,
-    /// Overlay directory, when overlays are on.
-    pub overlays: Option<PathBuf>,
-    /// Overlay file extension.
-    pub overlay_ext: &'static str,
-    /// GeoJSON track.
-    pub geojson: Option<PathBuf>,
-    /// HTML report.
-    pub report: Option<PathBuf>,
-}
-
-impl OutputPaths {
-    /// The plan's outputs, or all under `out_dir` when given.
-    pub fn from_plan(plan: &RunPlan, out_dir: Option<&Path>) -> OutputPaths {
-        let o = &plan.profile.outputs;
-        let base = &plan.base;
-        let overlay_ext = match o.overlays.format {
-            rgs_profile::OverlayFormat::Jpeg => "jpg",
-            rgs_profile::OverlayFormat::Png => "png",
-        };
-        match out_dir {
-            Some(d) => OutputPaths {
-                decision_log: d.join("decisions.jsonl"),
-                overlays: o.overlays.enabled.then(|| d.join("overlays")),
-                overlay_ext,
-                geojson: Some(d.join("track.geojson")),
-                report: Some(d.join("report.html")),
-            },
-            None => OutputPaths {
-                decision_log: o.decision_log.resolve(base),
-                overlays: o
-                    .overlays
-                    .dir
-                    .as_ref()
-                    .filter(|_| o.overlays.enabled)
-                    .map(|d| d.resolve(base)),
-                overlay_ext,
-                geojson: o.geojson.as_ref().map(|g| g.resolve(base)),
-                report: o.report.as_ref().map(|r| r.resolve(base)),
-            },
-        }
-    }
-
-    /// The same outputs laid out in folder `d` as `--out d` lays them out (the next folder
-    /// of a `--resume auto` chain).
-    pub fn in_folder(&self, d: &Path) -> OutputPaths {
-        OutputPaths {
-            decision_log: d.join("decisions.jsonl"),
-            overlays: self.overlays.as_ref().map(|_| d.join("overlays")),
-            overlay_ext: self.overlay_ext,
-            geojson: Some(d.join("track.geojson")),
-            report: Some(d.join("report.html")),
-        }
-    }
-}
-
 /// How a run is asked to go.
 #[derive(Debug, Clone, Default)]
 pub struct RunOptions {
@@ -158,7 +97,7 @@ pub struct RunOptions {
     /// Stop after this many frame sets (from the start of the survey).
     pub max_sets: Option<u64>,
     /// Progress on stderr.
-    pub progress: crate::progress::Mode,
+    pub progress: rgs_engine::progress::Mode,
     /// Sleep this long after each frame set (lets tests kill a run mid-way).
     pub throttle: Option<Duration>,
     /// Decode workers ahead of the model for folder, list and bag sources (`None`:
@@ -175,7 +114,7 @@ pub struct Survey {
     plan: RunPlan,
     engine: rgs_infer::Engine,
     policies: Policies,
-    runtime: rgs_survey::RuntimeInfo,
+    runtime: rgs_log::RuntimeInfo,
 }
 
 impl Survey {

@@ -10,7 +10,7 @@
 //!   the budget; the decision log is never removed.
 
 use super::{OutputPaths, RunError};
-use rgs_survey::{LogLock, RunEnd, read_log};
+use rgs_log::{LogLock, RunEnd, read_log};
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
 

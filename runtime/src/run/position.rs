@@ -7,9 +7,8 @@
 //! was refused, at most one line of each kind per [`REPORT_EVERY`], with the count since the
 //! last line, so a flood of spoofed sentences cannot flood the log.
 
-use super::record::SetInfo;
 use rgs_gps::{GpsSource, GpsStatus, Refusal};
-use rgs_survey::{FixSource, Gps, GpsFix};
+use rgs_log::{FixSource, Gps, GpsFix};
 use std::time::{Duration, Instant};
 
 /// The shortest time between two log lines about refused fixes of one kind.
@@ -86,40 +85,50 @@ impl Position {
         })
     }
 
-    /// Gives the set the boat's position at its time (its frames' time, else now).
-    pub fn locate(&mut self, info: &mut SetInfo) {
-        self.report(info.seq);
-        let t = info.timestamp_ms.unwrap_or_else(rgs_gps::now_ms);
+    /// The boat's position at frame set `seq`'s time (`timestamp_ms`, its frames' time,
+    /// else now), with how it was fixed; `None` while the GPS is lost. `exif` says whether
+    /// the set has an EXIF position to fall back on (for the log line when the GPS is lost).
+    pub fn locate(
+        &mut self,
+        seq: u64,
+        timestamp_ms: Option<i64>,
+        exif: bool,
+    ) -> Option<(Gps, GpsFix)> {
+        self.report(seq);
+        let t = timestamp_ms.unwrap_or_else(rgs_gps::now_ms);
         match self.source.at(t) {
             Ok(at) => {
                 if self.lost != Some(false) {
                     tracing::info!(
-                        seq = info.seq,
+                        seq,
                         age_ms = at.age_ms,
                         "GPS fix: frame sets are placed by the boat's GPS"
                     );
                 }
                 self.lost = Some(false);
-                info.gps = Some(Gps {
-                    lat: at.lat,
-                    lon: at.lon,
-                });
-                info.gps_fix = Some(GpsFix {
-                    source: FixSource::Nmea,
-                    age_ms: Some(at.age_ms as f64),
-                    interpolated: at.interpolated,
-                });
+                Some((
+                    Gps {
+                        lat: at.lat,
+                        lon: at.lon,
+                    },
+                    GpsFix {
+                        source: FixSource::Nmea,
+                        age_ms: Some(at.age_ms as f64),
+                        interpolated: at.interpolated,
+                    },
+                ))
             }
             Err(why) => {
                 if self.lost != Some(true) {
-                    let fallback = if info.gps.is_some() {
+                    let fallback = if exif {
                         "the frames' EXIF position is used"
                     } else {
                         "spacing falls back to time x speed"
                     };
-                    tracing::warn!(seq = info.seq, "GPS lost: {why}; {fallback}");
+                    tracing::warn!(seq, "GPS lost: {why}; {fallback}");
                 }
                 self.lost = Some(true);
+                None
             }
         }
     }

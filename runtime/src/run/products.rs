@@ -2,8 +2,10 @@
 //! camera's own decoded frame), the GeoJSON track and the offline HTML report.
 
 use super::RunError;
-use super::analyse::CameraFrame;
-use rgs_survey::{DecisionRecord, geo, overlay, read_log, report};
+use rgs_engine::analyse::CameraFrame;
+use rgs_log::{DecisionRecord, read_log};
+use rgs_overlay as overlay;
+use rgs_products::{geo, report};
 use std::path::{Path, PathBuf};
 
 /// Widest overlay written, in pixels.
@@ -32,7 +34,7 @@ pub fn write_overlay(
     cam: &CameraFrame,
     rec: &DecisionRecord,
     classes: &[String],
-) -> Result<String, String> {
+) -> Result<String, overlay::OverlayError> {
     let d = &rec.decision;
     let banner = overlay_banner(rec, &cam.camera);
     let spec = overlay::OverlaySpec {
@@ -43,10 +45,9 @@ pub fn write_overlay(
         banner: &banner,
     };
     let f = &cam.frame;
-    let img = overlay::render(&f.rgb, f.width, f.height, &spec, OVERLAY_WIDTH)
-        .map_err(|e| e.to_string())?;
+    let img = overlay::render(&f.rgb, f.width, f.height, &spec, OVERLAY_WIDTH)?;
     let name = format!("{:06}-{}.{ext}", rec.seq, cam.camera);
-    overlay::save(&img, &dir.join(&name)).map_err(|e| e.to_string())?;
+    overlay::save(&img, &dir.join(&name))?;
     Ok(name)
 }
 

@@ -1,11 +1,11 @@
 //! Frame sets in: every camera's frames listed and matched by time (folders, lists, ROS 2
 //! bags), or a live watch thread that hands the newest frame set to the loop.
 
-use super::analyse::SetFrame;
 use super::{RunError, RunOptions};
-use crate::plan::RunPlan;
+use rgs_engine::analyse::SetFrame;
+use rgs_engine::plan::{RunPlan, folder_options};
+use rgs_frames::{self as frames, FrameSet};
 use rgs_profile::Source;
-use rgs_survey::frames::{self, FrameSet};
 use std::sync::{Arc, Condvar, Mutex};
 use std::time::{Duration, Instant};
 
@@ -153,17 +153,6 @@ impl Drop for Sets {
     }
 }
 
-/// What a camera's file sources accept: frames up to the profile's `max_bytes` (refused on
-/// their size before a byte is read), symbolic links as the camera's `symlinks` says.
-pub fn folder_options(plan: &RunPlan, cam: &rgs_profile::Camera) -> frames::FolderOptions {
-    let mut o = frames::FolderOptions::new(plan.profile.classifier.frame_limits.max_bytes.get());
-    o.symlinks = match cam.symlinks {
-        rgs_profile::Symlinks::Refuse => frames::Symlinks::Refuse,
-        rgs_profile::Symlinks::WithinFolder => frames::Symlinks::WithinFolder,
-    };
-    o
-}
-
 /// Every camera's frames, matched into sets; `None` when a camera is a live `watch` source.
 fn batch_sources(plan: &RunPlan, opts: &RunOptions) -> Result<Option<Vec<FrameSet>>, RunError> {
     let mut per_camera = Vec::new();
@@ -187,12 +176,12 @@ fn batch_sources(plan: &RunPlan, opts: &RunOptions) -> Result<Option<Vec<FrameSe
                 }
                 Source::Mcap(m) => {
                     let limits = &plan.profile.classifier.frame_limits;
-                    let limits = frames::FrameLimits {
+                    let limits = rgs_sources::FrameLimits {
                         max_bytes: limits.max_bytes.get(),
                         max_pixels: limits.max_pixels.get(),
                     };
                     let bag = m.path.resolve(&plan.base);
-                    frames::mcap(&id, &bag, m.topic.as_str(), &limits).map_err(err)?
+                    rgs_sources::mcap(&id, &bag, m.topic.as_str(), &limits).map_err(err)?
                 }
                 Source::Watch(_) => return Ok(None),
             }
@@ -321,7 +310,7 @@ fn start_live(
             (_, None) => {
                 return Err(RunError::Frames {
                     camera: id,
-                    source: frames::FrameError::Io {
+                    source: frames::SourceError::Io {
                         path: plan.base.clone(),
                         source: std::io::Error::other(
                             "live mode needs every camera to be a `watch` source or a --frames folder",
@@ -330,7 +319,7 @@ fn start_live(
                 });
             }
         };
-        watches.push(frames::Watch::new(
+        watches.push(rgs_sources::Watch::new(
             &id,
             &dir,
             idle,

@@ -1,71 +1,27 @@
 //! The loop: for every frame set, analyse, decide, check the deadline, actuate, record
 //! (fsynced before the next set), and at the end the products.
 
-use super::actuate::STOPPING_OUTCOME;
-use super::analyse::{CameraFrame, SetFrame, analyse_set, analyse_set_with};
 use super::console::{CrewLog, config, live_frames};
 use super::outputs::{Retention, disk_full};
 use super::products::{write_overlay, write_products};
-use super::record::{Actuator, SetInfo, decide_set};
 use super::service::Notifier;
 use super::sources::Sets;
 use super::{OutputPaths, RunError, RunOptions, Survey};
-use crate::progress::Progress;
+use rgs_dispense::sink::Sink;
+use rgs_engine::actuate::STOPPING_OUTCOME;
+use rgs_engine::analyse::{
+    AnalysisFault, CameraFrame, SetFrame, analyse_set, analyse_set_with, camera_sides,
+};
+use rgs_engine::progress::Progress;
+use rgs_engine::record::{Actuator, SetInfo, decide_set};
+use rgs_engine::summary::RunSummary;
+use rgs_frames::{Frame, FrameSet};
 use rgs_infer::{Pipeline, PipelineOptions};
-use rgs_profile::{Side, TriggerSink};
-use rgs_survey::frames::{Frame, FrameSet};
-use rgs_survey::sink::Sink;
-use rgs_survey::*;
-use std::collections::BTreeMap;
+use rgs_log::*;
+use rgs_products::report;
+use rgs_profile::TriggerSink;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
-
-/// What a run did.
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct RunSummary {
-    /// Frame sets decided in this run.
-    pub sets: u64,
-    /// Frame sets already in the log when resuming.
-    pub resumed: u64,
-    /// Deploy decisions.
-    pub deploy_decisions: u64,
-    /// Devices dropped.
-    pub drops: u64,
-    /// Fail-safe decisions.
-    pub fail_safe: u64,
-    /// Frame sets dropped under backpressure.
-    pub dropped_sets: u64,
-    /// Frame sets whose decision was ready after the latency budget.
-    pub late: u64,
-    /// Late frame sets whose drop was not actuated (`vessel.on_late: skip`).
-    pub late_not_actuated: u64,
-    /// A policy plugin failed `max_consecutive_failures` frame sets in a row at least once.
-    pub alarm: bool,
-    /// Why the run ended before its frames did (`stop-run` with every dispenser empty).
-    pub stopped_early: Option<String>,
-    /// The execution provider in use.
-    pub provider: String,
-    /// Median ms of analysis + decision per frame set.
-    pub median_analysis_decision_ms: f64,
-    /// Median ms of the whole loop iteration (incl. actuation, record, fsync).
-    pub median_loop_ms: f64,
-    /// Median ms of the record write + fsync.
-    pub median_record_ms: f64,
-    /// Decode workers that read frames ahead of the model (0: on the loop's thread).
-    pub decode_workers: usize,
-    /// Frame sets decided while the crew held actuation from the console.
-    pub paused_sets: u64,
-    /// Where the live console listened (`--serve`).
-    pub console: Option<std::net::SocketAddr>,
-    /// Where the run wrote (with `--resume auto`, the run folder it chose).
-    pub outputs: Option<OutputPaths>,
-    /// The signal that stopped the run (`SIGTERM`, `SIGINT`), if one did.
-    pub stopped_by: Option<String>,
-    /// Why the run stopped for lack of disk space, if it did.
-    pub disk_full: Option<String>,
-    /// Overlays removed to keep the outputs under `outputs.retention`.
-    pub overlays_removed: u64,
-}
 
 /// The `STATUS=` line: sets done and drops.
 fn service_status(s: &RunSummary, resumed: u64) -> String {
@@ -261,7 +217,7 @@ impl Survey {
                 };
                 actuator.apply_held(&mut rec, &mut summary, held);
                 rec.latency_ms.record = last_record_ms;
-                rec.written_at_ms = super::record::now_ms();
+                rec.written_at_ms = rgs_engine::record::now_ms();
                 let tr = Instant::now();
                 match crew.log.append(&rec) {
                     Ok(()) => {}
@@ -375,7 +331,7 @@ impl Survey {
         if let Some(reason) = ended.filter(|_| summary.stopped_by.is_none()) {
             RunEnd {
                 records: skip + summary.sets,
-                ended_at_ms: super::record::now_ms(),
+                ended_at_ms: rgs_engine::record::now_ms(),
                 reason,
             }
             .write(&out.decision_log)?;
@@ -435,8 +391,11 @@ impl Survey {
         let frames = std::mem::take(&mut analysed.frames);
         let provider = self.provider();
         let mut info = SetInfo::of(seq, set, arrived.dropped_before);
-        if let Some(p) = position {
-            p.locate(&mut info);
+        if let Some(p) = position
+            && let Some((gps, fix)) = p.locate(info.seq, info.timestamp_ms, info.gps.is_some())
+        {
+            info.gps = Some(gps);
+            info.gps_fix = Some(fix);
         }
         let rec = decide_set(
             &self.plan,
@@ -475,23 +434,13 @@ fn pipeline_frame(
     set: &Arc<FrameSet>,
     index: usize,
     f: &Frame,
-) -> Result<rgs_infer::Analyzed, String> {
+) -> Result<rgs_infer::Analysed, AnalysisFault> {
     match pipeline.next(engine) {
         Some((job, r)) if Arc::ptr_eq(&job.set, set) && job.index == index => {
-            r.map_err(|e| e.to_string())
+            r.map_err(AnalysisFault::Pipeline)
         }
-        _ => Err(format!(
-            "frame {}: the decode pipeline lost its place (internal error)",
-            f.source
-        )),
+        _ => Err(AnalysisFault::LostPlace {
+            frame: f.source.clone(),
+        }),
     }
-}
-
-/// Each camera's side, as the profile places it.
-pub fn camera_sides(plan: &crate::plan::RunPlan) -> BTreeMap<String, Side> {
-    plan.profile
-        .cameras
-        .iter()
-        .map(|c| (c.id.to_string(), c.side))
-        .collect()
 }

@@ -1,7 +1,7 @@
 //! What `rgs --version` prints and every decision record's `runtime` says: the version, the
 //! commit it was built from, the WIT versions of `rgs:policy` it hosts, the ONNX Runtime.
 
-use rgs_survey::RuntimeInfo;
+use rgs_log::RuntimeInfo;
 
 /// The crate version.
 pub const VERSION: &str = env!("CARGO_PKG_VERSION");

@@ -20,9 +20,9 @@
 //! for both binaries: a latency budget of 10 minutes (so no set is late), `time_per_call_ms`
 //! raised, overlays off.
 
+use super::{AARCH64, X86_64, built, extract};
 use crate::common::skip::skip;
 use crate::common::{demo_frames, moorea_images, python, repo_root};
-use crate::{AARCH64, X86_64, built, extract};
 use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -329,8 +329,9 @@ fn aarch64_under_qemu_decides_as_x86_64_on_every_profile_kind() {
     extract(&arm.deb, &pkg);
     let share = pkg.join("usr/share/rgs");
 
-    // Frames: two demo frames and an unreadable one (the drop and fail-safe path), and six
-    // real Moorea photos (every 3rd of the sorted folder: sand, rubble and coral).
+    // Frames: two demo frames and an unreadable one (the drop and fail-safe path), and three
+    // real Moorea photos (every 6th of the sorted folder: sand, rubble and coral). Emulation
+    // takes about 50 s a frame for spatial aggregation, so the frames are few.
     let demo = tmp.path().join("demo");
     std::fs::create_dir_all(&demo).unwrap();
     demo_frames(&demo, 2, 20);
@@ -342,11 +343,16 @@ fn aarch64_under_qemu_decides_as_x86_64_on_every_profile_kind() {
         .filter(|p| p.extension().is_some_and(|e| e == "jpg"))
         .collect();
     photos.sort();
-    let six: Vec<&PathBuf> = photos.iter().step_by(3).take(6).collect();
-    assert_eq!(six.len(), 6, "six Moorea photos in {}", moorea.display());
+    let three: Vec<&PathBuf> = photos.iter().step_by(6).take(3).collect();
+    assert_eq!(
+        three.len(),
+        3,
+        "three Moorea photos in {}",
+        moorea.display()
+    );
     let real = tmp.path().join("moorea");
     std::fs::create_dir_all(&real).unwrap();
-    for p in &six {
+    for p in &three {
         std::fs::copy(p, real.join(p.file_name().unwrap())).unwrap();
     }
     let both = tmp.path().join("both");

@@ -104,7 +104,7 @@ fn tensorrt_then_cpu_falls_back_with_a_warning_and_the_log_records_cpu() {
     );
     assert!(stderr.contains("; provider cpu"), "{stderr}");
     let log = tmp.path().join("out/decisions.jsonl");
-    let recs = rgs_survey::read_log(&log).expect("log").records;
+    let recs = rgs_log::read_log(&log).expect("log").records;
     assert_eq!(recs.len(), 4);
     assert!(recs.iter().all(|r| r.provider.as_deref() == Some("cpu")));
 

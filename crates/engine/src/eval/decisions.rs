@@ -11,7 +11,6 @@ use crate::decide::{self, Policies};
 use crate::metrics::Confusion;
 use crate::plan::RunPlan;
 use rgs_policy_host::Plugin;
-use rgs_survey::report::plot::{self, PlotError, PrPoint};
 
 /// One point of the α sweep.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
@@ -214,48 +213,6 @@ pub fn pr_curve_csv(curve: &[ThresholdPoint]) -> String {
         ));
     }
     s
-}
-
-fn sweep_points(sweep: &[SweepPoint]) -> Vec<PrPoint> {
-    sweep
-        .iter()
-        .map(|p| PrPoint {
-            alpha: f64::from(p.alpha),
-            precision: p.precision,
-            recall: p.recall,
-        })
-        .collect()
-}
-
-fn threshold_points(curve: &[ThresholdPoint]) -> Vec<PrPoint> {
-    curve
-        .iter()
-        .map(|p| PrPoint {
-            alpha: f64::from(p.threshold),
-            precision: p.precision,
-            recall: p.recall,
-        })
-        .collect()
-}
-
-/// The α sweep as an SVG plot (recall on x, precision on y, α labels), drawn by plotters.
-pub fn sweep_svg(sweep: &[SweepPoint], title: &str) -> Result<String, PlotError> {
-    plot::pr_curve_svg(&sweep_points(sweep), title)
-}
-
-/// The same plot as [`sweep_svg`], as a PNG image.
-pub fn sweep_png(sweep: &[SweepPoint], title: &str) -> Result<Vec<u8>, PlotError> {
-    plot::pr_curve_png(&sweep_points(sweep), title)
-}
-
-/// The PR curve over the score threshold as an SVG plot (threshold labels).
-pub fn pr_curve_svg(curve: &[ThresholdPoint], title: &str) -> Result<String, PlotError> {
-    plot::threshold_pr_curve_svg(&threshold_points(curve), title)
-}
-
-/// The same plot as [`pr_curve_svg`], as a PNG image.
-pub fn pr_curve_png(curve: &[ThresholdPoint], title: &str) -> Result<Vec<u8>, PlotError> {
-    plot::threshold_pr_curve_png(&threshold_points(curve), title)
 }
 
 #[cfg(test)]

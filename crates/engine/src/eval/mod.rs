@@ -16,7 +16,7 @@
 use crate::decide::PolicyLoadError;
 use crate::metrics::Confusion;
 use crate::plan::RunPlan;
-use rgs_survey::{Analysis, CameraAnalysis};
+use rgs_log::{Analysis, CameraAnalysis};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
@@ -26,7 +26,7 @@ mod points;
 pub use coverage::{CoverageRow, coverage, coverage_mae, point_coverage};
 pub use decisions::{
     DecisionEval, FrameDecision, SweepPoint, ThresholdPoint, decisions, evaluate_decisions,
-    pr_curve, pr_curve_csv, pr_curve_png, pr_curve_svg, sweep_csv, sweep_png, sweep_svg,
+    pr_curve, pr_curve_csv, sweep_csv,
 };
 pub use points::{PointEval, PointSet, patches_from_points, point_window};
 
@@ -636,7 +636,7 @@ pub fn labelled_from_log(log: &Path, labels: &Path) -> Result<Vec<LabelledAnalys
         ));
     }
     let mut out = Vec::new();
-    for rec in rgs_survey::LogReader::open(log).map_err(|e| input_err(log, e))? {
+    for rec in rgs_log::LogReader::open(log).map_err(|e| input_err(log, e))? {
         let rec = rec.map_err(|e| input_err(log, e))?;
         let (Some(a), Some(f)) = (rec.analysis, rec.frames.first()) else {
             continue;

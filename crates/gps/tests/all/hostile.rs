@@ -4,7 +4,7 @@
 //! its track, never takes a fix out of reach of the fixes before it, and keeps its track in
 //! time order).
 
-mod common;
+use crate::common;
 
 use common::{DAY, DAY_MS, gga, rmc};
 use proptest::prelude::*;

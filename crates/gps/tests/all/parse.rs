@@ -1,7 +1,7 @@
 //! NMEA 0183 sentences in the format receivers send: GGA and RMC read, checksums verified,
 //! invalid fixes and corrupted sentences refused and counted, GGA dated across midnight.
 
-mod common;
+use crate::common;
 
 use common::{DAY, DAY_MS, corrupt, gga, rmc, sentence};
 use rgs_gps::{NmeaFeed, Sentence, SentenceError, parse_sentence};

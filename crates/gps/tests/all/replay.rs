@@ -2,7 +2,7 @@
 //! source: RMC + GGA per epoch (sometimes one datagram, sometimes two), a few corrupted
 //! checksums, a sentence without one, other kinds of sentence, and a 3-second dropout.
 
-mod common;
+use crate::common;
 
 use common::{DAY, DAY_MS, corrupt, gga, rmc, sentence};
 use rgs_gps::{GpsSource, NoFix, now_ms};

@@ -4,7 +4,7 @@
 
 #![allow(unsafe_code)]
 
-mod common;
+use crate::common;
 
 use common::{DAY, DAY_MS, corrupt, gga, rmc};
 use rgs_gps::GpsSource;

@@ -1,6 +1,6 @@
 //! Bad and unusual frames: each gives the right typed error naming the file, or is handled.
 
-mod common;
+use crate::common;
 
 use common::{run_python, tiny_cfg, write_test_image};
 use rgs_infer::{Engine, FrameError, InferError};

@@ -1,7 +1,7 @@
 //! The engine on real ONNX Runtime with generated models: contract checks, outputs, provider
 //! fallback, NaN outputs, library resolution.
 
-mod common;
+use crate::common;
 
 use common::{model, tiny_cfg, write_test_image};
 use rgs_infer::{Engine, InferError, Level, OutputKind, ProviderKind, ProviderSpec, Severity};
@@ -330,7 +330,7 @@ fn missing_onnxruntime_library_is_a_clear_error() {
     let out = std::process::Command::new(std::env::current_exe().unwrap())
         .args([
             "--exact",
-            "missing_onnxruntime_library_is_a_clear_error",
+            "engine::missing_onnxruntime_library_is_a_clear_error",
             "--nocapture",
         ])
         .env("RGS_INFER_CHILD", "1")

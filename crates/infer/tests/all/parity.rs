@@ -4,7 +4,7 @@
 //! models of `models/` (a random-weight model gives near-constant outputs that hide a
 //! misplaced cell). Prints max abs difference and argmax agreement.
 
-mod common;
+use crate::common;
 
 use common::{committed_model, moorea_images, run_python};
 use rgs_infer::{Engine, FrameAnalysis, InferenceConfig};

@@ -2,10 +2,12 @@
 //! input order, faults stay with their frame, and no more frames are taken than tensors are
 //! in circulation.
 
-mod common;
+use crate::common;
 
 use common::{tiny_cfg, write_test_image};
-use rgs_infer::{Engine, FrameFault, FrameInput, FrameJob, Loaded, Pipeline, PipelineOptions};
+use rgs_infer::{
+    Engine, FrameFault, FrameInput, FrameJob, FrameLoadError, Loaded, Pipeline, PipelineOptions,
+};
 use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -76,13 +78,13 @@ struct Counted {
 }
 
 impl FrameJob for Counted {
-    fn load<'a>(&'a self, _scratch: &'a mut Vec<u8>) -> Result<Loaded<'a>, String> {
+    fn load<'a>(&'a self, _scratch: &'a mut Vec<u8>) -> Result<Loaded<'a>, FrameLoadError> {
         self.loads.fetch_add(1, Ordering::SeqCst);
         if self.bytes.is_empty() {
-            return Err(format!(
+            return Err(FrameLoadError::new(format!(
                 "frame {}: the camera sent nothing",
                 self.name.display()
-            ));
+            )));
         }
         Ok(Loaded {
             name: &self.name,
@@ -130,7 +132,7 @@ fn frames_taken_are_bounded_by_the_depth_and_load_faults_stay_with_their_frame()
             let Err(FrameFault::Load(m)) = r else {
                 panic!("frame 5: {r:?}")
             };
-            assert_eq!(m, "frame mem5: the camera sent nothing");
+            assert_eq!(m.to_string(), "frame mem5: the camera sent nothing");
         } else {
             assert!(r.is_ok(), "frame {taken}: {r:?}");
         }

@@ -4,7 +4,7 @@
 //! research code (`np.array_split` chunk starts, floor(W / cols) x floor(H / rows) crops) give
 //! the same crop boxes, cell for cell, on odd and even frame sizes and grids.
 
-mod common;
+use crate::common;
 
 use common::run_python;
 use rgs_infer::preprocess::grid_cells;

@@ -3,7 +3,7 @@
 //! bytes, sleeps, poll lists, stream writes), and what a plugin says is cut and escaped
 //! before anyone logs it.
 
-mod common;
+use crate::common;
 
 use common::frame;
 use common::wat_plugins::{

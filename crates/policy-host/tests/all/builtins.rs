@@ -2,7 +2,7 @@
 //! metadata, profile checks, their cases files, and agreement with the same
 //! policy code compiled natively.
 
-mod common;
+use crate::common;
 
 use common::sdk::to_sdk;
 

@@ -3,7 +3,7 @@
 //! (`cargo xtask plugins` writes target-plugins/components/). On drift: if the
 //! change is intended, `cargo xtask plugins --bless` and update the pins.
 
-mod common;
+use crate::common;
 
 use common::{dist, workspace_root};
 

@@ -3,7 +3,7 @@
 //! refused at load), the error says what happened, and the next frame is decided
 //! normally. Prints the results as a table.
 
-mod common;
+use crate::common;
 
 use common::wat_plugins::{Parts, WASI_RANDOM, module_from, world_importing};
 use common::{WIT_V1, component, frame};

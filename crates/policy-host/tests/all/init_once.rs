@@ -4,7 +4,7 @@
 //! a frame writes reaches the next. A plugin the pre-initializer cannot handle, and a
 //! WASI plugin, keep running `init` per frame.
 
-mod common;
+use crate::common;
 
 use common::frame;
 use common::wat_plugins::{

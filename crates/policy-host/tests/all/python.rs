@@ -7,7 +7,7 @@
 //! (the workspace's one skip rule, `tests/common/skip.rs`); under `RGS_REQUIRE_DATA=1`
 //! (`.ci/run`) that is a failure.
 
-mod common;
+use crate::common;
 
 use common::skip::skip;
 use common::{frame, workspace_root};

@@ -1,7 +1,7 @@
 //! `rgs plugin new`: the generated crate builds, passes its own tests, becomes
 //! a component that the host loads, and decides.
 
-mod common;
+use crate::common;
 
 use common::{frame, workspace_root};
 use rgs_policy_host::{HostOptions, PluginConfig, PolicyHost, scaffold, sha256_hex};

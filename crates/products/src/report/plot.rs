@@ -6,15 +6,15 @@
 //! registered with plotters as `sans-serif`: no system font is looked up, so the plots come
 //! out the same on a vessel's computer as in CI.
 
-use crate::record::DecisionRecord;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 use plotters::style::{FontStyle, register_font};
+use rgs_log::DecisionRecord;
 use std::sync::OnceLock;
 
 // The bundled font, the overlays' own.
-use crate::overlay::FONT;
+use rgs_overlay::FONT;
 
 /// Plot errors.
 #[derive(Debug, thiserror::Error)]

@@ -27,7 +27,7 @@ impl<R: ReadAt> Lister<'_, R> {
         }
         let (first, clen) = match self.read(body, FIXED) {
             Ok(h) => (u64_at(h, 0), u64::from(u32_at(h, 28))),
-            Err(e) => return self.lost(None, e),
+            Err(e) => return self.lost(None, e.to_string()),
         };
         let t = Some(first);
         if body + FIXED + clen + 8 > avail {
@@ -38,7 +38,7 @@ impl<R: ReadAt> Lister<'_, R> {
                 String::from_utf8_lossy(&b[..clen as usize]).into_owned(),
                 u64_at(b, clen as usize),
             ),
-            Err(e) => return self.lost(t, e),
+            Err(e) => return self.lost(t, e.to_string()),
         };
         let records = body + FIXED + clen + 8;
         let records_end = records.checked_add(size).filter(|e| *e <= end);
@@ -79,7 +79,7 @@ impl<R: ReadAt> Lister<'_, R> {
             }
             let (opcode, rlen) = match self.read(pos, RECORD_HEAD) {
                 Ok(h) => (h[0], u64_at(h, 1)),
-                Err(e) => return self.lost(None, e),
+                Err(e) => return self.lost(None, e.to_string()),
             };
             let body = pos + RECORD_HEAD;
             match body.checked_add(rlen).filter(|e| *e <= avail) {

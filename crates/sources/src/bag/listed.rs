@@ -2,14 +2,14 @@
 //! analysed, and what could not be read as error frames.
 
 use super::{BagMessage, Entry, Found, Lister, ReadAt};
-use crate::frames::{Frame, FrameError, Payload, Refusal};
+use rgs_frames::{DeferredPayload, Frame, Payload, Refusal, SourceError};
 
 impl<R: ReadAt> Lister<'_, R> {
     /// The frames, in log-time order (file order for equal times; parts of the bag lost
     /// without a time last).
-    pub(super) fn frames(mut self, camera: &str) -> Result<Vec<Frame>, FrameError> {
+    pub(super) fn frames(mut self, camera: &str) -> Result<Vec<Frame>, SourceError> {
         if let Some(message) = self.not_images.take() {
-            return Err(FrameError::Message {
+            return Err(SourceError::Message {
                 path: self.path.to_path_buf(),
                 topic: self.topic.to_string(),
                 index: 0,
@@ -21,11 +21,11 @@ impl<R: ReadAt> Lister<'_, R> {
                 Some(Found {
                     entry: Entry::Lost(why),
                     ..
-                }) => FrameError::Mcap {
+                }) => SourceError::Mcap {
                     path: self.path.to_path_buf(),
                     message: why.clone(),
                 },
-                _ => FrameError::NoTopic {
+                _ => SourceError::NoTopic {
                     path: self.path.to_path_buf(),
                     topic: self.topic.to_string(),
                     available: self.topics.into_iter().collect::<Vec<_>>().join(", "),
@@ -56,13 +56,13 @@ impl<R: ReadAt> Lister<'_, R> {
                     (
                         name(Some(index - 1)),
                         if stamp_ms > 0 { Some(stamp_ms) } else { log_ms },
-                        Payload::Message(BagMessage {
+                        Payload::Deferred(DeferredPayload::new(BagMessage {
                             path: self.path.to_path_buf(),
                             at,
                             len,
                             kind,
                             limits: self.limits,
-                        }),
+                        })),
                     )
                 }
                 Entry::Damaged(why) => {

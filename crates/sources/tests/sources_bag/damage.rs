@@ -3,7 +3,7 @@
 //! the topic, the byte or the message and its log time, and every intact message is read.
 
 use super::{bag_frames, read};
-use rgs_survey::frames::{self, Frame, Payload};
+use rgs_frames::{Frame, Payload};
 use std::collections::BTreeMap;
 use std::path::Path;
 
@@ -22,7 +22,7 @@ fn damage_bag(n: u8, opts: mcap::WriteOptions) -> Vec<u8> {
         let mut img = vec![0xff, 0xd8];
         img.extend_from_slice(format!("CAM{i}").as_bytes());
         img.extend(std::iter::repeat_n(i, 2000));
-        let data = frames::encode_compressed_image(t as i64, "cam", "jpeg", &img);
+        let data = rgs_sources::encode_compressed_image(t as i64, "cam", "jpeg", &img);
         w.write_to_known_channel(
             &mcap::records::MessageHeader {
                 channel_id: cam,
@@ -173,11 +173,11 @@ fn a_message_over_the_frame_limits_is_refused_before_it_is_read() {
     let dir = tempfile::tempdir().expect("tempdir");
     let bag = damage_bag(3, mcap::WriteOptions::new().use_chunks(false));
     let p = write_bag(dir.path(), "b.mcap", &bag);
-    let limits = frames::FrameLimits {
+    let limits = rgs_sources::FrameLimits {
         max_bytes: 1000,
         max_pixels: 10,
     };
-    let fr = frames::mcap("cam", &p, "/cam", &limits).expect("frames");
+    let fr = rgs_sources::mcap("cam", &p, "/cam", &limits).expect("frames");
     assert_eq!(fr.len(), 3);
     for f in &fr {
         let Payload::Refused { reason } = &f.payload else {

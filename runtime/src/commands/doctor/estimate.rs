@@ -16,7 +16,7 @@
 //! - The GeoJSON track and the report are written at the end, [`PRODUCTS_PER_SET_BYTES`]
 //!   per set together (measured over 120 demo frames with GPS: 597 + 419 B per set).
 
-use rgs::plan::RunPlan;
+use rgs_engine::plan::RunPlan;
 use serde::Serialize;
 
 /// A survey day: less space than this many hours of output is a warning.

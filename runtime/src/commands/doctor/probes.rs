@@ -168,8 +168,18 @@ pub fn free_space(dir: &Path) -> std::io::Result<(u64, u64)> {
     ))
 }
 
+/// This process cannot create files in a folder.
+#[derive(Debug, thiserror::Error)]
+#[error("cannot create files in {}: {error}", dir.display())]
+pub struct NotWritable {
+    /// The folder.
+    pub dir: std::path::PathBuf,
+    /// Why.
+    pub error: std::io::Error,
+}
+
 /// Whether this process can create files in `dir` (a probe file, removed at once).
-pub fn writable(dir: &Path) -> Result<(), String> {
+pub fn writable(dir: &Path) -> Result<(), NotWritable> {
     let probe = dir.join(format!(".rgs-doctor-{}", std::process::id()));
     match std::fs::OpenOptions::new()
         .write(true)
@@ -180,7 +190,10 @@ pub fn writable(dir: &Path) -> Result<(), String> {
             let _ = std::fs::remove_file(&probe);
             Ok(())
         }
-        Err(e) => Err(format!("cannot create files in {}: {e}", dir.display())),
+        Err(error) => Err(NotWritable {
+            dir: dir.to_path_buf(),
+            error,
+        }),
     }
 }
 
@@ -367,7 +380,7 @@ pub fn trigger(t: &rgs_profile::TriggerSink, base: &Path) -> Reach {
                             Status::Ok,
                             format!("will be created under {}", dir.display()),
                         ),
-                        Err(e) => (Status::Fail, e),
+                        Err(e) => (Status::Fail, e.to_string()),
                     },
                     None => (Status::Fail, "no existing folder above it".to_string()),
                 }

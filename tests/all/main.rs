@@ -1,0 +1,20 @@
+//! The `rgs` binary's integration tests, one test binary for all of them (each module is one
+//! topic), so that wasmtime and ONNX Runtime are linked into one executable, not one per file.
+//! `tests/golden.rs` stays apart: it lists its cases itself (`harness = false`).
+
+#[path = "../common/mod.rs"]
+mod common;
+
+mod aarch64;
+mod ci_hooks;
+mod cli;
+mod console;
+mod eval;
+mod frames;
+mod gps;
+mod layout;
+mod sandbox;
+mod schema;
+mod service;
+mod shipped_profiles;
+mod survey;
