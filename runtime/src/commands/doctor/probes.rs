@@ -173,7 +173,7 @@ pub fn free_space(dir: &Path) -> std::io::Result<(u64, u64)> {
 #[error("cannot create files in {}: {error}", dir.display())]
 pub struct NotWritable {
     /// The folder.
-    pub dir: std::path::PathBuf,
+    pub dir: PathBuf,
     /// Why.
     pub error: std::io::Error,
 }
