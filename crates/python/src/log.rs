@@ -84,12 +84,11 @@ pub fn eval_decisions(
         let mut frames = Vec::new();
         for log in &logs {
             frames.extend(
-                rgs_engine::eval::labelled_from_log(log, &labels)
-                    .map_err(|e| crate::errors::rgs_err(&e))?,
+                rgs_engine::eval::labelled_from_log(log, &labels).map_err(|e| rgs_err(&e))?,
             );
         }
-        let (conf, sweep) = rgs_engine::eval::decisions(&plan.plan, &frames)
-            .map_err(|e| crate::errors::rgs_err(&e))?;
+        let (conf, sweep) =
+            rgs_engine::eval::decisions(&plan.plan, &frames).map_err(|e| rgs_err(&e))?;
         let d = conf.class(1);
         Ok(serde_json::json!({
             "kind": "decisions",
