@@ -41,8 +41,8 @@ CAMERA_OFFSET_M = {"down": 0.0, "port": 1.1, "starboard": -1.1}
 # the density ramps up over CORAL_EDGE_M inside each edge.
 CORAL_PATCHES = [
     (4.6, 9.6, -3.0, 3.0, 60.0),  # the coral-rich stretch that every camera crosses
-    (11.6, 12.6, 0.8, 1.8, 30.0),  # a head of coral off the port side
-    (1.0, 2.0, -2.0, -1.0, 30.0),  # and one off the starboard side at the start
+    (11.0, 13.6, 0.8, 2.2, 60.0),  # coral off the port side
+    (0.6, 3.2, -2.2, -0.8, 60.0),  # and off the starboard side at the start
 ]
 CORAL_EDGE_M = 0.3
 BACKGROUND_COLONIES_PER_M2 = 0.4
