@@ -89,20 +89,28 @@ fn workspace_root() -> PathBuf {
 }
 
 fn setup(root: &std::path::Path) -> Result<()> {
-    python::ensure_venv(root)?;
-    ort::ensure_onnxruntime(root)?;
-    cross::ensure_cross(root)?;
-    plugins::ensure_plugins(root)?;
-    examples::ensure_python_examples(root)?;
-    browser::ensure_chromium(root)?;
-    python::ensure_rgs_package(root)?;
+    util::timed("setup: the project venv", || python::ensure_venv(root))?;
+    util::timed("setup: ONNX Runtime", || ort::ensure_onnxruntime(root))?;
+    util::timed("setup: the aarch64 toolchain", || cross::ensure_cross(root))?;
+    util::timed("setup: the policy plugins", || {
+        plugins::ensure_plugins(root)
+    })?;
+    util::timed("setup: the Python plugin examples", || {
+        examples::ensure_python_examples(root)
+    })?;
+    util::timed("setup: Chromium", || browser::ensure_chromium(root))?;
+    util::timed("setup: the rgs Python package", || {
+        python::ensure_rgs_package(root)
+    })?;
     Ok(())
 }
 
 fn test(root: &std::path::Path, extra: &[String]) -> Result<()> {
     let cargo = util::cargo();
-    util::run(root, &cargo, &["fmt", "--all", "--", "--check"])?;
-    rings::command(root, &[])?;
+    util::timed("test: cargo fmt --check", || {
+        util::run(root, &cargo, &["fmt", "--all", "--", "--check"])
+    })?;
+    util::timed("test: import rings", || rings::command(root, &[]))?;
     if std::env::var_os("RGS_REQUIRE_DATA").is_none_or(|v| v != "1") {
         eprintln!(
             "xtask: RGS_REQUIRE_DATA is not 1: a test whose data (../shared/data), Chromium or Python plugin is absent skips with a SKIPPED line (.ci/run makes that a failure)"
@@ -125,31 +133,38 @@ fn test(root: &std::path::Path, extra: &[String]) -> Result<()> {
     // itself (`--profile dev`: no second full x86_64 build), made once the tests are built.
     let mut no_run = args.clone();
     no_run.extend(["--all-targets", "--no-run"]);
-    util::run_with_env(root, &cargo, &no_run, &env)?;
-    let started = std::time::Instant::now();
-    dist::command(root, &["--target".into(), cross::AARCH64.into()])?;
-    let host = dist_args::host_triple();
-    dist::command(
-        root,
-        &["--target".into(), host, "--profile".into(), "dev".into()],
-    )?;
-    eprintln!(
-        "xtask: packages for the tests built in {:.0} s",
-        started.elapsed().as_secs_f64()
-    );
-    util::run_with_env(root, &cargo, &args, &env)?;
+    util::timed("test: build and lint the tests", || {
+        util::run_with_env(root, &cargo, &no_run, &env)
+    })?;
+    util::timed("test: the aarch64 package", || {
+        dist::command(root, &["--target".into(), cross::AARCH64.into()])
+    })?;
+    util::timed("test: the x86_64 package of the test build", || {
+        let host = dist_args::host_triple();
+        dist::command(
+            root,
+            &["--target".into(), host, "--profile".into(), "dev".into()],
+        )
+    })?;
+    util::timed("test: cargo test --workspace", || {
+        util::run_with_env(root, &cargo, &args, &env)
+    })?;
     // training/ (Python): pytest, torch-only tests skip with their reason printed (-rs)
     let py = python::venv_python(root).to_string_lossy().to_string();
     let pytest = ["-m", "pytest", "training/tests", "-q", "-rs"];
     let training = root.join("training").display().to_string();
     let train_env = [("PYTHONPATH".to_string(), training)];
-    util::run_with_env(root, &py, &pytest, &train_env)?;
+    util::timed("test: pytest training/tests", || {
+        util::run_with_env(root, &py, &pytest, &train_env)
+    })?;
     // crates/python (the `rgs` package and rgs-batch on a local Ray cluster): the package
     // finds ONNX Runtime in the venv's `onnxruntime` itself, so ORT_DYLIB_PATH is not set.
     let rgs_bin = root.join("target").join("debug").join("rgs");
     let pkg_env = [("RGS_BIN".to_string(), rgs_bin.display().to_string())];
     let pkg = ["-m", "pytest", "crates/python/tests", "-q", "-rs"];
-    util::run_with_env(root, &py, &pkg, &pkg_env)?;
+    util::timed("test: pytest crates/python/tests", || {
+        util::run_with_env(root, &py, &pkg, &pkg_env)
+    })?;
     Ok(())
 }
 

@@ -51,3 +51,16 @@ pub fn is_root() -> bool {
         .map(|o| String::from_utf8_lossy(&o.stdout).trim() == "0")
         .unwrap_or(false)
 }
+
+/// Runs one step of a command and prints how long it took (`xtask: STEP took N s`), so that
+/// a CI log shows where its time went (docs/performance.md keeps the figures).
+pub fn timed<T>(step: &str, f: impl FnOnce() -> Result<T>) -> Result<T> {
+    let started = std::time::Instant::now();
+    let out = f();
+    let secs = started.elapsed().as_secs_f64();
+    match &out {
+        Ok(_) => eprintln!("xtask: {step} took {secs:.0} s"),
+        Err(_) => eprintln!("xtask: {step} failed after {secs:.0} s"),
+    }
+    out
+}
