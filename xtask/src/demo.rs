@@ -28,10 +28,28 @@ const OUT: &str = "out/demo";
 /// The Python packages the demo needs: ONNX Runtime's wheel and the frame generator's.
 const PACKAGES: &[&str] = &["onnxruntime", "numpy", "pillow"];
 
-/// `cargo xtask demo [rgs run arguments]`.
+/// `cargo xtask demo [rgs run arguments]`. The `rgs` build (most of a fresh clone's time)
+/// starts first and runs while the Python packages install and the frames are drawn.
 pub fn command(root: &Path, extra: &[String]) -> Result<()> {
-    setup(root)?;
-    frames::ensure(root)?;
+    let started = std::time::Instant::now();
+    eprintln!("xtask: building rgs (cargo build --package rgs) while the demo's inputs are made");
+    let mut build = std::process::Command::new(util::cargo())
+        .args(["build", "--quiet", "--package", "rgs"])
+        .current_dir(root)
+        .spawn()
+        .context("starting cargo build --package rgs")?;
+    let prepared = setup(root).and_then(|()| frames::ensure(root));
+    let built = build
+        .wait()
+        .context("waiting for cargo build --package rgs")?;
+    prepared?;
+    if !built.success() {
+        bail!("cargo build --package rgs failed ({built})");
+    }
+    eprintln!(
+        "xtask: rgs built and the demo's inputs made in {:.0} s",
+        started.elapsed().as_secs_f64()
+    );
     run(root, extra)
 }
 
