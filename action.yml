@@ -73,4 +73,5 @@ runs:
         echo "ORT_DYLIB_PATH=$lib" >> "$GITHUB_ENV"
     - name: rgs validate
       shell: bash
-      run: rgs validate --format github ${{ inputs.paths }}
+      # the cameras' folders are on the boat, not on the runner: --no-sources
+      run: rgs validate --no-sources --format github ${{ inputs.paths }}

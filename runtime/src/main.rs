@@ -137,6 +137,9 @@ fn main() -> ExitCode {
     match result {
         Ok(code) => code,
         Err(e) => {
+            if let Some(report) = commands::refusal_in(&e) {
+                commands::print_refusal(report);
+            }
             eprintln!("rgs: error: {}", error_chain(&e));
             ExitCode::from(2)
         }

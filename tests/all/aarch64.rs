@@ -359,7 +359,8 @@ fn the_amd64_package_installs_with_dpkg_validates_from_its_paths_and_is_removed(
             .filter(|p| p.ends_with(".yaml"))
             .collect();
         assert!(!profiles.is_empty());
-        let mut args = vec!["validate"];
+        // the installed profiles' cameras are the boat's: not on this machine
+        let mut args = vec!["validate", "--no-sources"];
         args.extend(profiles.iter().map(String::as_str));
         let v = installed(&args);
         ok(&v, "rgs validate /etc/rgs/*.yaml");

@@ -307,7 +307,11 @@ fn the_github_action_installs_the_released_rgs_and_annotates_a_bad_profile() {
     let default = inputs["onnxruntime-version"]["default"].as_str().unwrap();
     assert!(pinned.contains(&format!("onnxruntime=={default}")));
     let last = steps.last().unwrap()["run"].as_str().unwrap();
-    assert!(last.starts_with("rgs validate --format github"), "{last}");
+    // the cameras' folders are the boat's, not the runner's
+    assert!(
+        last.starts_with("rgs validate --no-sources --format github"),
+        "{last}"
+    );
 
     // The steps, run as a runner runs them, against the local tarball.
     let Some((tarball, sha)) = tarball() else {

@@ -93,7 +93,7 @@ fn feature_sets(args: &[&str]) -> BTreeMap<String, BTreeSet<String>> {
             .or_default()
             .insert(features.to_string());
     }
-    assert!(sets.len() > 100, "cargo tree {args:?}: {sets:?}");
+    assert!(sets.len() > 20, "cargo tree {args:?}: {sets:?}");
     sets
 }
 

@@ -13,6 +13,8 @@ mod eval;
 mod frames;
 mod gps;
 mod layout;
+mod one_door;
+mod plugin_build;
 mod sandbox;
 mod schema;
 mod service;

@@ -195,7 +195,12 @@ fn shipped_profiles_have_no_error_but_the_artifacts_later_issues_add() {
     // (issue 6, blocked): for those two profiles a missing model is the only error allowed.
     // Every other profile must be clean.
     let root = repo_root();
-    let out = run_in(&root, &["validate", "--format", "json", "profiles"]);
+    // Their cameras read demo/frames/, which `cargo xtask demo` makes; each profile runs on
+    // those frames in tests/all/shipped_profiles.rs.
+    let out = run_in(
+        &root,
+        &["validate", "--no-sources", "--format", "json", "profiles"],
+    );
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
     let mut unexpected = Vec::new();
     for f in v["files"].as_array().expect("files") {

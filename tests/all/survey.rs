@@ -695,11 +695,19 @@ fn a_run_that_cannot_start_says_why_once() {
     let o = rgs_run(&profile, &[]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
-    let line = err
+    // the validator's finding, at the camera's key, names the folder
+    let finding = err
         .lines()
-        .find(|l| l.starts_with("rgs: error:"))
-        .unwrap_or_else(|| panic!("an error line: {err}"));
-    assert!(line.contains("no-such-frames"), "{line}");
+        .find(|l| l.starts_with("error[missing-source]"))
+        .unwrap_or_else(|| panic!("a finding: {err}"));
+    assert!(finding.contains("no-such-frames"), "{finding}");
+    assert!(err.contains("(at `cameras[0].source.folder`)"), "{err}");
+    let errors: Vec<&str> = err
+        .lines()
+        .filter(|l| l.starts_with("rgs: error:"))
+        .collect();
+    assert_eq!(errors.len(), 1, "said once: {err}");
+    let line = errors[0];
     let mut parts: Vec<&str> = line.split(": ").collect();
     let n = parts.len();
     parts.sort();

@@ -3,6 +3,7 @@
 //! actuating policy and the shadows (each in a fresh sandbox), and applies the runtime's
 //! fail-safe rule (no analysis, or a missing camera when the profile says so) once.
 
+use crate::admit;
 use crate::plan::{PolicySpec, RunPlan};
 use rgs_log::{Analysis, PolicyDecision, SideDecision};
 use rgs_policy_host::{Camera as WitCamera, FrameAnalysis as WitAnalysis, Plugin, PolicyHost};
@@ -14,15 +15,11 @@ pub enum PolicyLoadError {
     /// The policy host (wasmtime engine, epoch ticker) could not start.
     #[error("policy host: {0}")]
     Host(rgs_policy_host::LoadError),
-    /// A plugin could not be loaded.
-    #[error("{key}: {source}")]
-    Plugin {
-        /// Key path of the policy in the profile.
-        key: String,
-        /// Why.
-        #[source]
-        source: rgs_policy_host::LoadError,
-    },
+    /// A policy did not load, or cannot run this profile (its classifier level, α): the
+    /// profile is refused with the findings `rgs validate` reports for it
+    /// ([`crate::admit`]), file:line:column and key path.
+    #[error("{} is not a valid profile ({} error(s) of its policies); run `rgs validate {}` for the same report", .0.name, .0.errors(), .0.name)]
+    Refused(Box<crate::file_report::FileReport>),
 }
 
 /// A loaded policy and its profile entry.
@@ -57,22 +54,37 @@ pub struct Decided {
 }
 
 impl Policies {
-    /// Loads every policy of a plan from its verified bytes.
+    /// Loads every policy of a plan from its verified bytes and admits it as `rgs validate`
+    /// does ([`crate::admit`]): a policy that does not load, or cannot run the profile's
+    /// classifier level or α, refuses the profile with every such finding.
     pub fn load(plan: &RunPlan) -> Result<Policies, PolicyLoadError> {
         let host = PolicyHost::new(rgs_policy_host::HostOptions::default())
             .map_err(PolicyLoadError::Host)?;
         let mut list = Vec::with_capacity(plan.policies.len());
+        let mut findings = Vec::new();
+        let level = plan.profile.classifier.level;
         for spec in &plan.policies {
-            let plugin = host
-                .load(&spec.config)
-                .map_err(|source| PolicyLoadError::Plugin {
-                    key: format!("{}.policy", spec.key),
-                    source,
-                })?;
-            list.push(Policy {
-                spec: spec.clone(),
-                plugin,
-            });
+            match host.load(&spec.config) {
+                Ok(plugin) => {
+                    findings.extend(admit::profile_diagnostic(
+                        &plan.document,
+                        spec,
+                        level,
+                        &plugin,
+                    ));
+                    list.push(Policy {
+                        spec: spec.clone(),
+                        plugin,
+                    });
+                }
+                Err(e) => findings.extend(admit::load_diagnostics(&plan.document, spec, &e)),
+            }
+        }
+        if !findings.is_empty() {
+            return Err(PolicyLoadError::Refused(admit::refusal(
+                &plan.report,
+                findings,
+            )));
         }
         Ok(Policies {
             list,

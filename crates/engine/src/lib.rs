@@ -6,6 +6,7 @@
 //! ([`eval`], [`metrics`]).
 
 pub mod actuate;
+pub mod admit;
 pub mod analyse;
 pub mod batch;
 pub mod decide;

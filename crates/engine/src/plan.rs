@@ -60,6 +60,11 @@ pub struct RunPlan {
     pub hashes: rgs_log::Hashes,
     /// Warnings of the semantic pass (a plan has no errors).
     pub warnings: Vec<rgs_profile::Diagnostic>,
+    /// The semantic pass's report (the text, the warnings): what a refusal at a later
+    /// stage of the door ([`crate::admit`]) adds its findings to.
+    pub report: FileReport,
+    /// Where each key of the profile was written, for those findings' line:column.
+    pub document: rgs_profile::yaml::Document,
 }
 
 impl RunPlan {
@@ -69,8 +74,23 @@ impl RunPlan {
     }
 }
 
-/// Loads, checks and plans a profile; a profile with any error does not get a plan.
+/// Loads, checks and plans a profile; a profile with any error does not get a plan. The
+/// cameras' sources are not checked (what replays a log or evaluates labelled frames does
+/// not read them): [`prepare_to_survey`] for what does.
 pub fn prepare(input: &ProfileInput) -> Result<RunPlan, PlanError> {
+    prepare_with(input, rgs_profile::SemanticOptions::default())
+}
+
+/// [`prepare`] for a survey (`rgs run`): the cameras' sources are checked too, as `rgs
+/// validate` checks them, so a folder that does not exist is refused at its key's line.
+pub fn prepare_to_survey(input: &ProfileInput) -> Result<RunPlan, PlanError> {
+    prepare_with(input, rgs_profile::SemanticOptions::with_sources())
+}
+
+fn prepare_with(
+    input: &ProfileInput,
+    opts: rgs_profile::SemanticOptions,
+) -> Result<RunPlan, PlanError> {
     let loaded = match rgs_profile::load(input) {
         Ok(l) => l,
         Err(LoadError::Read(e)) => return Err(PlanError::Read(e)),
@@ -78,7 +98,7 @@ pub fn prepare(input: &ProfileInput) -> Result<RunPlan, PlanError> {
             return Err(PlanError::Rejected(Box::new(FileReport::unloadable(*u))));
         }
     };
-    let checked = rgs_profile::check_profile(loaded);
+    let checked = rgs_profile::check_profile_with(loaded, opts);
     let path = match input {
         ProfileInput::File(p) => Some(p.clone()),
         ProfileInput::Stdin => None,
@@ -116,6 +136,7 @@ pub fn plan(checked: Checked, profile_path: Option<PathBuf>) -> Result<RunPlan, 
         .pinned("decision.policy")
         .map(|p| p.sha256.clone())
         .unwrap_or_default();
+    let report = FileReport::checked(&checked);
     let Checked {
         loaded,
         diagnostics,
@@ -134,6 +155,8 @@ pub fn plan(checked: Checked, profile_path: Option<PathBuf>) -> Result<RunPlan, 
         inference,
         policies,
         warnings: diagnostics,
+        report,
+        document: loaded.document,
     })
 }
 

@@ -5,7 +5,7 @@
 //! the output formats in [`crate::report`] render them.
 
 use crate::file_report::FileReport;
-use crate::plan;
+use crate::{admit, plan};
 use rgs_profile::{Checked, Diagnostic, Pass, SourceText};
 use std::path::{Path, PathBuf};
 
@@ -17,6 +17,9 @@ pub struct ValidateOptions {
     pub schema_only: bool,
     /// Explicit ONNX Runtime library for the model checks.
     pub ort_dylib: Option<PathBuf>,
+    /// Skip checking that the cameras' sources exist (`--no-sources`: a machine that is not
+    /// the boat). `rgs run` always checks them.
+    pub no_sources: bool,
 }
 
 /// One input as given on the command line.
@@ -140,7 +143,12 @@ pub fn validate_source_with(
             notes: Vec::new(),
         };
     }
-    let checked = rgs_profile::check_profile(loaded);
+    let semantic = if opts.no_sources {
+        rgs_profile::SemanticOptions::default()
+    } else {
+        rgs_profile::SemanticOptions::with_sources()
+    };
+    let checked = rgs_profile::check_profile_with(loaded, semantic);
     let mut report = FileReport::checked(&checked);
     if let Some(cfg) = plan::inference_config(&checked) {
         model_checks(
@@ -407,21 +415,6 @@ fn contract_key(field: &str) -> &'static str {
     }
 }
 
-/// A JSON Pointer inside the settings (`/a/0/b`) as a profile key path suffix (`.a[0].b`).
-fn pointer_to_path(pointer: &str) -> String {
-    let mut out = String::new();
-    for seg in pointer.split('/').skip(1) {
-        let seg = seg.replace("~1", "/").replace("~0", "~");
-        if !seg.is_empty() && seg.bytes().all(|b| b.is_ascii_digit()) {
-            out.push_str(&format!("[{seg}]"));
-        } else {
-            out.push('.');
-            out.push_str(&seg);
-        }
-    }
-    out
-}
-
 /// Pass 3 (plugins): every policy loads, its WIT version is accepted, it supports the
 /// profile's level, its settings are accepted and α is there when it needs it.
 fn plugin_checks(
@@ -460,9 +453,8 @@ fn plugin_checks(
         }
     }
     let Some(host) = host.as_ref() else { return };
-    let level = plan::wit_level(checked.profile().classifier.level);
+    let level = checked.profile().classifier.level;
     for spec in specs {
-        let key = format!("{}.policy", spec.key);
         let pkey = plugin_key(&spec.config);
         if !plugins.contains_key(&pkey) {
             loads.plugins += 1;
@@ -480,38 +472,14 @@ fn plugin_checks(
                 }
                 // Not kept: the message names the file.
                 Err(e) => {
-                    let code = match &e {
-                        rgs_policy_host::LoadError::UnsupportedWitVersion { .. } => {
-                            "plugin-wit-version"
-                        }
-                        _ => "plugin-unloadable",
-                    };
-                    let at = if matches!(e, rgs_policy_host::LoadError::Init { .. }) {
-                        format!("{}.settings", spec.key)
-                    } else {
-                        key.clone()
-                    };
-                    out.push(
-                        Diagnostic::error(Pass::Plugin, code, &at, e.to_string())
-                            .at(doc.position_of(&at)),
-                    );
+                    out.extend(admit::load_diagnostics(doc, &spec, &e));
                     continue;
                 }
             }
         }
         match &plugins[&pkey] {
             Err(Rejected { name, problems }) => {
-                for pr in problems {
-                    let at = format!("{}.settings{}", spec.key, pointer_to_path(&pr.pointer));
-                    let msg = format!(
-                        "the setting does not match the schema that plugin `{name}` declares: {}",
-                        pr.message
-                    );
-                    out.push(
-                        Diagnostic::error(Pass::Plugin, "plugin-settings", &at, msg)
-                            .at(doc.value_position_of(&at)),
-                    );
-                }
+                out.extend(admit::settings_diagnostics(doc, &spec, name, problems));
             }
             Ok(plugin) => {
                 let m = plugin.metadata();
@@ -523,19 +491,7 @@ fn plugin_checks(
                     plugin.wit_version()
                 ));
                 // The profile's own level and alpha, checked against the plugin every time.
-                if let Err(e) = plugin.check_profile(level, spec.alpha) {
-                    let at = match e {
-                        rgs_policy_host::ProfileCheckError::Level { .. } => {
-                            "classifier.level".to_string()
-                        }
-                        _ => format!("{}.alpha", spec.key),
-                    };
-                    let pos = doc.position_of(&at);
-                    out.push(
-                        Diagnostic::error(Pass::Plugin, "plugin-profile", &at, e.to_string())
-                            .at(pos),
-                    );
-                }
+                out.extend(admit::profile_diagnostic(doc, &spec, level, plugin));
             }
         }
     }

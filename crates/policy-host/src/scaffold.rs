@@ -163,20 +163,80 @@ cases:
     expect: {deploy: false, score: 0.45}
 "#;
 
-/// Writes a new plugin crate `dir` (which must not exist) depending on the SDK at `sdk`.
-/// Returns the files written.
-pub fn new_plugin(dir: &Path, name: &str, sdk: &Path) -> Result<Vec<PathBuf>, ScaffoldError> {
+/// The SDK a new plugin crate depends on.
+#[derive(Debug, Clone, Copy)]
+pub enum Sdk<'a> {
+    /// An SDK crate already on this machine (`rgs plugin new --sdk DIR`: a checkout's
+    /// `plugins/sdk`).
+    At(&'a Path),
+    /// The SDK and its WIT as this `rgs` was built with them, written beside the plugin
+    /// (`DIR/rgs-sdk/`): a scaffold that builds with nothing but `rgs` and cargo.
+    Bundled,
+}
+
+/// The SDK's files as built into `rgs`, and where they go under `DIR/rgs-sdk/` (the SDK's
+/// `wit_bindgen::generate!` reads `../wit/v1.0.0` from its own crate folder).
+const BUNDLED_SDK: [(&str, &str); 4] = [
+    ("sdk/Cargo.toml", SDK_MANIFEST),
+    (
+        "sdk/src/lib.rs",
+        include_str!("../../../plugins/sdk/src/lib.rs"),
+    ),
+    (
+        "sdk/src/types.rs",
+        include_str!("../../../plugins/sdk/src/types.rs"),
+    ),
+    (
+        "wit/v1.0.0/policy.wit",
+        include_str!("../../../plugins/wit/v1.0.0/policy.wit"),
+    ),
+];
+
+/// The SDK's manifest outside the RGS workspace: the workspace's pins written out (a test,
+/// `bundled_sdk_manifest_matches_the_workspace`, fails when they drift).
+pub const SDK_MANIFEST: &str = r#"[package]
+name = "rgs-policy-sdk"
+description = "SDK for RGS decision-policy plugins (WebAssembly components, WIT rgs:policy@1.0.0)"
+version = "0.1.0"
+edition = "2024"
+license = "Apache-2.0"
+publish = false
+
+[dependencies]
+wit-bindgen = { version = "=0.60.0", default-features = false, features = ["macros", "realloc", "std"] }
+thiserror = "2"
+"#;
+
+/// Writes a new plugin crate `dir` (which must not exist) depending on `sdk` (with
+/// [`Sdk::Bundled`], the SDK is written under `dir/rgs-sdk/`). Returns the files written.
+pub fn new_plugin(dir: &Path, name: &str, sdk: Sdk<'_>) -> Result<Vec<PathBuf>, ScaffoldError> {
     check_name(name)?;
     if dir.exists() {
         return Err(ScaffoldError::Exists(dir.to_path_buf()));
     }
-    let sdk = sdk.canonicalize().map_err(io(sdk))?;
+    let mut written = Vec::new();
+    let sdk_dep = match sdk {
+        Sdk::At(path) => {
+            let path = path.canonicalize().map_err(io(path))?;
+            format!("{:?}", path.display().to_string())
+        }
+        Sdk::Bundled => {
+            for (rel, text) in BUNDLED_SDK {
+                let path = dir.join("rgs-sdk").join(rel);
+                if let Some(parent) = path.parent() {
+                    std::fs::create_dir_all(parent).map_err(io(parent))?;
+                }
+                std::fs::write(&path, text).map_err(io(&path))?;
+                written.push(path);
+            }
+            "\"rgs-sdk/sdk\"".to_string()
+        }
+    };
     let cargo = format!(
         "[package]\nname = \"{name}\"\nversion = \"0.1.0\"\nedition = \"2024\"\npublish = false\n\n\
          [lib]\ncrate-type = [\"cdylib\", \"rlib\"]\n\n\
-         [dependencies]\nrgs-policy-sdk = {{ path = {:?} }}\nthiserror = \"2\"\n\n\
-         # A standalone crate, not a member of an enclosing workspace.\n[workspace]\n",
-        sdk.display().to_string()
+         [dependencies]\nrgs-policy-sdk = {{ path = {sdk_dep} }}\nthiserror = \"2\"\n\n\
+         # A standalone crate, not a member of an enclosing workspace.\n[workspace]\n"
     );
     let readme = format!(
         "# {name}\n\nAn RGS decision-policy plugin (WIT `rgs:policy@1.0.0`).\n\n\
@@ -196,7 +256,6 @@ pub fn new_plugin(dir: &Path, name: &str, sdk: &Path) -> Result<Vec<PathBuf>, Sc
         (dir.join(".gitignore"), "/target/\n/*.wasm\n".to_string()),
     ];
     std::fs::create_dir_all(dir.join("src")).map_err(io(dir))?;
-    let mut written = Vec::new();
     for (path, text) in files {
         std::fs::write(&path, text).map_err(io(&path))?;
         written.push(path);
@@ -206,7 +265,14 @@ pub fn new_plugin(dir: &Path, name: &str, sdk: &Path) -> Result<Vec<PathBuf>, Sc
 
 /// Builds the plugin crate at `dir` for wasm32-unknown-unknown (release) and
 /// writes its component as `<dir>/<crate name>.wasm`. Returns that path.
+///
+/// `dir` may be relative (to the current directory; cargo runs inside it, so it is made
+/// absolute first). The target folder is `target_dir`, else `CARGO_TARGET_DIR` (a folder
+/// shared by several plugins keeps each new one from being another cold build), else
+/// `<dir>/target`. Cargo's output is shown as it builds; when it fails, its `error` lines
+/// (or its last lines) are the error's message.
 pub fn build_component(dir: &Path, target_dir: Option<&Path>) -> Result<PathBuf, ScaffoldError> {
+    let dir = &std::path::absolute(dir).map_err(io(dir))?;
     let berr = |message: String| ScaffoldError::Build {
         dir: dir.to_path_buf(),
         message,
@@ -226,10 +292,14 @@ pub fn build_component(dir: &Path, target_dir: Option<&Path>) -> Result<PathBuf,
         })
         .ok_or_else(|| berr("Cargo.toml has no package name".to_string()))?;
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".to_string());
-    let target = target_dir
+    let target = match target_dir
         .map(Path::to_path_buf)
-        .unwrap_or_else(|| dir.join("target"));
-    let status = Command::new(&cargo)
+        .or_else(|| std::env::var_os("CARGO_TARGET_DIR").map(PathBuf::from))
+    {
+        Some(t) => std::path::absolute(&t).map_err(io(&t))?,
+        None => dir.join("target"),
+    };
+    let mut child = Command::new(&cargo)
         .args([
             "build",
             "--release",
@@ -239,11 +309,25 @@ pub fn build_component(dir: &Path, target_dir: Option<&Path>) -> Result<PathBuf,
         ])
         .arg(&target)
         .current_dir(dir)
-        .status()
+        .stderr(std::process::Stdio::piped())
+        .spawn()
         .map_err(|e| berr(format!("cannot run {cargo}: {e}")))?;
+    let diagnostics = child
+        .stderr
+        .take()
+        .map(echo_keeping_errors)
+        .unwrap_or_default();
+    let status = child
+        .wait()
+        .map_err(|e| berr(format!("waiting for {cargo}: {e}")))?;
     if !status.success() {
+        let hint = if diagnostics.contains("wasm32-unknown-unknown") {
+            "\n(is the rustup target installed? rustup target add wasm32-unknown-unknown)"
+        } else {
+            ""
+        };
         return Err(berr(format!(
-            "cargo build failed ({status}); is the rustup target installed? (rustup target add wasm32-unknown-unknown)"
+            "cargo build failed ({status}):\n{diagnostics}{hint}"
         )));
     }
     let core_path = target
@@ -255,4 +339,29 @@ pub fn build_component(dir: &Path, target_dir: Option<&Path>) -> Result<PathBuf,
     let out = dir.join(format!("{name}.wasm"));
     std::fs::write(&out, component).map_err(io(&out))?;
     Ok(out)
+}
+
+/// Copies cargo's stderr to ours line by line as it comes, and returns what a failure's
+/// message needs of it: every line from an `error` on (cargo's own error text), or the last
+/// 20 lines when no line starts with `error`.
+fn echo_keeping_errors(stderr: impl std::io::Read) -> String {
+    use std::io::BufRead;
+    let mut errors: Vec<String> = Vec::new();
+    let mut last: std::collections::VecDeque<String> = std::collections::VecDeque::new();
+    for line in std::io::BufReader::new(stderr).lines() {
+        let Ok(line) = line else { break };
+        eprintln!("{line}");
+        if (!errors.is_empty() || line.trim_start().starts_with("error")) && errors.len() < 200 {
+            errors.push(line.clone());
+        }
+        if last.len() == 20 {
+            last.pop_front();
+        }
+        last.push_back(line);
+    }
+    if errors.is_empty() {
+        last.into_iter().collect::<Vec<_>>().join("\n")
+    } else {
+        errors.join("\n")
+    }
 }

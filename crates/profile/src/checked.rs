@@ -155,14 +155,15 @@ impl Checked {
     }
 }
 
-/// Pass 2: what the profile means, and every pin verified against the bytes read (kept).
+/// Pass 2: what the profile means and every pin verified against the bytes read (kept); not
+/// the cameras' sources ([`check_with`] and [`SemanticOptions::with_sources`] for those).
 pub fn check(loaded: Loaded) -> Checked {
-    let report = crate::semantic::check(
-        &loaded.profile,
-        &loaded.document,
-        &loaded.base_dir,
-        SemanticOptions { check_files: true },
-    );
+    check_with(loaded, SemanticOptions::default())
+}
+
+/// [`check`] with options: the cameras' sources too, for `rgs run` and `rgs validate`.
+pub fn check_with(loaded: Loaded, opts: SemanticOptions) -> Checked {
+    let report = crate::semantic::check(&loaded.profile, &loaded.document, &loaded.base_dir, opts);
     Checked {
         loaded,
         diagnostics: report.diagnostics,

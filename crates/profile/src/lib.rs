@@ -9,6 +9,7 @@
 pub mod checked;
 pub mod diagnostic;
 pub mod gps;
+pub mod hints;
 pub mod load;
 pub mod model;
 pub mod newtypes;
@@ -19,7 +20,8 @@ pub mod semantic;
 pub mod yaml;
 
 pub use checked::{
-    Checked, LoadError, Loaded, ProfileInput, Unloadable, check as check_profile, load, load_source,
+    Checked, LoadError, Loaded, ProfileInput, Unloadable, check as check_profile,
+    check_with as check_profile_with, load, load_source,
 };
 pub use diagnostic::{Diagnostic, Pass, Position, Severity};
 pub use gps::{Gps, GpsError, GpsInput, MaxSpeedMps, NmeaSerial, NmeaUdp, SenderAddr};

@@ -5,6 +5,7 @@
 //! parser runs under the budgets of [`crate::yaml`].
 
 use crate::diagnostic::{Diagnostic, Pass, Position};
+use crate::hints;
 use crate::model::Profile;
 use crate::yaml::{self, Document, MAX_PROFILE_BYTES};
 use std::io::Read;
@@ -237,8 +238,13 @@ pub fn parse(text: &str) -> Result<ParsedProfile, Diagnostic> {
         )
         .at(Some(Position { line: 1, column: 1 })));
     }
-    let document = yaml::parse(text)
-        .map_err(|e| Diagnostic::error(Pass::Read, "yaml", "", e.message).at(e.position))?;
+    let document = yaml::parse(text).map_err(|e| {
+        let message = match hints::yaml_hint(&e.message, text, e.position) {
+            Some(hint) => format!("{} (hint: {hint})", e.message),
+            None => e.message,
+        };
+        Diagnostic::error(Pass::Read, "yaml", "", message).at(e.position)
+    })?;
     if !document.value.is_object() {
         return Err(Diagnostic::error(
             Pass::Schema,
@@ -281,14 +287,18 @@ fn shape_error(doc: &Document, e: serde_path_to_error::Error<serde_json::Error>)
         } else {
             yaml::join_key(&path, &field)
         };
-        let expected = raw
-            .split_once(", expected ")
-            .map(|(_, rest)| format!(" (expected {})", rest))
+        let expected = raw.split_once(", expected ").map(|(_, rest)| rest);
+        let guess = expected
+            .and_then(|rest| hints::did_you_mean(&field, &hints::backticked(rest)))
+            .map(|g| format!(": did you mean `{g}`?"))
+            .unwrap_or_default();
+        let expected = expected
+            .map(|rest| format!(" (expected {rest})"))
             .unwrap_or_default();
         path = key_path.clone();
         (
             "unknown-key",
-            format!("unknown key `{field}`{expected}"),
+            format!("unknown key `{field}`{guess}{expected}"),
             key_path,
         )
     } else if let Some(field) = between(&raw, "missing field `", "`") {
@@ -298,7 +308,16 @@ fn shape_error(doc: &Document, e: serde_path_to_error::Error<serde_json::Error>)
             path.clone(),
         )
     } else if raw.starts_with("unknown variant") {
-        ("unknown-value", tidy(&raw), path.clone())
+        let guess = between(&raw, "unknown variant `", "`").and_then(|v| {
+            let (_, rest) = raw.split_once(", expected ")?;
+            hints::did_you_mean(&v, &hints::backticked(rest))
+                .map(|g| format!(" (did you mean `{g}`?)"))
+        });
+        (
+            "unknown-value",
+            format!("{}{}", tidy(&raw), guess.unwrap_or_default()),
+            path.clone(),
+        )
     } else if raw.starts_with("invalid type")
         || raw.starts_with("invalid value")
         || raw.starts_with("invalid length")

@@ -3,7 +3,7 @@
 //! and the line it is on; all findings are collected, not just the first.
 
 use crate::diagnostic::{Diagnostic, Pass};
-use crate::model::{FileRef, Fusion, Level, Profile, Side};
+use crate::model::{FileRef, Fusion, Level, Profile, Side, Source};
 use crate::yaml::Document;
 use sha2::{Digest, Sha256};
 use std::collections::{BTreeMap, BTreeSet};
@@ -16,11 +16,29 @@ use std::sync::Arc;
 pub struct SemanticOptions {
     /// Check that referenced files exist and match their sha256 (off for schema-only runs).
     pub check_files: bool,
+    /// Check that each camera's source exists (a folder, list or bag that is missing is an
+    /// error, one with no frame a warning): on for what reads the cameras (`rgs run`) and
+    /// for `rgs validate` (but `--no-sources`, on a machine that is not the boat); off for
+    /// what reads a log or labelled frames instead (`replay`, `eval`, `analyze`, Python).
+    pub check_sources: bool,
+}
+
+impl SemanticOptions {
+    /// Every check, the cameras' sources included: what `rgs run` and `rgs validate` do.
+    pub fn with_sources() -> SemanticOptions {
+        SemanticOptions {
+            check_files: true,
+            check_sources: true,
+        }
+    }
 }
 
 impl Default for SemanticOptions {
     fn default() -> Self {
-        SemanticOptions { check_files: true }
+        SemanticOptions {
+            check_files: true,
+            check_sources: false,
+        }
     }
 }
 
@@ -70,6 +88,9 @@ pub fn check(
     c.dispenser_and_outputs(profile);
     if opts.check_files {
         c.files(profile);
+        if opts.check_sources {
+            c.sources(profile);
+        }
     }
     c.report
 }
@@ -160,13 +181,33 @@ impl Checker<'_> {
             ),
             _ => {}
         }
-        if v.speed_mps.get() > 10.0 {
+        // A unit slip is the likely cause: 3.6 km/h is 1 m/s.
+        if v.speed_mps.get() > 3.0 {
             self.warning(
                 "fast-vessel",
                 "vessel.speed_mps",
                 format!(
-                    "{} m/s is fast for a survey (the paper: about 1 m/s); check the unit is metres per second",
-                    v.speed_mps.get()
+                    "{} m/s ({:.1} knots) is fast for a survey (the paper: about 1 m/s): is this km/h? In m/s it is {:.2}",
+                    v.speed_mps.get(),
+                    v.speed_mps.get() * 3600.0 / 1852.0,
+                    v.speed_mps.get() / 3.6
+                ),
+            );
+        }
+        // Reading, analysing and deciding a frame set takes time on any machine.
+        if let Some(budget) = v.effective_latency_budget_ms()
+            && budget < MIN_PLAUSIBLE_BUDGET_MS
+        {
+            let key = if v.latency_budget_ms.is_some() {
+                "vessel.latency_budget_ms"
+            } else {
+                "vessel.footprint_along_track_m"
+            };
+            self.warning(
+                "no-time-to-decide",
+                key,
+                format!(
+                    "the latency budget is {budget:.0} ms: too little to read, analyse and decide a frame set (under {MIN_PLAUSIBLE_BUDGET_MS:.0} ms most would be late; `rgs bench` measures this machine's time per frame)"
                 ),
             );
         }
@@ -340,6 +381,100 @@ impl Checker<'_> {
         }
     }
 
+    /// Each camera's source as `rgs run` will open it: missing, or not the kind of file the
+    /// key says, is an error at the key; a folder or list with no frame in it is a warning
+    /// (the run would decide every frame set fail-safe for want of that camera). A watched
+    /// folder may start empty (the camera writes into it), but must exist.
+    fn sources(&mut self, p: &Profile) {
+        for (i, cam) in p.cameras.iter().enumerate() {
+            let (key, rel, kind) = match &cam.source {
+                Source::Folder(d) => (format!("cameras[{i}].source.folder"), d, SourceKind::Folder),
+                Source::Watch(w) => (
+                    format!("cameras[{i}].source.watch.dir"),
+                    &w.dir,
+                    SourceKind::Watched,
+                ),
+                Source::List(l) => (format!("cameras[{i}].source.list"), l, SourceKind::List),
+                Source::Mcap(m) => (
+                    format!("cameras[{i}].source.mcap.path"),
+                    &m.path,
+                    SourceKind::Bag,
+                ),
+            };
+            let path = rel.resolve(self.base_dir);
+            let what = kind.noun();
+            let meta = match std::fs::metadata(&path) {
+                Ok(m) => m,
+                Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+                    self.error(
+                        "missing-source",
+                        &key,
+                        format!(
+                            "camera `{}`: the {what} `{rel}` does not exist (resolved to {})",
+                            cam.id,
+                            path.display()
+                        ),
+                    );
+                    continue;
+                }
+                Err(e) => {
+                    self.error(
+                        "unreadable-source",
+                        &key,
+                        format!(
+                            "camera `{}`: cannot open the {what} `{rel}` ({}): {e}",
+                            cam.id,
+                            path.display()
+                        ),
+                    );
+                    continue;
+                }
+            };
+            let want_dir = matches!(kind, SourceKind::Folder | SourceKind::Watched);
+            if want_dir != meta.is_dir() {
+                self.error(
+                    "source-kind",
+                    &key,
+                    format!(
+                        "camera `{}`: `{rel}` ({}) is {}, but the key names a {what}",
+                        cam.id,
+                        path.display(),
+                        if meta.is_dir() {
+                            "a folder"
+                        } else {
+                            "not a folder"
+                        }
+                    ),
+                );
+                continue;
+            }
+            let empty = match kind {
+                SourceKind::Folder => std::fs::read_dir(&path).ok().map(|entries| {
+                    !entries.flatten().any(|e| {
+                        !e.file_name().to_string_lossy().starts_with('.')
+                            && e.file_type().is_ok_and(|t| !t.is_dir())
+                    })
+                }),
+                SourceKind::List => std::fs::read_to_string(&path).ok().map(|t| {
+                    t.lines()
+                        .all(|l| l.trim().is_empty() || l.trim_start().starts_with('#'))
+                }),
+                SourceKind::Watched | SourceKind::Bag => Some(false),
+            };
+            if empty == Some(true) {
+                self.warning(
+                    "empty-source",
+                    &key,
+                    format!(
+                        "camera `{}`: the {what} `{rel}` ({}) has no frame in it: every frame set would be without this camera",
+                        cam.id,
+                        path.display()
+                    ),
+                );
+            }
+        }
+    }
+
     fn files(&mut self, p: &Profile) {
         let mut refs: Vec<(String, &FileRef)> = vec![
             ("classifier.model".to_string(), &p.classifier.model),
@@ -392,6 +527,29 @@ impl Checker<'_> {
                     }
                 }
             }
+        }
+    }
+}
+
+/// A latency budget under this (ms) leaves no time to decide: a warning.
+const MIN_PLAUSIBLE_BUDGET_MS: f64 = 100.0;
+
+/// What a camera's source key names.
+#[derive(Clone, Copy)]
+enum SourceKind {
+    Folder,
+    Watched,
+    List,
+    Bag,
+}
+
+impl SourceKind {
+    fn noun(self) -> &'static str {
+        match self {
+            SourceKind::Folder => "folder",
+            SourceKind::Watched => "watched folder",
+            SourceKind::List => "frame list",
+            SourceKind::Bag => "bag",
         }
     }
 }

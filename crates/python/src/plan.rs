@@ -1,5 +1,6 @@
-//! `rgs.load(path) -> Plan`: a profile loaded, checked and planned as `rgs run` does it; the
-//! model and the policies are loaded on first use and kept for the plan's life.
+//! `rgs.load(path) -> Plan`: a profile loaded, checked and planned as `rgs run` does it, its
+//! policies loaded and admitted (`rgs_engine::admit`); the model is loaded on first use and
+//! kept for the plan's life.
 
 use crate::analysis::{Analysis, Decision};
 use crate::archive;
@@ -11,7 +12,7 @@ use pyo3::types::{PyBytes, PyDict, PyList};
 use rgs_engine::analyse::camera_sides;
 use rgs_engine::analyse::{AnalysisFault, CameraResult, ReportedFault, analyse_frame, assemble};
 use rgs_engine::batch::{ArchivedFrame, decide_survey};
-use rgs_engine::decide::Policies;
+use rgs_engine::decide::{Policies, PolicyLoadError};
 use rgs_engine::plan::{PlanError, RunPlan};
 use rgs_frames::{Frame, Payload};
 use rgs_log::{Gps, StageLatency};
@@ -43,16 +44,25 @@ impl std::fmt::Debug for Plan {
 #[pyo3(signature = (path, onnxruntime=None))]
 pub fn load(py: Python<'_>, path: PathBuf, onnxruntime: Option<PathBuf>) -> PyResult<Plan> {
     let input = ProfileInput::from_arg(&path);
-    match py.detach(|| rgs_engine::plan::prepare(&input)) {
-        Ok(plan) => Ok(Plan {
-            plan,
-            ort: onnxruntime,
-            engine: Mutex::new(None),
-            policies: Mutex::new(None),
-        }),
-        Err(PlanError::Rejected(report)) => Err(profile_error(py, &report)),
-        Err(e) => Err(crate::errors::unreadable_profile(py, &chain(&e))),
-    }
+    let plan = match py.detach(|| rgs_engine::plan::prepare(&input)) {
+        Ok(plan) => plan,
+        Err(PlanError::Rejected(report)) => return Err(profile_error(py, &report)),
+        Err(e) => return Err(crate::errors::unreadable_profile(py, &chain(&e))),
+    };
+    // The policies are admitted here, as `rgs run` admits them at start (the one door,
+    // rgs_engine::admit): a profile whose plugin cannot run its level or α is refused now
+    // with the report `rgs validate` gives, not at its first decision.
+    let policies = match py.detach(|| Policies::load(&plan)) {
+        Ok(p) => p,
+        Err(PolicyLoadError::Refused(report)) => return Err(profile_error(py, &report)),
+        Err(e) => return Err(rgs_err(&e)),
+    };
+    Ok(Plan {
+        plan,
+        ort: onnxruntime,
+        engine: Mutex::new(None),
+        policies: Mutex::new(Some(policies)),
+    })
 }
 
 fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
@@ -75,10 +85,7 @@ impl Plan {
     }
 
     /// Runs `f` on the loaded policies (loading them on first use).
-    fn with_policies<R>(
-        &self,
-        f: impl FnOnce(&mut Policies) -> R,
-    ) -> Result<R, rgs_engine::decide::PolicyLoadError> {
+    fn with_policies<R>(&self, f: impl FnOnce(&mut Policies) -> R) -> Result<R, PolicyLoadError> {
         let mut g = lock(&self.policies);
         if g.is_none() {
             *g = Some(Policies::load(&self.plan)?);

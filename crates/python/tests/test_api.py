@@ -1,6 +1,7 @@
 """`import rgs`: load, analyze, decide, read_log, replay, through the same code as `rgs`."""
 
 import ast
+import hashlib
 import os
 import re
 import threading
@@ -55,6 +56,32 @@ def test_a_swapped_model_is_refused_as_by_rgs_run(tmp_path):
         with pytest.raises(rgs.ProfileError) as e:
             rgs.load(prof)
         assert any(d.code == "sha256-mismatch" for d in e.value.diagnostics), e.value.diagnostics
+    finally:
+        prof.unlink()
+
+
+def test_a_plugin_that_cannot_run_the_profile_is_refused_at_load(tmp_path):
+    # The one door: the image-level plugin on the patch-level profile is refused by
+    # `rgs.load` with the finding `rgs validate` reports (classifier.level, line:column),
+    # not at the first decision.
+    text = PROFILE.read_text()
+    m = re.search(r"path: \.\./plugins/dist/patch-threshold\.wasm\n\s*sha256: \"([0-9a-f]{64})\"", text)
+    assert m, "the profile pins the patch-threshold plugin"
+    image_level = ROOT / "plugins" / "dist" / "image-level.wasm"
+    sha = hashlib.sha256(image_level.read_bytes()).hexdigest()
+    prof = PROFILE.parent / f".test-image-level-{os.getpid()}.yaml"
+    swapped = text.replace("../plugins/dist/patch-threshold.wasm", "../plugins/dist/image-level.wasm")
+    # image-level takes no settings: only its level is what the profile gets wrong
+    swapped = re.sub(r"\n  settings:\n    ratio: \w+", "", swapped.replace(m.group(1), sha))
+    assert "ratio:" not in swapped
+    prof.write_text(swapped)
+    try:
+        with pytest.raises(rgs.ProfileError) as e:
+            rgs.load(prof)
+        found = [d for d in e.value.diagnostics if d.code == "plugin-profile"]
+        assert found, e.value.diagnostics
+        assert found[0].path == "classifier.level" and found[0].line > 0, found[0]
+        assert found[0].file == str(prof)
     finally:
         prof.unlink()
 

@@ -14,7 +14,8 @@ use std::process::ExitCode;
 /// Model, grid and input flags shared by `analyze` and `bench` when no profile is given.
 #[derive(Debug, Clone, clap::Args)]
 pub struct ModelFlags {
-    /// The ONNX model (overrides the profile's).
+    /// The ONNX model, with the grid, input and class flags (not with --profile, whose
+    /// pinned model runs).
     #[arg(long)]
     pub model: Option<PathBuf>,
     /// Classifier level.
@@ -66,11 +67,21 @@ fn three(name: &str, s: &str) -> Result<[f32; 3]> {
 }
 
 impl ModelFlags {
-    /// The config: the profile's (with `--model`, `--onnxruntime`, `--no-dct-scaling` applied),
-    /// or one built from the flags.
+    /// The config: the profile's (with `--onnxruntime` and `--no-dct-scaling` applied), or
+    /// one built from the flags. `--model` with a profile is refused: the profile runs the
+    /// model bytes its pin verified, and another file under their name would be neither.
     pub fn config(&self, from_profile: Option<InferenceConfig>) -> Result<InferenceConfig> {
         let mut cfg = match from_profile {
-            Some(cfg) => cfg,
+            Some(cfg) => {
+                if let Some(m) = &self.model {
+                    anyhow::bail!(
+                        "--model {} with --profile: the profile runs the model it pins (classifier.model, {}); give --profile alone to run it, or --model alone (with --level, --rows, --cols, --input, --classes) to run another model",
+                        m.display(),
+                        cfg.model_path.display()
+                    );
+                }
+                cfg
+            }
             None => {
                 let model = self
                     .model
@@ -125,9 +136,6 @@ impl ModelFlags {
                 }
             }
         };
-        if let Some(m) = &self.model {
-            cfg.model_path = m.clone();
-        }
         if self.onnxruntime.is_some() {
             cfg.dylib_path = self.onnxruntime.clone();
         }

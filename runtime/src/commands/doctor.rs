@@ -206,7 +206,7 @@ pub fn run(args: &DoctorArgs) -> Result<ExitCode> {
     let plan = args
         .profile
         .as_deref()
-        .map(super::plan_profile)
+        .map(super::admitted_profile)
         .transpose()?;
     let report = examine(args, plan.as_ref());
     match args.format {

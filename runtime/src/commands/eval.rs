@@ -246,7 +246,7 @@ pub fn run(cmd: &EvalCmd) -> Result<ExitCode> {
             format,
             progress,
         } => {
-            let plan = super::plan_profile(profile)?;
+            let plan = super::admitted_profile(profile)?;
             let map = label_map(map)?;
             if let Some(points) = points {
                 let (Some(labelset), Some(images)) = (labelset, images) else {
@@ -372,7 +372,7 @@ pub fn run(cmd: &EvalCmd) -> Result<ExitCode> {
             format,
             progress,
         } => {
-            let plan = super::plan_profile(profile)?;
+            let plan = super::admitted_profile(profile)?;
             let truth = eval::point_coverage(points, labelset, ignore)?;
             let rows = eval::coverage(*progress, &plan, images, &truth)?;
             let mae = eval::coverage_mae(&rows);

@@ -1,11 +1,12 @@
 //! `rgs plugin ...`: policy plugins (WebAssembly components).
 //!
 //! - `rgs plugin inspect PLUGIN`: metadata, WIT version, imports, size, sha256.
-//! - `rgs plugin test PLUGIN --cases CASES.yaml`: runs fixtures, prints a table,
-//!   exits 1 on a mismatch.
+//! - `rgs plugin test PLUGIN --cases CASES.yaml [--profile P]`: runs fixtures (under P's
+//!   limits for the plugin, else roomy ones), prints a table, exits 1 on a mismatch.
 //! - `rgs plugin new NAME [--dir DIR]`: scaffolds a Rust plugin crate that builds
 //!   and passes its test as generated.
-//! - `rgs plugin build DIR`: builds that crate's component (`DIR/<name>.wasm`).
+//! - `rgs plugin build DIR [--target-dir T]`: builds that crate's component
+//!   (`DIR/<name>.wasm`).
 
 use anyhow::{Context, Result};
 use rgs_policy_host::cases::{CasesFile, run as run_cases};
@@ -28,6 +29,11 @@ pub enum PluginCmd {
         /// The cases file (YAML).
         #[arg(long)]
         cases: PathBuf,
+        /// Test under this profile's limits (memory, time and fuel per call, fail-safe) for
+        /// the plugin: those of its policy that pins this component, else the actuating
+        /// policy's. Without it the limits are roomy (10 s, 256 MiB, 50e9 fuel).
+        #[arg(long)]
+        profile: Option<PathBuf>,
     },
     /// Scaffolds a new Rust plugin crate.
     New {
@@ -36,14 +42,20 @@ pub enum PluginCmd {
         /// Folder to create (default: ./NAME).
         #[arg(long)]
         dir: Option<PathBuf>,
-        /// The SDK crate (default: plugins/sdk of the source tree rgs was built from).
+        /// An SDK crate on this machine (e.g. a checkout's plugins/sdk); by default the SDK
+        /// and WIT this rgs was built with are written beside the plugin (DIR/rgs-sdk/), so
+        /// the crate builds with nothing but rgs and cargo.
         #[arg(long, env = "RGS_POLICY_SDK")]
         sdk: Option<PathBuf>,
     },
     /// Builds a plugin crate into a component (DIR/<name>.wasm).
     Build {
-        /// The plugin crate folder.
+        /// The plugin crate folder (relative to the current folder, or absolute).
         dir: PathBuf,
+        /// Cargo's target folder; one shared by several plugins compiles their dependencies
+        /// once (default: CARGO_TARGET_DIR, else DIR/target).
+        #[arg(long)]
+        target_dir: Option<PathBuf>,
     },
 }
 
@@ -56,21 +68,47 @@ fn roomy(mut cfg: PluginConfig) -> PluginConfig {
     cfg
 }
 
-fn default_sdk() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("..")
-        .join("plugins")
-        .join("sdk")
+/// The configuration a profile gives `plugin` (limits, fail-safe, failures allowed): its
+/// policy that pins this component's sha256, else the actuating policy's. The settings and
+/// assets are the cases file's.
+fn profile_limits(profile: &std::path::Path, plugin: &std::path::Path) -> Result<PluginConfig> {
+    let plan = super::admitted_profile(profile)?;
+    let bytes = std::fs::read(plugin).with_context(|| format!("reading {}", plugin.display()))?;
+    let sha = rgs_policy_host::sha256_hex(&bytes);
+    let spec = plan
+        .policies
+        .iter()
+        .find(|s| s.config.sha256 == sha)
+        .or_else(|| plan.policies.first())
+        .context("the profile has no policy")?;
+    let mut cfg = spec.config.clone();
+    cfg.wasm_bytes = None;
+    cfg.wasm_path = plugin.to_path_buf();
+    cfg.sha256 = sha;
+    Ok(cfg)
 }
 
 /// Runs `rgs plugin ...`.
 pub fn run(cmd: &PluginCmd) -> Result<ExitCode> {
     match cmd {
         PluginCmd::Inspect { plugin } => inspect(plugin),
-        PluginCmd::Test { plugin, cases } => {
+        PluginCmd::Test {
+            plugin,
+            cases,
+            profile,
+        } => {
             let host = PolicyHost::new(HostOptions::default())?;
             let file = CasesFile::load(cases)?;
-            let base = roomy(PluginConfig::new(plugin, String::new()));
+            let base = match profile {
+                Some(p) => profile_limits(p, plugin)?,
+                None => roomy(PluginConfig::new(plugin, String::new())),
+            };
+            println!(
+                "limits: {} MiB, {} ms and {} fuel per call",
+                base.memory_limit_bytes >> 20,
+                base.time_per_call.as_millis(),
+                base.fuel_per_call
+            );
             let report = run_cases(&host, plugin, &file, &base)?;
             print!("{}", report.table());
             Ok(if report.all_passed() {
@@ -81,8 +119,11 @@ pub fn run(cmd: &PluginCmd) -> Result<ExitCode> {
         }
         PluginCmd::New { name, dir, sdk } => {
             let dir = dir.clone().unwrap_or_else(|| PathBuf::from(name));
-            let sdk = sdk.clone().unwrap_or_else(default_sdk);
-            let files = scaffold::new_plugin(&dir, name, &sdk)?;
+            let sdk = match sdk {
+                Some(path) => scaffold::Sdk::At(path),
+                None => scaffold::Sdk::Bundled,
+            };
+            let files = scaffold::new_plugin(&dir, name, sdk)?;
             for f in files {
                 println!("wrote {}", f.display());
             }
@@ -92,8 +133,8 @@ pub fn run(cmd: &PluginCmd) -> Result<ExitCode> {
             );
             Ok(ExitCode::SUCCESS)
         }
-        PluginCmd::Build { dir } => {
-            let out = scaffold::build_component(dir, None)?;
+        PluginCmd::Build { dir, target_dir } => {
+            let out = scaffold::build_component(dir, target_dir.as_deref())?;
             let bytes =
                 std::fs::read(&out).with_context(|| format!("reading {}", out.display()))?;
             println!(

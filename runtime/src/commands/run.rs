@@ -64,7 +64,12 @@ pub struct RunArgs {
 /// SIGTERM or SIGINT exits as one that ran to its end (0 without an alarm); a second signal
 /// exits at once with 143 (SIGTERM) or 130 (SIGINT).
 pub fn run(args: &RunArgs) -> Result<ExitCode> {
-    let plan = super::plan_profile(&args.profile)?;
+    // The cameras' sources are checked with the profile, unless --frames replaces them.
+    let plan = if args.frames.is_empty() {
+        super::plan_survey(&args.profile)?
+    } else {
+        super::plan_profile(&args.profile)?
+    };
     let profile = &plan.profile;
     let mut frames_override = BTreeMap::new();
     for f in &args.frames {

@@ -35,6 +35,10 @@ pub struct ValidateArgs {
     /// referenced file.
     #[arg(long)]
     pub schema_only: bool,
+    /// Do not check that the cameras' folders, lists and bags exist: for a machine that is
+    /// not the boat (CI, pre-commit). `rgs run` checks them at start.
+    #[arg(long)]
+    pub no_sources: bool,
     /// The ONNX Runtime library for the model checks (after ORT_DYLIB_PATH, before the
     /// project-local default).
     #[arg(long)]
@@ -53,6 +57,7 @@ pub fn run(args: &ValidateArgs) -> Result<ExitCode> {
     let opts = ValidateOptions {
         schema_only: args.schema_only,
         ort_dylib: args.onnxruntime.clone(),
+        no_sources: args.no_sources,
     };
     let mut reports = Vec::with_capacity(inputs.len());
     // Each distinct model and plugin is checked once per run (keyed by sha256).

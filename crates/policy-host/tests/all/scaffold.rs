@@ -15,7 +15,7 @@ fn bad_names_are_refused() {
     assert!(scaffold::check_name("mean-deploy2").is_ok());
     let dir = tempfile::tempdir().expect("tempdir");
     let sdk = workspace_root().join("plugins").join("sdk");
-    let e = scaffold::new_plugin(dir.path(), "fine", &sdk).unwrap_err();
+    let e = scaffold::new_plugin(dir.path(), "fine", scaffold::Sdk::At(&sdk)).unwrap_err();
     assert!(e.to_string().contains("already exists"), "{e}");
 }
 
@@ -24,7 +24,8 @@ fn generated_plugin_builds_tests_and_loads() {
     let dir = tempfile::tempdir().expect("tempdir");
     let crate_dir = dir.path().join("mean-deploy");
     let sdk = workspace_root().join("plugins").join("sdk");
-    let files = scaffold::new_plugin(&crate_dir, "mean-deploy", &sdk).expect("scaffold");
+    let files =
+        scaffold::new_plugin(&crate_dir, "mean-deploy", scaffold::Sdk::At(&sdk)).expect("scaffold");
     assert!(files.iter().any(|f| f.ends_with("lib.rs")));
     // A shared target folder keeps reruns fast; offline: the workspace's crates are cached.
     let target = workspace_root()
@@ -64,4 +65,33 @@ fn generated_plugin_builds_tests_and_loads() {
     let report = rgs_policy_host::cases::run(&host, &wasm, &file, &cfg).expect("cases run");
     println!("{}", report.table());
     assert!(report.all_passed(), "{}", report.table());
+}
+
+/// The SDK that `rgs plugin new` writes beside a plugin (outside this workspace) pins what
+/// the workspace pins for the SDK crate: the same wit-bindgen and thiserror lines.
+#[test]
+fn bundled_sdk_manifest_matches_the_workspace() {
+    let read = |p: &std::path::Path| std::fs::read_to_string(p).expect("manifest");
+    let workspace = read(&workspace_root().join("Cargo.toml"));
+    let line = |text: &str, key: &str| {
+        text.lines()
+            .find(|l| l.starts_with(&format!("{key} = ")))
+            .map(str::to_string)
+    };
+    for dep in ["wit-bindgen", "thiserror"] {
+        let bundled = line(scaffold::SDK_MANIFEST, dep);
+        assert!(bundled.is_some(), "the bundled SDK manifest names {dep}");
+        assert_eq!(bundled, line(&workspace, dep), "{dep}");
+    }
+    // ... and those two are all the SDK crate depends on
+    let sdk = read(&workspace_root().join("plugins/sdk/Cargo.toml"));
+    let deps: Vec<&str> = sdk
+        .split("[dependencies]")
+        .nth(1)
+        .and_then(|rest| rest.split("\n[").next())
+        .unwrap_or_default()
+        .lines()
+        .filter_map(|l| l.split_whitespace().next())
+        .collect();
+    assert_eq!(deps, ["wit-bindgen.workspace", "thiserror.workspace"]);
 }
