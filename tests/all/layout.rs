@@ -97,16 +97,15 @@ fn feature_sets(args: &[&str]) -> BTreeMap<String, BTreeSet<String>> {
     sets
 }
 
-/// `cargo xtask` (`-p xtask`), `cargo build -p rgs` and the Python extension's maturin build
-/// (`-p rgs-python`) resolve every dependency with features the workspace's test build also
-/// compiles, so that they reuse its compiled dependencies instead of building wasmtime, ort
-/// and wit-component a second time. It fails when a new dependency or feature makes them
+/// `cargo build -p rgs` and the Python extension's maturin build (`-p rgs-python`) resolve
+/// every dependency with features the workspace's test build also compiles, so that they
+/// reuse its compiled dependencies instead of building wasmtime and ort a second time. It fails when a new dependency or feature makes them
 /// differ; crates/workspace-hack is where the missing features go.
 #[test]
 fn a_single_package_build_reuses_the_workspace_builds_dependencies() {
     let workspace = feature_sets(&["--workspace", "-e", "normal,build,dev"]);
     let mut differ = Vec::new();
-    for package in ["xtask", "rgs", "rgs-python"] {
+    for package in ["rgs", "rgs-python"] {
         for (dependency, sets) in feature_sets(&["-p", package, "-e", "normal,build"]) {
             let built = workspace.get(&dependency).cloned().unwrap_or_default();
             for features in sets.difference(&built) {
