@@ -65,6 +65,48 @@ def _data_text(run: dict, text: str) -> str:
     return text.replace("CELLS", CELLS_NEW if run.get("tiling") == TILING else CELLS_OLD)
 
 
+CORALNET_TEXT = "- CoralNet D3" + DATA.split("\n- CoralNet D3")[1].split("\n- Every patch")[0]
+
+
+def _patch_data(run: dict) -> str:
+    """The card's data section: from the run's data record (`card_data.py`) or, for a run
+    recorded before it existed (the whole Moorea set), the wording it was written with."""
+    if run.get("data"):
+        from .card_data import data_section
+
+        return data_section(run, CORALNET_TEXT, NO_CORALNET)
+    return _data_text(run, DATA.split("\n- CoralNet D3")[0] + "\n" + NO_CORALNET + "\n"
+                      + DATA.split("swamp the top-down Moorea ones; the test folders are used whole.\n")[1]
+                      if not run.get("coralnet", "--no-coralnet" not in run["command"]) else DATA)
+
+
+def _test_titles(run: dict) -> dict:
+    d = run.get("data")
+    if not d:
+        return {
+            "moorea-cell": "Moorea grid cells of the 4 held-out photos (what the runtime classifies)",
+            "moorea-point": "Moorea point-centred crops of the 4 held-out photos",
+            "coralnet": "CoralNet D3 test folders (Coral and DVR only; no deploy class in this set)",
+        }
+    n = d["split_photos"]["test"]
+    return {"moorea-cell": f"Grid cells of the {n} held-out photos (what the runtime classifies)",
+            "moorea-point": f"Point-centred crops of the {n} held-out photos",
+            "coralnet": "CoralNet D3 test folders (Coral and DVR only; no deploy class in this set)"}
+
+
+def _photos(run: dict) -> int:
+    """Photos of the run: its data record's, or those of its splits."""
+    return run["data"]["photos"] if run.get("data") else sum(len(v) for v in run["splits"].values())
+
+
+def _limits(run: dict) -> str:
+    if run.get("data"):
+        from .card_data import limits
+
+        return limits(run, LIMITS)
+    return LIMITS
+
+
 TILING_INTRO = (
     "The grid cells now start where the research code's `img_to_grid` starts them, at the "
     "`np.array_split` offsets (`training/rgs_train/grid.py`; the runtime's `rgs-infer` cuts the same "
@@ -156,7 +198,8 @@ def write_patch_card(path: Path, run: dict) -> None:
         f"{INT8_RANGE if run.get('int8') else ''}), {q['size_mb']:.2f} MB.",
         f"- `{run['name']}.test-split.csv`: ground truth of the held-out grid cells, columns "
         f"`image,row,col,label` ({run['test_csv_rows']} rows; `image` = file name in "
-        "`shared/data/moorea-mcr-lter/images/`, `row`/`col` = cell of the 4 x 7 grid, `label` = class name).",
+        + (f"`{run['data']['images']}`" if run.get("data") else "`shared/data/moorea-mcr-lter/images/`")
+        + ", `row`/`col` = cell of the 4 x 7 grid, `label` = class name).",
         f"- `{run['name']}.json`: every figure of this card, machine-readable.",
         "",
         "## Contract",
@@ -190,9 +233,7 @@ def write_patch_card(path: Path, run: dict) -> None:
         hist,
         "",
         "## Data",
-        _data_text(run, DATA.split("\n- CoralNet D3")[0] + "\n" + NO_CORALNET + "\n"
-                   + DATA.split("swamp the top-down Moorea ones; the test folders are used whole.\n")[1]
-                   if not run.get("coralnet", "--no-coralnet" not in run["command"]) else DATA),
+        _patch_data(run),
         "",
         "Photo-grouped splits:",
         "",
@@ -201,11 +242,7 @@ def write_patch_card(path: Path, run: dict) -> None:
         lines.append(f"- {split}: " + ", ".join(f"`{n}`" for n in run["splits"][split]))
     lines += ["", "Class counts of every split:", "", "```", run["counts"], "```", ""]
     lines += ["## Test-split metrics (ONNX Runtime, fp32)", "", MACRO_F1, ""]
-    titles = {
-        "moorea-cell": "Moorea grid cells of the 4 held-out photos (what the runtime classifies)",
-        "moorea-point": "Moorea point-centred crops of the 4 held-out photos",
-        "coralnet": "CoralNet D3 test folders (Coral and DVR only; no deploy class in this set)",
-    }
+    titles = _test_titles(run)
     for g, rep in fp["test"].items():
         lines += [f"### {titles[g]}", "", format_report(rep), ""]
     lines += ["## int8 variant: accuracy cost", "", "| test set | fp32 macro F1 % | int8 macro F1 % | change (points) |",
@@ -219,7 +256,7 @@ def write_patch_card(path: Path, run: dict) -> None:
               "| variant | median ms / 28 patches | p90 ms |", "|---|---:|---:|",
               f"| fp32 | {1000 * fp['timing']['median_s']:.1f} | {1000 * fp['timing']['p90_s']:.1f} |",
               f"| int8 | {1000 * q['timing']['median_s']:.1f} | {1000 * q['timing']['p90_s']:.1f} |", "",
-              "## Known limits", "", LIMITS, "",
+              "## Known limits", "", _limits(run), "",
               "## Reproduce", "", "From the workspace root, with the training requirements installed "
               "(`.venv/bin/pip install -r training/requirements-train.txt -e training`):", "",
               "```", f"nice -n 10 .venv/bin/{run['command']}", *_retile_cmd(run), "```", ""]
@@ -260,7 +297,8 @@ def write_spatial_card(path: Path, run: dict) -> None:
          if run.get("rgsw") else
          "- No `.rgsw`: the plugin's converter `plugins/spatial-aggregation/tools/convert_weights.py` was not "
          "there (or failed) when this ran; convert the `.npz` with it."),
-        f"- `{run['name']}.frames.csv`: the frame-level labels of the 17 whole photos (`image,split,label,...`).",
+        f"- `{run['name']}.frames.csv`: the frame-level labels of the {_photos(run)} whole photos "
+        "(`image,split,label,...`).",
         f"- `{run['name']}.json`: every figure here.",
         "- Both weight files are checked after writing: a numpy forward pass of each reproduces the network's "
         "output within 1e-5.",
@@ -276,7 +314,7 @@ def write_spatial_card(path: Path, run: dict) -> None:
          if run["frame_ratio"] == "all" else
          "- Frame label from the expert points: **deploy iff deploy / (no_deploy + coral) points inside the grid "
          f"cells > {run['frame_alpha']}** (the paper's thresholding rule applied to the human labels; Off dropped)."),
-        f"- 17 photos are too few frames, so each photo gives its whole frame plus up to {run['windows_per_photo']} "
+        f"- {_photos(run)} photos are too few frames, so each photo gives its whole frame plus up to {run['windows_per_photo']} "
         "random sub-windows (50-100 % of each side, random place; windows with < 20 labelled points dropped), each "
         "gridded 4 x 7 like a frame; random horizontal/vertical flips of the grid while training.",
         "- Same photo-grouped splits as the patch model (seed "
@@ -307,7 +345,7 @@ def write_spatial_card(path: Path, run: dict) -> None:
     for f in res["test"]["full_frames"]["per_frame"]:
         lines.append(f"| `{f['image']}` | {'deploy' if f['label'] else 'no_deploy'} | {f['spatial_prob']:.3f} | "
                      f"{'deploy' if f['threshold'] else 'no_deploy'} |")
-    lines += ["", *_spatial_tiling(run), "## Known limits", "", LIMITS,
+    lines += ["", *_spatial_tiling(run), "## Known limits", "", _limits(run),
               "- Frame labels are derived from point counts, not from an ecologist's deploy decision.", "",
               "## Reproduce", "", "```", f"nice -n 10 .venv/bin/{run['command']}", *_retile_cmd(run), "```", ""]
     path.write_text("\n".join(lines))
@@ -343,8 +381,12 @@ def write_image_card(path: Path, run: dict) -> None:
         "test frames (bound 1e-4).",
         "",
         "## Data and labels",
-        "- Moorea MCR LTER quadrats (17 photos, 3,400 point labels), the patch models' label mapping "
-        "(coral = Porit, Monti, Fung, Pocill and every Hard coral label; deploy = CCA; no_deploy = Sand, Macro, Turf; "
+        ("- Moorea MCR LTER quadrats (17 photos, 3,400 point labels), the patch models' label mapping "
+         if not run.get("data") else
+         f"- Moorea MCR LTER quadrats (`{run['data']['points']}`: {run['data']['photos']} photos, "
+         f"{run['data']['point_labels']:,} point labels, {run['data']['points_dropped']:,} of them dropped), "
+         "the patch models' label mapping ")
+        + "(coral = Porit, Monti, Fung, Pocill and every Hard coral label; deploy = CCA; no_deploy = Sand, Macro, Turf; "
         "Off dropped) and the same photo-grouped splits (seed "
         f"{run['seed']}): no photo is in two splits.",
         "- **The frame labels are derived, not an ecologist's call**: the paper's image-level labels are human "
@@ -410,7 +452,7 @@ def write_image_card(path: Path, run: dict) -> None:
               f"{fp['timing']['repeats']} runs after warm-up: fp32 {1000 * fp['timing']['median_s']:.1f} ms "
               f"(p90 {1000 * fp['timing']['p90_s']:.1f}), int8 {1000 * q['timing']['median_s']:.1f} ms "
               f"(p90 {1000 * q['timing']['p90_s']:.1f}), on {run.get('timing_machine', run['machine'])}.", "",
-              "## Known limits", "", LIMITS,
+              "## Known limits", "", _limits(run),
               "- Frame labels are derived from point counts, not from an ecologist's deploy decision.", "",
               "## Reproduce", "", "```", f"nice -n 10 .venv/bin/{run['command']}", "```", ""]
     path.write_text("\n".join(lines))

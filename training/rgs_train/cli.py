@@ -9,13 +9,38 @@ from .label_cli import run_label, run_patch_onnx
 from .options import parser
 
 
+def input_errors() -> tuple:
+    """The exceptions that mean bad input (a file, a line, an option), not a bug: each carries
+    a one-line message naming the file and line or the option."""
+    from .dataset import DataError
+    from .labels import LabelError
+    from .onnx_head import OnnxHeadError
+    from .patch_labels import LabelFileError
+
+    return (DataError, LabelError, LabelFileError, OnnxHeadError)
+
+
 def main(argv=None) -> int:
     a = parser().parse_args(argv)
-    if a.cmd == "dataset":
-        from .dataset import build_splits, format_counts, write_test_split_csv
+    try:
+        return run(a)
+    except input_errors() as e:
+        print(f"rgs-train {a.cmd}: error: {e}", file=sys.stderr)
+        return 2
+    except ModuleNotFoundError as e:
+        if e.name != "torch":
+            raise
+        print(f"rgs-train {a.cmd}: error: PyTorch is not installed (.venv/bin/pip install -r "
+              "training/requirements-train.txt; or train torch-free: patch --backbone-onnx)", file=sys.stderr)
+        return 2
 
-        s = build_splits(Path(a.data), a.seed, a.val_images, a.test_images, not a.no_coralnet,
-                         a.coralnet_max_per_class)
+
+def run(a) -> int:
+    if a.cmd == "dataset":
+        from .dataset import format_counts, write_test_split_csv
+        from .sources import build_run_splits
+
+        _, s, _ = build_run_splits(a)
         for split in ("train", "val", "test"):
             print(f"{split}: {len(s.images[split])} photos: {', '.join(s.images[split])}")
         print(format_counts(s))

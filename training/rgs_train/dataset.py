@@ -30,7 +30,7 @@ import numpy as np
 
 from . import CLASSES, GRID_COLS, GRID_ROWS, INPUT_SIZE, MEAN, STD
 from .grid import GridError, cell_box, cell_of, cell_size
-from .labels import LabelError, coralnet_class, hard_coral_codes, moorea_class
+from .labels import LabelError, coralnet_class
 
 MOOREA_DIR = "moorea-mcr-lter"
 CORALNET_DIR = "coralnet-d3-patches"
@@ -60,7 +60,9 @@ class MooreaImage:
 class Sample:
     """One patch: where it comes from, the pixel box to crop (None = whole file), its class."""
 
-    source: str  # "moorea-cell" | "moorea-point" | "coralnet"
+    # "moorea-cell" | "moorea-point" | "coralnet": the first two name the grid cells and point crops of
+    # any labelled photo set (`sources.py`), Moorea or `--images` (keys of the committed results)
+    source: str
     path: Path
     box: tuple[int, int, int, int] | None  # left, top, right, bottom
     label: str
@@ -80,38 +82,17 @@ def data_root_default() -> Path:
 
 
 def load_moorea(data_root: Path) -> list[MooreaImage]:
-    """Reads `all_annotations.csv` and maps every point to a project class."""
+    """Reads `all_annotations.csv` and maps every point to a project class (the Moorea rule of
+    `labels.py`, through the one point reader of `sources.py`)."""
     base = data_root / MOOREA_DIR
     ann = base / "all_annotations.csv"
     labelset = base / "labelset.csv"
     for p in (ann, labelset, base / "images"):
         if not p.exists():
             raise DataError(f"{p} does not exist (expected the Moorea MCR LTER set of shared/data)")
-    hard = hard_coral_codes(labelset)
-    images: dict[str, MooreaImage] = {}
-    with open(ann, newline="") as f:
-        reader = csv.DictReader(f)
-        for col in ("Name", "Row", "Column", "Label"):
-            if reader.fieldnames is None or col not in reader.fieldnames:
-                raise DataError(f"{ann}: missing column `{col}`")
-        for line, rec in enumerate(reader, start=2):
-            name = rec["Name"].strip()
-            try:
-                r, c = int(rec["Row"]), int(rec["Column"])
-            except ValueError as e:
-                raise DataError(f"{ann}:{line}: Row/Column not integers: {e}") from e
-            img = images.get(name)
-            if img is None:
-                img = MooreaImage(name, base / "images" / name)
-                if not img.path.exists():
-                    raise DataError(f"{ann}:{line}: image {img.path} does not exist")
-                images[name] = img
-            cls = moorea_class(rec["Label"], hard)
-            if cls is None:
-                img.dropped[rec["Label"].strip()] += 1
-            else:
-                img.points.append(Point(r, c, cls))
-    return [images[k] for k in sorted(images)]
+    from .sources import load_points
+
+    return load_points(base / "images", ann, labelset)[0]
 
 
 def majority(labels: list[str]) -> str:
@@ -174,7 +155,8 @@ def image_size(path: Path) -> tuple[int, int]:
 def split_images(names: list[str], n_val: int, n_test: int, seed: int) -> dict[str, list[str]]:
     """Seeded, photo-grouped split into train/val/test name lists."""
     if n_val + n_test >= len(names):
-        raise DataError(f"cannot hold out {n_val}+{n_test} of {len(names)} photos and keep some for training")
+        raise DataError(f"cannot hold out {n_val}+{n_test} of {len(names)} photos and keep some for training "
+                        "(--val-images, --test-images)")
     order = sorted(names)
     random.Random(seed).shuffle(order)
     return {
@@ -246,17 +228,25 @@ def build_splits(
     coralnet: bool = True,
     coralnet_max_per_class: int | None = None,
     train_point_scales=(1.0,),
+    labelled=None,
 ) -> Splits:
     """Moorea cells + point crops per photo-grouped split, plus CoralNet D3 patches (their
     own splits; train and val capped at coralnet_max_per_class per class, test kept whole).
     `train_point_scales`: point-centred crop sizes (times a cell's) of the training split;
-    validation and test keep the cell-sized crops."""
-    images = load_moorea(data_root)
-    names = split_images([im.name for im in images], n_val, n_test, seed)
+    validation and test keep the cell-sized crops. `labelled`: another set of labelled photos
+    (`sources.LabelledSet`) instead of the Moorea set of `data_root`."""
+    if labelled is None:
+        images = load_moorea(data_root)
+        names = split_images([im.name for im in images], n_val, n_test, seed)
+    else:
+        names = split_images(labelled.names, n_val, n_test, seed)
     samples = {}
     for split in ("train", "val", "test"):
-        s = moorea_samples(images, names[split],
-                           point_scales=tuple(train_point_scales) if split == "train" else (1.0,))
+        scales = tuple(train_point_scales) if split == "train" else (1.0,)
+        if labelled is None:
+            s = moorea_samples(images, names[split], point_scales=scales)
+        else:
+            s = labelled.samples(names[split], point_scales=scales)
         if coralnet:
             cn = coralnet_samples(data_root, split)
             if coralnet_max_per_class is not None and split != "test":

@@ -257,7 +257,11 @@ def _targets(run: dict) -> list[str]:
         else:
             lines.append(f"- {ROLE_TEXT[r].capitalize()}: **missed, by {100 * (goal - got):.2f} points** "
                          f"({_pct(got)} % against {100 * goal:.0f} %).")
-    if any(got < TARGETS[r] for r in roles):
+    if any(got < TARGETS[r] for r in roles) and run.get("data"):
+        from .card_data import targets_note
+
+        lines.append(targets_note(run, cell))
+    elif any(got < TARGETS[r] for r in roles):
         lines.append(
             "- What limits it: the data (13 labelled photos to learn from, 11 for training and 2 for model "
             "selection; the grid-cell test set is 111 cells of 4 photos, with only "

@@ -149,6 +149,7 @@ def run_image(args, log=print) -> dict:
     from .dataset import build_splits, load_moorea, normalize
     from .export import export_onnx, max_abs_diff_vs_torch, quantize_int8
     from .onnx_meta import rgs_metadata
+    from .sources import moorea_record
     from .train import fit_frozen
 
     torch.set_num_threads(args.threads)
@@ -201,7 +202,7 @@ def run_image(args, log=print) -> dict:
         "window_seconds": window_s, "train": hist, "train_seconds": train_s, "max_abs_diff": diff,
         "results": results, "frames_csv_rows": n_csv, "machine": machine(),
         "command": "rgs-train " + " ".join(shlex.quote(a) for a in sys.argv[1:]), "torch": torch.__version__,
-        "int8": "qdq-s8-reduced-range",
+        "int8": "qdq-s8-reduced-range", "data": moorea_record(args, splits),
     }
     from .finetune import write_image_card
 

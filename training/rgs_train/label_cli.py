@@ -20,12 +20,9 @@ def add_onnx_patch_args(p: argparse.ArgumentParser) -> None:
                    help="frozen backbone: float [N,3,H,W] (dynamic N) -> a feature vector per patch; "
                         "instead of --backbone, no torch needed")
     g.add_argument("--backbone-name", help="rgs.backbone of the written model (default: the ONNX file's stem)")
-    g.add_argument("--labels", metavar="CSV",
-                   help="grid-cell labels image,row,col,label (from `rgs-train label clip|vlm`); "
-                        "default: the Moorea expert grid cells")
     g.add_argument("--labeling-scheme", choices=SCHEMES,
                    help="rgs.labeling_scheme of the written model (default: human-patch)")
-    g.add_argument("--images", help="folder of the photos the labels name (default: DATA/moorea-mcr-lter/images)")
+    # the labels it trains on: the options of `sources.add_source_args` (default: the Moorea expert grid cells)
 
 
 def add_label_parser(sub) -> None:

@@ -11,10 +11,12 @@ Flatten-Gemm-Relu-Gemm, so the written model meets the model contract (`onnx_met
 opset >= 17, dynamic batch, 256 x 256 input, `rgs.*` metadata). A backbone with a fixed input
 other than 256 x 256 gets a bilinear Resize in front; one below opset 17 is converted.
 
-Labels: `--labels image,row,col,label` (from `rgs-train label clip|vlm`, `patch_labels.py`),
-photos split photo-grouped and seeded like `dataset.split_images`; without `--labels`, the
-Moorea grid cells labelled by the expert points. Held-out photos are scored against the
-labels trained from and, where the Moorea points cover them, against the expert grid cells.
+Labels: the labelled photos of `sources.py` (`--labels image,row,col,label` from `rgs-train
+label clip|vlm`, `--image-labels`, `--points` with `--map`, or by default the Moorea grid cells
+labelled by the expert points), photos split photo-grouped and seeded like
+`dataset.split_images`. Held-out photos are scored against the labels trained from and, for
+`--labels` / `--image-labels` where the Moorea points cover them, against the expert grid
+cells. The model card `<name>.md` (`card_data.write_onnx_head_card`) is written from the run.
 """
 
 from __future__ import annotations
@@ -29,9 +31,8 @@ from pathlib import Path
 import numpy as np
 
 from . import CLASSES, INPUT_SIZE
-from .dataset import Sample, image_size, load_patches, normalize, split_images
+from .dataset import Sample, load_patches, normalize, split_images
 from .focal import class_weights, focal_loss, softmax
-from .grid import cell_box
 from .metrics import report
 
 HIDDEN = 512
@@ -241,20 +242,6 @@ def splice_head(backbone, feat_name: str, head: dict, mean: np.ndarray, std: np.
 # ---------------------------------------------------------------- the run
 
 
-def label_samples(rows, images_dir: Path) -> list[Sample]:
-    sizes, out = {}, []
-    for name, r, c, lab in rows:
-        path = images_dir / name
-        if name not in sizes:
-            if not path.is_file():
-                raise OnnxHeadError(f"image `{name}` of the labels is not in {images_dir}")
-            sizes[name] = image_size(path)
-        h, w = sizes[name]
-        out.append(Sample("labels", path, cell_box(r, c, h, w), lab, name, r, c))
-    out.sort(key=lambda s: (s.image, s.row, s.col))
-    return out
-
-
 def expert_cells(data_root: Path, names: list[str]) -> list[Sample]:
     """The Moorea grid cells of these photos labelled by the expert points ([] without the data)."""
     from .dataset import DataError, load_moorea, moorea_samples
@@ -271,21 +258,20 @@ def run_patch_onnx(a, log=print) -> dict:
     import onnx
 
     from .onnx_meta import check_model, rgs_metadata
-    from .patch_labels import read_patch_labels
+
+    from .dataset import class_counts
+    from .sources import load_source
 
     t0 = time.time()
     data_root = Path(a.data)
-    images_dir = Path(a.images) if a.images else data_root / "moorea-mcr-lter" / "images"
-    if a.labels:
-        rows = read_patch_labels(Path(a.labels))
-        samples = label_samples(rows, images_dir)
-        scheme = a.labeling_scheme or "human-patch"
-    else:
-        from .dataset import load_moorea, moorea_samples
-
-        ims = load_moorea(data_root)
-        samples = moorea_samples(ims, [im.name for im in ims], kinds=("cell",))
-        scheme = a.labeling_scheme or "human-patch"
+    labelled = load_source(a)
+    if labelled.report is not None:
+        log(labelled.report.format())
+    log(labelled.summary())
+    scheme = a.labeling_scheme or "human-patch"
+    samples = labelled.samples(labelled.names, kinds=("cell",))
+    if labelled.kind in ("patch-labels", "image-labels"):
+        samples = [Sample("labels", s.path, s.box, s.label, s.image, s.row, s.col) for s in samples]
     names = sorted({s.image for s in samples})
     split = split_images(names, a.val_images, a.test_images, a.seed)
     by = {k: [s for s in samples if s.image in set(v)] for k, v in split.items()}
@@ -334,7 +320,7 @@ def run_patch_onnx(a, log=print) -> dict:
     for k in ("val", "test"):
         if len(ys[k]):
             results[k] = {"labels": report(ys[k], head_logits(head, st[k]).argmax(1))}
-    expert = expert_cells(data_root, split["test"]) if a.labels else []
+    expert = expert_cells(data_root, split["test"]) if labelled.kind in ("patch-labels", "image-labels") else []
     if expert:
         xe, ye = load_patches(expert)
         pe = head_logits(head, (features(sess, xe) - mean) / std).argmax(1)
@@ -343,12 +329,18 @@ def run_patch_onnx(a, log=print) -> dict:
         log(f"{k}: " + ", ".join(f"{src} macro F1 {v['macro_f1']:.4f} (n={v['n']})" for src, v in r.items()))
     run = {"name": a.name, "kind": "patch-onnx-head", "backbone_onnx": str(a.backbone_onnx),
            "backbone_onnx_sha256": bb_sha, "backbone": bb_name, "features": nf, "labeling_scheme": scheme,
-           "labels": str(a.labels) if a.labels else "Moorea expert grid cells", "splits": split,
+           "labels": str(a.labels) if a.labels else ("Moorea expert grid cells" if labelled.kind == "moorea" else
+                                                     labelled.record["name"]), "splits": split,
+           "data": dict(labelled.record, coralnet=False, split_photos={k: len(v) for k, v in split.items()},
+                        split_counts={k: class_counts(v) for k, v in by.items()}),
            "epochs": a.epochs, "epoch_size": a.epoch_size, "batch_size": a.batch_size, "lr": a.lr,
            "weight_decay": a.weight_decay, "seed": a.seed, "train": hist, "results": results,
            "max_abs_diff_graph_vs_numpy": diff, "seconds": time.time() - t0,
            "command": "rgs-train " + " ".join(shlex.quote(x) for x in sys.argv[1:])}
     (out / f"{a.name}.json").write_text(json.dumps(run, indent=1) + "\n")
+    from .card_data import write_onnx_head_card
+
+    write_onnx_head_card(out / f"{a.name}.md", run)
     log(f"wrote {path} ({path.stat().st_size / 1e6:.2f} MB, rgs.labeling_scheme={scheme}); "
-        f"max |graph - numpy head| = {diff:.2e}")
+        f"max |graph - numpy head| = {diff:.2e}; card {out / (a.name + '.md')}")
     return run

@@ -10,6 +10,7 @@ import shlex
 from .dataset import data_root_default
 from .finetune import BACKBONE_CHOICES, add_patch_args
 from .label_cli import add_label_parser, add_onnx_patch_args
+from .sources import add_source_args
 
 DESCRIPTION = "`rgs-train`: the command line of the training toolkit."
 
@@ -17,9 +18,10 @@ DESCRIPTION = "`rgs-train`: the command line of the training toolkit."
 def _common(p):
     p.add_argument("--data", default=str(data_root_default()), help="shared/data folder (default: %(default)s)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--val-images", type=int, default=2, help="Moorea photos held out for validation")
-    p.add_argument("--test-images", type=int, default=4, help="Moorea photos held out for test")
-    p.add_argument("--no-coralnet", action="store_true", help="Moorea patches only")
+    p.add_argument("--val-images", type=int, default=2, help="photos held out for validation")
+    p.add_argument("--test-images", type=int, default=4, help="photos held out for test")
+    p.add_argument("--no-coralnet", action="store_true",
+                   help="Moorea patches only (a set of --images never has CoralNet D3 patches mixed in)")
     p.add_argument("--coralnet-max-per-class", type=int, default=1000,
                    help="cap of CoralNet D3 train/val patches per class (test is used whole)")
 
@@ -30,6 +32,7 @@ def parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("dataset", help="build the photo-grouped splits and print their class counts")
     _common(p)
+    add_source_args(p)
     p.add_argument("--test-csv", help="also write the test grid cells as image,row,col,label")
 
     p = sub.add_parser("patch", help="train, export (fp32 + int8), evaluate and write the model card")
@@ -52,6 +55,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--views", type=int, default=1,
                    help="augmented copies per patch for --freeze-features / --finetune-blocks")
     add_patch_args(p)
+    add_source_args(p)
     add_onnx_patch_args(p)  # --backbone-onnx: the torch-free path (label_cli.py)
 
     p = sub.add_parser("spatial", help="train the spatial-aggregation CNN on a patch model's outputs")

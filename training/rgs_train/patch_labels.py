@@ -42,7 +42,7 @@ def read_image_labels(path: Path) -> dict[str, str]:
         rd = csv.DictReader(f)
         for col in ("image", "label"):
             if rd.fieldnames is None or col not in rd.fieldnames:
-                raise LabelFileError(f"{path}: missing column `{col}` (expected image,label)")
+                raise LabelFileError(f"{path}:1: missing column `{col}` (expected image,label)")
         for line, rec in enumerate(rd, start=2):
             name = rec["image"].strip()
             if not name:
@@ -94,7 +94,7 @@ def read_patch_labels(path: Path, rows: int = GRID_ROWS, cols: int = GRID_COLS) 
         rd = csv.DictReader(f)
         for col in PATCH_COLUMNS:
             if rd.fieldnames is None or col not in rd.fieldnames:
-                raise LabelFileError(f"{path}: missing column `{col}` (expected {','.join(PATCH_COLUMNS)})")
+                raise LabelFileError(f"{path}:1: missing column `{col}` (expected {','.join(PATCH_COLUMNS)})")
         for line, rec in enumerate(rd, start=2):
             where = f"{path}:{line}"
             try:

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from . import CLASSES
-from .dataset import Splits, build_splits, format_counts, load_patches, normalize, write_test_split_csv
+from .dataset import Splits, format_counts, load_patches, normalize, write_test_split_csv
 from .grid import TILING
 from .machine import machine
 from .metrics import report
@@ -73,30 +73,60 @@ def evaluate_patch_variant(path: Path, splits: Splits, xte: np.ndarray, yte: np.
             "size_mb": path.stat().st_size / 1e6}
 
 
+def data_record(labelled, splits: Splits, coralnet: bool) -> dict:
+    """What the run learnt from (`sources.LabelledSet.record`) with the photos and patches of
+    each split: the model card's data section is written from it."""
+    from .dataset import class_counts
+
+    rec = dict(labelled.record)
+    rec["coralnet"] = coralnet
+    rec["split_photos"] = {k: len(v) for k, v in splits.images.items()}
+    rec["split_counts"] = {k: class_counts(v) for k, v in splits.samples.items()}
+    return rec
+
+
+def cache_key(args, labelled, scales) -> str:
+    """The name of a run's cached patches: the split options and, for a set of --images, a hash
+    of the files and options it was read from (the Moorea set keeps its historic names)."""
+    key = f"s{args.seed}-v{args.val_images}-t{args.test_images}-cn{0 if args.no_coralnet else args.coralnet_max_per_class}"
+    if labelled.kind != "moorea":
+        import hashlib
+
+        h = hashlib.sha256(json.dumps(labelled.record, sort_keys=True).encode())
+        for f in ("points", "labels", "labelset"):
+            if labelled.record.get(f):
+                h.update(Path(labelled.record[f]).read_bytes())
+        key = f"{labelled.kind}-{h.hexdigest()[:12]}-" + key
+    if scales != (1.0,):
+        key += "-ps" + "_".join(f"{v:g}" for v in scales)
+    return key
+
+
 def run_patch(args, log=print) -> dict:
+    from .finetune import parse_scales
+    from .sources import build_run_splits
+
+    scales = parse_scales(getattr(args, "point_scales", "1"))
+    # the data first: bad input is a message (exit 2) before torch is even imported
+    labelled, splits, coralnet = build_run_splits(args, train_point_scales=scales, log=log)
+
     import torch
 
     from . import models
     from .export import export_onnx, max_abs_diff_vs_torch, quantize_int8
+    from .finetune import fit_tail
     from .onnx_meta import rgs_metadata
-    from .finetune import fit_tail, parse_scales
     from .train import fit, fit_frozen
 
     torch.set_num_threads(args.threads)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    scales = parse_scales(getattr(args, "point_scales", "1"))
     ft_blocks = getattr(args, "finetune_blocks", 0) or 0
     tail_lr = getattr(args, "tail_lr", None) or args.lr / 3
-    splits = build_splits(Path(args.data), seed=args.seed, n_val=args.val_images, n_test=args.test_images,
-                          coralnet=not args.no_coralnet, coralnet_max_per_class=args.coralnet_max_per_class,
-                          train_point_scales=scales)
     counts = format_counts(splits)
     log("photo-grouped splits:\n" + json.dumps(splits.images, indent=1))
     log("class counts:\n" + counts)
-    key = f"s{args.seed}-v{args.val_images}-t{args.test_images}-cn{0 if args.no_coralnet else args.coralnet_max_per_class}"
-    if scales != (1.0,):
-        key += "-ps" + "_".join(f"{v:g}" for v in scales)
+    key = cache_key(args, labelled, scales)
     cache = Path(args.cache)
     xtr, ytr = cache_arrays(splits, "train", cache, key, log)
     xva, yva = cache_arrays(splits, "val", cache, key, log)
@@ -149,7 +179,7 @@ def run_patch(args, log=print) -> dict:
         "name": name, "backbone": args.backbone, "pretrained": args.backbone != "mnv3s" and not args.scratch,
         "train_size": args.train_size, "epochs": args.epochs, "epoch_size": args.epoch_size,
         "batch_size": args.batch_size, "lr": args.lr, "freeze_features": args.freeze_features,
-        "coralnet": not args.no_coralnet, "seed": args.seed, "params": n_params,
+        "coralnet": coralnet, "seed": args.seed, "params": n_params, "data": data_record(labelled, splits, coralnet),
         "splits": splits.images, "counts": counts, "train": hist, "train_seconds": train_s,
         "max_abs_diff": diff, "results": results, "test_csv_rows": n_csv, "machine": machine(),
         "command": "rgs-train " + " ".join(shlex.quote(a) for a in sys.argv[1:]),

@@ -40,11 +40,20 @@ def requantize(json_path: Path, data_root: Path | None = None, log=print) -> dic
     else:
         from .pipeline import cache_arrays, evaluate_patch_variant, patch_calibration
 
-        splits = build_splits(data, seed=args.seed, n_val=args.val_images, n_test=args.test_images,
-                              coralnet=not args.no_coralnet, coralnet_max_per_class=args.coralnet_max_per_class)
+        from .sources import build_run_splits, names_own_set
+
+        key = f"s{args.seed}-v{args.val_images}-t{args.test_images}-cn{0 if args.no_coralnet else args.coralnet_max_per_class}"
+        if names_own_set(args):  # a run on labelled photos of --images
+            from .pipeline import cache_key
+
+            args.data = str(data)
+            labelled, splits, _ = build_run_splits(args, log=log)
+            key = cache_key(args, labelled, (1.0,))
+        else:
+            splits = build_splits(data, seed=args.seed, n_val=args.val_images, n_test=args.test_images,
+                                  coralnet=not args.no_coralnet, coralnet_max_per_class=args.coralnet_max_per_class)
         if splits.images != run["splits"]:
             raise RuntimeError(f"{json_path}: the splits rebuilt from {data} differ from the run's")
-        key = f"s{args.seed}-v{args.val_images}-t{args.test_images}-cn{0 if args.no_coralnet else args.coralnet_max_per_class}"
         xtr, _ = cache_arrays(splits, "train", Path(args.cache), key, log)
         xte, yte = cache_arrays(splits, "test", Path(args.cache), key, log)
         quantize_int8(fp32, int8, patch_calibration(xtr, args.seed))

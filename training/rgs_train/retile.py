@@ -46,8 +46,14 @@ def retile_patch(run: dict, json_path: Path, data: Path, threads: int, log=print
     from .pipeline import onnx_logits
 
     args = original_args(run)
-    splits = build_splits(data, seed=args.seed, n_val=args.val_images, n_test=args.test_images,
-                          coralnet=not args.no_coralnet, coralnet_max_per_class=args.coralnet_max_per_class)
+    from .sources import build_run_splits, names_own_set
+
+    if names_own_set(args):  # a run on labelled photos of --images
+        args.data = str(data)
+        splits = build_run_splits(args, log=log)[1]
+    else:
+        splits = build_splits(data, seed=args.seed, n_val=args.val_images, n_test=args.test_images,
+                              coralnet=not args.no_coralnet, coralnet_max_per_class=args.coralnet_max_per_class)
     if splits.images != run["splits"]:
         raise RuntimeError(f"{json_path}: the splits rebuilt from {data} differ from the run's")
     out = json_path.parent
@@ -64,6 +70,10 @@ def retile_patch(run: dict, json_path: Path, data: Path, threads: int, log=print
             f"{run['results'][tag]['test']['moorea-cell']['macro_f1']:.4f}")
     run["test_csv_rows"] = write_test_split_csv(csv_path, splits.samples["test"])
     run["counts"] = format_counts(splits)
+    if run.get("data"):  # the card's data section counts the cells too
+        from .dataset import class_counts
+
+        run["data"]["split_counts"] = {k: class_counts(v) for k, v in splits.samples.items()}
     new_cells = _read_cells(csv_path)
     changes = {
         "relabelled": sum(1 for k in old_cells.keys() & new_cells.keys() if old_cells[k] != new_cells[k]),

@@ -328,12 +328,15 @@ def run_spatial(args, log=print) -> dict:
     else:
         log(f"no converter at {conv}: .rgsw not written")
 
+    from .sources import moorea_record
+
     write_frames_csv(out / f"{args.name}.frames.csv", data)
     label_rules = deploy_photos_by_rule(splits, images, args.frame_alpha)
     run = {"name": args.name, "deploy_photos_by_rule": label_rules, "patch_model": str(args.patch_model), "windows_per_photo": args.windows,
            "frame_alpha": args.frame_alpha, "frame_ratio": args.frame_ratio, "epochs": args.epochs, "best_epoch": best[2], "seed": args.seed,
            "grid_seconds": grid_s, "train_seconds": train_s, "results": results, "splits": splits.images,
-           "rgsw": str(rgsw) if rgsw else None, "command": "rgs-train " + " ".join(sys.argv[1:]), "tiling": TILING}
+           "rgsw": str(rgsw) if rgsw else None, "command": "rgs-train " + " ".join(sys.argv[1:]), "tiling": TILING,
+           "data": moorea_record(args, splits)}
     from .card import write_spatial_card
 
     run["machine"] = machine()
