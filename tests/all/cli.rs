@@ -315,7 +315,7 @@ fn plugin_inspect_names_the_sandbox_and_the_pin() {
     assert!(out.status.success(), "{text}");
     assert!(text.contains(&format!("sha256:   {sha}")), "{text}");
     assert!(text.contains("imports:  none"), "{text}");
-    assert!(text.contains("sandbox:  pure (no imports)"), "{text}");
+    assert!(text.contains("sandbox:  pure (no WASI imports)"), "{text}");
     assert!(text.contains("patch-threshold"), "{text}");
 }
 

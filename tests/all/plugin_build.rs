@@ -45,12 +45,16 @@ fn a_scaffold_with_nothing_but_rgs_and_cargo_builds_tests_and_runs() {
     let crate_dir = work.join("my-policy");
     // the SDK and its WIT travel with rgs: nothing points into a checkout
     let manifest = std::fs::read_to_string(crate_dir.join("Cargo.toml")).expect("Cargo.toml");
-    assert!(manifest.contains("path = \"rgs-sdk/sdk\""), "{manifest}");
+    assert!(
+        manifest.contains("path = \"rgs-sdk/rgs-sdk\""),
+        "{manifest}"
+    );
     assert!(
         !manifest.contains(&repo_root().display().to_string()),
         "{manifest}"
     );
-    assert!(crate_dir.join("rgs-sdk/wit/v1.0.0/policy.wit").is_file());
+    assert!(crate_dir.join("rgs-sdk/wit/v1.1.0/policy.wit").is_file());
+    assert!(crate_dir.join("rgs-sdk/sdk/src/types.rs").is_file());
 
     // a rule of the researcher's own, and its native tests
     let lib = crate_dir.join("src").join("lib.rs");
@@ -157,6 +161,28 @@ fn a_scaffold_with_nothing_but_rgs_and_cargo_builds_tests_and_runs() {
         log.contains("mean p(deploy)"),
         "the scaffold's policy decided: {log}"
     );
+    // A 1.1 plugin: told the set's context, and what it logged is in each record.
+    let inspected = rgs()
+        .args(["plugin", "inspect"])
+        .arg(&wasm)
+        .output()
+        .expect("rgs plugin inspect");
+    let inspected = String::from_utf8_lossy(&inspected.stdout);
+    assert!(
+        inspected.contains("1.1.0"),
+        "inspect names the version: {inspected}"
+    );
+    for (i, line) in log.lines().enumerate() {
+        let rec: serde_json::Value = serde_json::from_str(line).expect("record");
+        let logged = &rec["decision"]["log"];
+        assert_eq!(logged.as_array().map(Vec::len), Some(1), "set {i}: {line}");
+        assert_eq!(logged[0]["level"], "debug", "{line}");
+        let message = logged[0]["message"].as_str().expect("message");
+        assert!(
+            message.starts_with(&format!("frame {i} (")) && message.contains("mean p(deploy)"),
+            "{message}"
+        );
+    }
 
     // A compile error: cargo's own error text is in rgs's message, with the file and line.
     std::fs::write(

@@ -31,6 +31,7 @@ function renderDecision(v) {
   text("alpha", v.alpha === null ? "–" : fmt(v.alpha, 2));
   text("seq", d.seq);
   text("reason", d.reason);
+  text("policy-log", (d.log || []).join("\n"));
   const late = d.late_by_ms !== null && d.late_by_ms !== undefined ? `late by ${fmt(d.late_by_ms, 0)} ms` : "";
   text("cause", [d.cause || "", late].filter(Boolean).join(" · "));
 }

@@ -67,6 +67,8 @@ struct Decision {
     late_by_ms: Option<f64>,
     paused: bool,
     written_at_ms: u64,
+    /// What the actuating policy logged on this set (WIT 1.1), `LEVEL: message`.
+    log: Vec<String>,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -204,6 +206,14 @@ impl Live {
             late_by_ms: rec.late_by_ms,
             paused,
             written_at_ms: rec.written_at_ms,
+            log: d
+                .log
+                .iter()
+                .map(|l| format!("{}: {}", policy_log_level(l.level), l.message))
+                .chain(
+                    (d.log_dropped > 0).then(|| format!("({} more lines dropped)", d.log_dropped)),
+                )
+                .collect(),
         });
         for cam in &mut self.cameras {
             if rec.frames.iter().any(|f| f.camera == cam.id)
@@ -346,4 +356,14 @@ impl Live {
 fn message<T: Serialize>(v: &T) -> Arc<str> {
     // Serializing plain structs of strings and numbers cannot fail; a NaN becomes null.
     Arc::from(serde_json::to_string(v).unwrap_or_else(|e| format!("{{\"error\":\"{e}\"}}")))
+}
+
+/// A policy log line's level as the page shows it.
+fn policy_log_level(l: rgs_log::PolicyLogLevel) -> &'static str {
+    match l {
+        rgs_log::PolicyLogLevel::Debug => "debug",
+        rgs_log::PolicyLogLevel::Info => "info",
+        rgs_log::PolicyLogLevel::Warn => "warn",
+        rgs_log::PolicyLogLevel::Error => "error",
+    }
 }

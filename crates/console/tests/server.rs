@@ -61,6 +61,11 @@ fn record(seq: u64, reason: &str) -> DecisionRecord {
             cause: (seq.is_multiple_of(5))
                 .then(|| "policy `primary`: ran out of fuel (budget 10 units per frame)".into()),
             latency_us: 3,
+            log: vec![PolicyLogLine {
+                level: PolicyLogLevel::Warn,
+                message: format!("set {seq}: glare on the port camera"),
+            }],
+            log_dropped: 2,
         },
         shadow: vec![],
         actuation: vec![Actuation {
@@ -164,6 +169,12 @@ fn controls_need_the_token_and_are_written_to_the_log() {
     assert!(body.contains("already paused"), "{body}");
     let (_, state) = http(addr, "GET", "/api/state", None, "");
     assert!(state.contains("\"paused\":{"), "{state}");
+    assert!(
+        state.contains(
+            r#""log":["warn: set 0: glare on the port camera","(2 more lines dropped)"]"#
+        ),
+        "the policy's own log lines are on the console: {state}"
+    );
     let (code, _) = http(
         addr,
         "POST",

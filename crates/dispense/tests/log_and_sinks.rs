@@ -46,6 +46,8 @@ fn record(seq: u64) -> DecisionRecord {
             fail_safe: false,
             cause: None,
             latency_us: 3,
+            log: Vec::new(),
+            log_dropped: 0,
         },
         shadow: vec![],
         actuation: vec![],

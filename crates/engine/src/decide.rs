@@ -5,8 +5,12 @@
 
 use crate::admit;
 use crate::plan::{PolicySpec, RunPlan};
-use rgs_log::{Analysis, PolicyDecision, SideDecision};
-use rgs_policy_host::{Camera as WitCamera, FrameAnalysis as WitAnalysis, Plugin, PolicyHost};
+use rgs_log::{Analysis, Gps, GpsFix, PolicyDecision, PolicyLogLevel, PolicyLogLine, SideDecision};
+use rgs_policy_host::log::PolicyLog;
+use rgs_policy_host::{
+    Camera as WitCamera, FrameAnalysis as WitAnalysis, FrameContext, LogLevel, Plugin, PolicyHost,
+    Position,
+};
 use rgs_profile::OnMissingCamera;
 
 /// Why the policies could not be loaded (a command stops before its first frame set).
@@ -125,11 +129,13 @@ impl Policies {
         None
     }
 
-    /// Decides one frame set: the fail-safe rule, else every policy in its sandbox.
+    /// Decides one frame set: the fail-safe rule, else every policy in its sandbox, each
+    /// given `context` (from WIT 1.1 on).
     pub fn decide(
         &mut self,
         seq: u64,
         timestamp_ms: Option<i64>,
+        context: &FrameContext,
         analysis: Option<&Analysis>,
         missing: &[String],
         cause: Option<&str>,
@@ -140,7 +146,7 @@ impl Policies {
             all.push(match (&forced, analysis) {
                 (None, Some(a)) => {
                     let fa = wit_analysis(seq, timestamp_ms, a, p.spec.alpha);
-                    let (d, alarm) = decide_noting_alarm(&mut p.plugin, &p.spec.name, &fa);
+                    let (d, alarm) = decide_noting_alarm(&mut p.plugin, &p.spec.name, &fa, context);
                     self.alarmed |= alarm;
                     d
                 }
@@ -191,9 +197,53 @@ pub fn wit_analysis(
     }
 }
 
-/// Runs one policy on an analysis and turns its outcome into a log entry.
-pub fn decide(policy: &mut Plugin, name: &str, fa: &WitAnalysis) -> PolicyDecision {
-    decide_noting_alarm(policy, name, fa).0
+/// What a policy is told of the boat for a frame set (WIT 1.1's frame context): the set's
+/// position and the fix's age, the survey speed, the latency budget. Depth and altitude
+/// stay unknown until the runtime reads an echo sounder.
+pub fn frame_context(plan: &RunPlan, gps: Option<&Gps>, fix: Option<&GpsFix>) -> FrameContext {
+    FrameContext {
+        position: gps.map(|g| Position {
+            latitude: g.lat,
+            longitude: g.lon,
+            age_ms: fix
+                .and_then(|f| f.age_ms)
+                .filter(|a| a.is_finite() && *a >= 0.0)
+                .map(|a| a.round() as u64),
+        }),
+        speed_over_ground_mps: Some(plan.profile.vessel.speed_mps.get() as f32),
+        depth_m: None,
+        altitude_m: None,
+        latency_budget_ms: plan
+            .budget_ms()
+            .filter(|b| b.is_finite() && *b >= 0.0)
+            .map(|b| b.round().min(f64::from(u32::MAX)) as u32),
+    }
+}
+
+/// Runs one policy on an analysis (and its context) and turns its outcome into a log entry.
+pub fn decide(
+    policy: &mut Plugin,
+    name: &str,
+    fa: &WitAnalysis,
+    context: &FrameContext,
+) -> PolicyDecision {
+    decide_noting_alarm(policy, name, fa, context).0
+}
+
+/// The lines a policy logged, as the decision log keeps them.
+fn log_lines(log: &PolicyLog) -> Vec<PolicyLogLine> {
+    log.lines
+        .iter()
+        .map(|l| PolicyLogLine {
+            level: match l.level {
+                LogLevel::Debug => PolicyLogLevel::Debug,
+                LogLevel::Info => PolicyLogLevel::Info,
+                LogLevel::Warn => PolicyLogLevel::Warn,
+                LogLevel::Error => PolicyLogLevel::Error,
+            },
+            message: l.message.clone(),
+        })
+        .collect()
 }
 
 /// [`decide`], and whether the policy's consecutive-failure alarm fired on this call.
@@ -201,8 +251,9 @@ fn decide_noting_alarm(
     policy: &mut Plugin,
     name: &str,
     fa: &WitAnalysis,
+    context: &FrameContext,
 ) -> (PolicyDecision, bool) {
-    let o = policy.decide(fa);
+    let o = policy.decide_in(fa, context);
     if o.alarm {
         tracing::error!(
             policy = name,
@@ -230,6 +281,8 @@ fn decide_noting_alarm(
         fail_safe: o.fail_safe,
         cause: o.cause.as_ref().map(|c| format!("{} ({})", c, c.kind())),
         latency_us: o.latency.as_micros() as u64,
+        log: log_lines(&o.log),
+        log_dropped: o.log.dropped,
     };
     (d, o.alarm)
 }
@@ -246,5 +299,7 @@ pub fn fail_safe_decision(name: &str, cause: &str) -> PolicyDecision {
         fail_safe: true,
         cause: Some(cause.to_string()),
         latency_us: 0,
+        log: Vec::new(),
+        log_dropped: 0,
     }
 }

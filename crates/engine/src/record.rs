@@ -94,9 +94,11 @@ pub fn decide_set(
     let mut lat = analysed.latency;
     let seq = info.seq;
     let td = Instant::now();
+    let context = crate::decide::frame_context(plan, info.gps.as_ref(), info.gps_fix.as_ref());
     let decided = policies.decide(
         seq,
         info.timestamp_ms,
+        &context,
         analysed.analysis.as_ref(),
         &analysed.missing,
         analysed.faults.first().map(String::as_str),

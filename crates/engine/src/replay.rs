@@ -101,9 +101,11 @@ pub fn replay_with(
         rep.redecided += 1;
         // The runtime's fail-safe rule (a missing camera when the profile says so), as in
         // `rgs run`; the recorded cause stands for the fault that caused it.
+        let context = crate::decide::frame_context(plan, rec.gps.as_ref(), rec.gps_fix.as_ref());
         let decided = policies.decide(
             rec.seq,
             rec.timestamp_ms,
+            &context,
             Some(a),
             &rec.missing_cameras,
             rec.fail_safe_cause.as_deref(),

@@ -241,6 +241,41 @@ pub struct PolicyDecision {
     /// Time the decision took (µs).
     #[serde(default)]
     pub latency_us: u64,
+    /// What the policy logged on this frame set (WIT 1.1 `host.log`), bounded by the host:
+    /// at most 16 lines of at most 512 bytes each.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub log: Vec<PolicyLogLine>,
+    /// Lines the policy logged past the host's bound, not kept.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub log_dropped: u32,
+}
+
+fn is_zero(n: &u32) -> bool {
+    *n == 0
+}
+
+/// One line a policy logged.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct PolicyLogLine {
+    /// `debug`, `info`, `warn` or `error`.
+    pub level: PolicyLogLevel,
+    /// The text (control characters escaped by the host).
+    pub message: String,
+}
+
+/// Severity of a policy's log line.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "lowercase")]
+pub enum PolicyLogLevel {
+    /// Detail for the researcher.
+    Debug,
+    /// What the policy is doing.
+    Info,
+    /// Something the operator should notice.
+    Warn,
+    /// Something wrong (the decision still stands).
+    Error,
 }
 
 /// A side's own decision.

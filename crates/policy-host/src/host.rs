@@ -1,7 +1,6 @@
 //! The engine and loading: compile, check, initialise (once, where it can) and
 //! pre-instantiate a plugin; the per-frame call is [`crate::plugin`].
 
-use crate::bindings::{Plugin as PluginBindings, PluginIndices, PluginPre};
 use crate::config::PluginConfig;
 use crate::error::MetadataError;
 use crate::error::{FailureCause, LoadError};
@@ -10,7 +9,8 @@ use crate::snapshot::{self, SnapshotError};
 use crate::store::{Sandbox, StoreState, Ticker};
 use crate::validate::check_metadata;
 use crate::wasi::{add_bounded_calls, is_allowed_wasi_import};
-use crate::{ACCEPTED_WIT_VERSIONS, Asset, POLICY_INTERFACE, PluginMetadata, sha256_hex};
+use crate::wit::{self, Guest, Pre, WitVersion};
+use crate::{POLICY_INTERFACE, PluginMetadata, sha256_hex};
 use std::hash::{Hash, Hasher};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -44,6 +44,9 @@ pub struct HostOptions {
     /// the initialised image ([`crate::snapshot`]); `false`: `init` runs in every frame's
     /// instance before `decide` (what a WASI plugin always does).
     pub init_once: bool,
+    /// The WIT versions of `rgs:policy` loaded plugins may export (default: every one this
+    /// host knows, [`WitVersion::ALL`]); a plugin of another version is refused, naming it.
+    pub wit_versions: Vec<WitVersion>,
 }
 
 impl Default for HostOptions {
@@ -60,6 +63,7 @@ impl Default for HostOptions {
                 0
             },
             init_once: true,
+            wit_versions: WitVersion::ALL.to_vec(),
         }
     }
 }
@@ -193,13 +197,12 @@ impl PolicyHost {
         };
         tracing::debug!(plugin = %plugin.metadata().name, "init runs on every frame: {why}");
         let (settings, assets) = plugin.init_inputs();
-        plugin
-            .run(load_budget(cfg), 0, |p, store| {
-                Ok(p.rgs_policy_policy()
-                    .call_init(&mut *store, settings, assets)?
-                    .map_err(FailureCause::InitFailed))
-            })
-            .map_err(|cause| init_error(&plugin, cause))?;
+        let (result, log) = plugin.run(load_budget(cfg), 0, |p, store| {
+            Ok(p.init(&mut *store, settings, assets)?
+                .map_err(FailureCause::InitFailed))
+        });
+        log.trace(&plugin.metadata().name, None);
+        result.map_err(|cause| init_error(&plugin, cause))?;
         plugin.init_every_frame(why);
         Ok(plugin)
     }
@@ -212,19 +215,22 @@ impl PolicyHost {
         &self,
         plugin: &Plugin,
         original: &[u8],
-    ) -> Result<Result<PluginPre<StoreState>, SnapshotError>, FailureCause> {
+    ) -> Result<Result<Pre, SnapshotError>, FailureCause> {
         let path = plugin.path();
+        let version = plugin.wit();
         let instrumented = match snapshot::instrument(original) {
             Ok(i) => i,
             Err(e) => return Ok(Err(e)),
         };
-        let pre = |bytes: &[u8], what: &str| -> Result<PluginPre<StoreState>, SnapshotError> {
+        let pre = |bytes: &[u8], what: &str| -> Result<Pre, SnapshotError> {
             let component = self
                 .compile(path, bytes, &sha256_hex(bytes))
                 .map_err(|e| SnapshotError::Failed(format!("the {what} does not compile: {e}")))?;
-            Linker::new(&self.engine)
-                .instantiate_pre(&component)
-                .and_then(PluginPre::new)
+            let mut linker = Linker::new(&self.engine);
+            version
+                .add_host_imports(&mut linker)
+                .and_then(|()| linker.instantiate_pre(&component))
+                .and_then(|p| Pre::new(version, p))
                 .map_err(|e| SnapshotError::Failed(format!("the {what} does not link: {e:#}")))
         };
         let instrumented_pre = match pre(&instrumented.wasm, "instrumented component") {
@@ -233,20 +239,17 @@ impl PolicyHost {
         };
         let (settings, assets) = plugin.init_inputs();
         let budget = load_budget(plugin.config());
-        let image = plugin.run_in(
+        let (image, log) = plugin.run_in(
             budget,
             0,
             |store| {
-                let instance = instrumented_pre.instance_pre().instantiate(&mut *store)?;
-                let bindings = PluginIndices::new(instrumented_pre.instance_pre())?
-                    .load(&mut *store, &instance)?;
-                Ok((bindings, instance))
+                let instance_pre = instrumented_pre.instance_pre();
+                let instance = instance_pre.instantiate(&mut *store)?;
+                let guest = wit::guest_of(version, instance_pre, &mut *store, &instance)?;
+                Ok((guest, instance))
             },
-            |(p, instance): &(PluginBindings, Instance), store| {
-                if let Err(e) = p
-                    .rgs_policy_policy()
-                    .call_init(&mut *store, settings, assets)?
-                {
+            |(p, instance): &(Guest, Instance), store| {
+                if let Err(e) = p.init(&mut *store, settings, assets)? {
                     return Ok(Err(FailureCause::InitFailed(e)));
                 }
                 // Reading the state back is the host's work, not the plugin's budget.
@@ -254,8 +257,9 @@ impl PolicyHost {
                 store.set_epoch_deadline(plugin.deadline_ticks(budget));
                 Ok(Ok(instrumented.snapshot(store, *instance)))
             },
-        )?;
-        Ok(image.and_then(|wasm| pre(&wasm, "initialised image")))
+        );
+        log.trace(&plugin.metadata().name, None);
+        Ok(image?.and_then(|wasm| pre(&wasm, "initialised image")))
     }
 
     /// Checks, compiles and asks a plugin for its metadata without calling `init`
@@ -294,9 +298,16 @@ impl PolicyHost {
             });
         }
         let component = self.compile(&path, bytes, sha)?;
-        let (wit_version, sandbox) = check_world(&self.engine, &component, &path)?;
+        let (wit_version, sandbox) =
+            check_world(&self.engine, &component, &path, &self.options.wit_versions)?;
 
         let mut linker: Linker<StoreState> = Linker::new(&self.engine);
+        wit_version
+            .add_host_imports(&mut linker)
+            .map_err(|e| LoadError::Link {
+                path: path.clone(),
+                message: format!("cannot define the host interface of WIT {wit_version}: {e:#}"),
+            })?;
         if sandbox == Sandbox::DenyAllWasi {
             wasmtime_wasi::p2::add_to_linker_sync(&mut linker)
                 .and_then(|()| add_bounded_calls(&mut linker))
@@ -307,7 +318,7 @@ impl PolicyHost {
         }
         let pre = linker
             .instantiate_pre(&component)
-            .and_then(PluginPre::new)
+            .and_then(|p| Pre::new(wit_version, p))
             .map_err(|e| LoadError::Link {
                 path: path.clone(),
                 message: format!("{e:#}"),
@@ -319,7 +330,7 @@ impl PolicyHost {
         let assets = cfg
             .assets
             .iter()
-            .map(|(name, bytes)| Asset {
+            .map(|(name, bytes)| crate::Asset {
                 name: name.clone(),
                 bytes: bytes.clone(),
             })
@@ -333,14 +344,12 @@ impl PolicyHost {
             Init::EveryFrame { settings, assets },
             Arc::clone(&self.ticker),
         );
-        let metadata = plugin
-            .run(load_budget(cfg), 0, |p, store| {
-                p.rgs_policy_policy().call_metadata(store).map(Ok)
-            })
-            .map_err(|cause| LoadError::Metadata {
-                path: path.clone(),
-                cause,
-            })?;
+        let (metadata, log) = plugin.run(load_budget(cfg), 0, |p, store| p.metadata(store).map(Ok));
+        log.trace(&path.display().to_string(), None);
+        let metadata = metadata.map_err(|cause| LoadError::Metadata {
+            path: path.clone(),
+            cause,
+        })?;
         check_metadata(&metadata).map_err(|problem| LoadError::BadMetadata {
             path: path.clone(),
             problem,
@@ -429,16 +438,53 @@ fn load_budget(cfg: &PluginConfig) -> Duration {
     cfg.time_per_call.max(MIN_LOAD_BUDGET)
 }
 
-/// Checks the component's imports (none, or WASI 0.2 only) and exports (an accepted
-/// WIT version).
+/// Checks the component's exports (an accepted WIT version) and imports (none, the host
+/// interface of its version, or WASI 0.2 only).
 fn check_world(
     engine: &Engine,
     component: &Component,
     path: &Path,
-) -> Result<(String, Sandbox), LoadError> {
+    accepted: &[WitVersion],
+) -> Result<(WitVersion, Sandbox), LoadError> {
     let ty = component.component_type();
+    let exports: Vec<String> = ty.exports(engine).map(|(n, _)| n.to_string()).collect();
+    let prefix = format!("{POLICY_INTERFACE}@");
+    let mut found = None;
+    let mut version = None;
+    for name in &exports {
+        if let Some(v) = name.strip_prefix(&prefix) {
+            match WitVersion::parse(v).filter(|v| accepted.contains(v)) {
+                Some(v) => version = Some(v),
+                None => found = Some(v.to_string()),
+            }
+        }
+    }
+    let version = match (version, found) {
+        (Some(v), _) => v,
+        (None, Some(found)) => {
+            return Err(LoadError::UnsupportedWitVersion {
+                path: path.to_path_buf(),
+                interface: POLICY_INTERFACE.to_string(),
+                found,
+                accepted: accepted
+                    .iter()
+                    .map(|v| v.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", "),
+            });
+        }
+        (None, None) => {
+            return Err(LoadError::MissingExport {
+                path: path.to_path_buf(),
+                exports: exports.join(", "),
+            });
+        }
+    };
     let mut sandbox = Sandbox::Pure;
     for (name, _) in ty.imports(engine) {
+        if version.host_imports().contains(&name) {
+            continue;
+        }
         if !is_allowed_wasi_import(name) {
             return Err(LoadError::ForbiddenImport {
                 path: path.to_path_buf(),
@@ -447,27 +493,5 @@ fn check_world(
         }
         sandbox = Sandbox::DenyAllWasi;
     }
-    let exports: Vec<String> = ty.exports(engine).map(|(n, _)| n.to_string()).collect();
-    let prefix = format!("{POLICY_INTERFACE}@");
-    let mut found = None;
-    for name in &exports {
-        if let Some(v) = name.strip_prefix(&prefix) {
-            if ACCEPTED_WIT_VERSIONS.contains(&v) {
-                return Ok((v.to_string(), sandbox));
-            }
-            found = Some(v.to_string());
-        }
-    }
-    match found {
-        Some(found) => Err(LoadError::UnsupportedWitVersion {
-            path: path.to_path_buf(),
-            interface: POLICY_INTERFACE.to_string(),
-            found,
-            accepted: ACCEPTED_WIT_VERSIONS.join(", "),
-        }),
-        None => Err(LoadError::MissingExport {
-            path: path.to_path_buf(),
-            exports: exports.join(", "),
-        }),
-    }
+    Ok((version, sandbox))
 }

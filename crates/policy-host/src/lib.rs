@@ -38,6 +38,7 @@ mod config;
 mod error;
 mod host;
 mod inspect;
+pub mod log;
 mod plugin;
 pub mod scaffold;
 mod settings;
@@ -46,6 +47,7 @@ mod store;
 pub mod text;
 mod validate;
 pub mod wasi;
+mod wit;
 
 pub use config::{FailSafe, PluginConfig};
 pub use error::{FailureCause, LoadError, MetadataError};
@@ -57,25 +59,24 @@ pub use snapshot::{InitMode, SnapshotError};
 pub use store::Sandbox;
 pub use text::MAX_CAUSE_BYTES;
 pub use validate::{MAX_NAME_BYTES, MAX_REASON_BYTES, ProfileCheckError};
+pub use wit::{WitVersion, is_host_import};
 
-/// WIT package versions of `rgs:policy` this host accepts.
-pub const ACCEPTED_WIT_VERSIONS: &[&str] = &["1.0.0"];
+/// WIT package versions of `rgs:policy` this host accepts, oldest first (those of
+/// [`WitVersion::ALL`]).
+pub const ACCEPTED_WIT_VERSIONS: &[&str] = &["1.0.0", "1.1.0"];
 
 /// Name of the exported interface, without version.
 pub const POLICY_INTERFACE: &str = "rgs:policy/policy";
 
-#[allow(missing_debug_implementations, unused_qualifications)]
-mod bindings {
-    wasmtime::component::bindgen!({
-        path: "../../plugins/wit/v1.0.0",
-        world: "plugin",
-        additional_derives: [PartialEq],
-    });
-}
-
-pub use bindings::exports::rgs::policy::policy::{
-    Asset, Camera, Decision, FrameAnalysis, Level, PluginMetadata, SideDecision,
+/// The plugin-facing types, the host's own (shared with the SDK): each WIT version's
+/// generated types are converted to and from these in its module.
+pub use rgs_policy_types::{
+    Asset, Camera, Decision, FrameAnalysis, FrameContext, Level, LogLevel, Metadata, Position,
+    SideDecision,
 };
+
+/// A plugin's description of itself.
+pub type PluginMetadata = Metadata;
 
 /// Lowercase name of a level, as profiles and cases write it.
 pub fn level_name(l: Level) -> &'static str {

@@ -1,15 +1,18 @@
 //! A loaded plugin and its per-frame sandboxed call: a fresh store and instance, `decide`
 //! (after `init` where it runs per frame), the checks, and the fail-safe decision on a fault.
 
-use crate::bindings::{Plugin as PluginBindings, PluginPre};
 use crate::config::{FailSafe, PluginConfig};
 use crate::error::FailureCause;
+use crate::log::PolicyLog;
 use crate::snapshot::InitMode;
 use crate::store::{MemoryRefused, Sandbox, StoreState, Ticker};
 use crate::text::{MAX_OUTPUT_LOG_BYTES, bounded, has_control};
 use crate::validate::{MAX_REASON_BYTES, ProfileCheckError, check_decision};
 use crate::wasi::{DenyAllWasi, HostCallRefused};
-use crate::{Asset, Decision, FrameAnalysis, Level, PluginMetadata, SideDecision, level_name};
+use crate::wit::{Guest, Pre, WitVersion};
+use crate::{
+    Asset, Decision, FrameAnalysis, FrameContext, Level, PluginMetadata, SideDecision, level_name,
+};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -41,6 +44,8 @@ pub struct Outcome {
     pub consecutive_failures: u32,
     /// Raised when `consecutive_failures` reached the profile's limit: report loudly.
     pub alarm: bool,
+    /// What the plugin logged (WIT 1.1 `host.log`) in this frame's call, bounded.
+    pub log: PolicyLog,
 }
 
 /// What a frame's fresh instance starts from.
@@ -66,10 +71,10 @@ impl Init {
 
 /// A loaded, checked, pre-instantiated plugin.
 pub struct Plugin {
-    pre: PluginPre<StoreState>,
+    pre: Pre,
     path: PathBuf,
     sha256: String,
-    wit_version: String,
+    wit_version: WitVersion,
     sandbox: Sandbox,
     metadata: PluginMetadata,
     /// Whether `pre` starts initialised, or `init` (with these inputs) runs per frame.
@@ -104,10 +109,10 @@ impl Plugin {
     /// `init` (with `init`'s inputs) runs in every frame's instance until
     /// [`Self::start_initialised`].
     pub(crate) fn new(
-        pre: PluginPre<StoreState>,
+        pre: Pre,
         cfg: &PluginConfig,
         sha256: &str,
-        wit_version: String,
+        wit_version: WitVersion,
         sandbox: Sandbox,
         init: Init,
         ticker: Arc<Ticker>,
@@ -143,7 +148,7 @@ impl Plugin {
 
     /// From now on every frame's instance starts from `pre`, the image `init` left: a frame
     /// runs `decide` only.
-    pub(crate) fn start_initialised(&mut self, pre: PluginPre<StoreState>) {
+    pub(crate) fn start_initialised(&mut self, pre: Pre) {
         self.pre = pre;
         self.init = Init::Once;
         self.init_mode = InitMode::Once;
@@ -169,9 +174,14 @@ impl Plugin {
         &self.metadata
     }
 
+    /// The WIT version it was accepted under (`1.1.0`).
+    pub fn wit_version(&self) -> &'static str {
+        self.wit_version.as_str()
+    }
+
     /// The WIT version it was accepted under.
-    pub fn wit_version(&self) -> &str {
-        &self.wit_version
+    pub fn wit(&self) -> WitVersion {
+        self.wit_version
     }
 
     /// What its imports ask of the host (none, or the deny-all WASI context).
@@ -200,16 +210,14 @@ impl Plugin {
     }
 
     /// Runs `f` on a fresh instance in a fresh, limited store; `frame_index` seeds the
-    /// deny-all WASI context's generators (WASI plugins only).
+    /// deny-all WASI context's generators (WASI plugins only). Returns what the plugin
+    /// logged in that store beside the result.
     pub(crate) fn run<R>(
         &self,
         budget: Duration,
         frame_index: u64,
-        f: impl FnOnce(
-            &PluginBindings,
-            &mut Store<StoreState>,
-        ) -> wasmtime::Result<Result<R, FailureCause>>,
-    ) -> Result<R, FailureCause> {
+        f: impl FnOnce(&Guest, &mut Store<StoreState>) -> wasmtime::Result<Result<R, FailureCause>>,
+    ) -> (Result<R, FailureCause>, PolicyLog) {
         self.run_in(budget, frame_index, |store| self.pre.instantiate(store), f)
     }
 
@@ -220,7 +228,7 @@ impl Plugin {
         frame_index: u64,
         instantiate: impl FnOnce(&mut Store<StoreState>) -> wasmtime::Result<I>,
         f: impl FnOnce(&I, &mut Store<StoreState>) -> wasmtime::Result<Result<R, FailureCause>>,
-    ) -> Result<R, FailureCause> {
+    ) -> (Result<R, FailureCause>, PolicyLog) {
         let wasi = (self.sandbox == Sandbox::DenyAllWasi)
             .then(|| DenyAllWasi::new(self.cfg.random_seed, frame_index));
         let mut store = Store::new(
@@ -250,8 +258,9 @@ impl Plugin {
                 result = result.map_err(|cause| cause.with_stderr(&err));
             }
         }
+        let log = std::mem::take(&mut store.data_mut().log);
         // Whatever the plugin said is cut and escaped here, before it is kept or printed.
-        result.map_err(FailureCause::bounded)
+        (result.map_err(FailureCause::bounded), log)
     }
 
     pub(crate) fn deadline_ticks(&self, budget: Duration) -> u64 {
@@ -323,22 +332,28 @@ impl Plugin {
         }
     }
 
-    /// Decides one frame: a fresh instance (initialised, or running `init` first, see
-    /// [`Self::init_mode`]), `decide`, checks. Never fails: any fault gives the fail-safe
-    /// decision with its cause.
+    /// [`Self::decide_in`] with no context (nothing known of the boat).
     pub fn decide(&mut self, analysis: &FrameAnalysis) -> Outcome {
+        self.decide_in(analysis, &FrameContext::default())
+    }
+
+    /// Decides one frame set: a fresh instance (initialised, or running `init` first, see
+    /// [`Self::init_mode`]), `decide` (given `context` from WIT 1.1 on), checks. Never
+    /// fails: any fault gives the fail-safe decision with its cause. What the plugin
+    /// logged is in the outcome (and written to `tracing`).
+    pub fn decide_in(&mut self, analysis: &FrameAnalysis, context: &FrameContext) -> Outcome {
         let start = Instant::now();
         let init = &self.init;
-        let result = self.run(self.cfg.time_per_call, analysis.frame_index, |p, store| {
-            let g = p.rgs_policy_policy();
+        let (result, log) = self.run(self.cfg.time_per_call, analysis.frame_index, |g, store| {
             if let Init::EveryFrame { settings, assets } = init
-                && let Err(e) = g.call_init(&mut *store, settings, assets)?
+                && let Err(e) = g.init(&mut *store, settings, assets)?
             {
                 return Ok(Err(FailureCause::InitFailed(e)));
             }
-            Ok(g.call_decide(&mut *store, analysis)?
+            Ok(g.decide(&mut *store, analysis, context)?
                 .map_err(FailureCause::PluginError))
         });
+        log.trace(&self.metadata.name, Some(analysis.frame_index));
         let result = result.and_then(|mut d| {
             check_decision(&d, analysis).map_err(FailureCause::bounded)?;
             // Checked to be at most MAX_REASON_BYTES; escaped, it stays one line (and
@@ -360,6 +375,7 @@ impl Plugin {
                     latency,
                     consecutive_failures: 0,
                     alarm: false,
+                    log,
                 }
             }
             Err(cause) => {
@@ -388,6 +404,7 @@ impl Plugin {
                     latency,
                     consecutive_failures: n,
                     alarm,
+                    log,
                 }
             }
         }

@@ -49,7 +49,9 @@ pub fn check_name(name: &str) -> Result<(), ScaffoldError> {
 const LIB_RS: &str = r##"//! Policy `{{name}}`: deploy iff the mean `deploy` probability over all patches
 //! exceeds alpha. Replace with your rule; keep the tests passing.
 
-use rgs_policy_sdk::{Asset, Decision, FrameAnalysis, FrameError, Level, Metadata, Policy};
+use rgs_sdk::{
+    Asset, Decision, FrameAnalysis, FrameContext, FrameError, Level, Metadata, Policy,
+};
 
 pub struct MeanDeploy;
 
@@ -107,14 +109,26 @@ impl Policy for MeanDeploy {
             reason: format!("mean p(deploy) {score:.3} {} alpha {alpha:.3}", if deploy { ">" } else { "<=" }),
         })
     }
+
+    /// The same rule, told what the boat knew (position, speed, the latency budget), with a
+    /// line to the decision log saying where it was taken.
+    fn decide_in(&mut self, frame: &FrameAnalysis, context: &FrameContext) -> Result<Decision, MeanDeployError> {
+        let d = self.decide(frame)?;
+        let at = match context.position {
+            Some(p) => format!("{:.5}, {:.5}", p.latitude, p.longitude),
+            None => "no fix".to_string(),
+        };
+        rgs_sdk::log::debug(format!("frame {} ({at}): {}", frame.frame_index, d.reason));
+        Ok(d)
+    }
 }
 
-rgs_policy_sdk::register_policy!(MeanDeploy);
+rgs_sdk::register_policy!(MeanDeploy);
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use rgs_policy_sdk::Camera;
+    use rgs_sdk::{Camera, LogLevel};
 
     fn frame(p_deploy: f32) -> FrameAnalysis {
         let rest = (1.0 - p_deploy) / 2.0;
@@ -140,6 +154,16 @@ mod tests {
         assert!(p.decide(&frame(0.8)).unwrap().deploy);
         assert!(!p.decide(&frame(0.5)).unwrap().deploy);
         assert!(MeanDeploy::init(r#"{"x": 1}"#, vec![]).is_err());
+    }
+
+    #[test]
+    fn says_where_it_decided() {
+        let mut p = MeanDeploy::init("{}", vec![]).unwrap();
+        p.decide_in(&frame(0.8), &FrameContext::default()).unwrap();
+        let lines = rgs_sdk::log::take();
+        assert_eq!(lines.len(), 1);
+        assert_eq!(lines[0].0, LogLevel::Debug);
+        assert!(lines[0].1.contains("(no fix): mean p(deploy) 0.800"), "{:?}", lines);
     }
 }
 "##;
@@ -167,43 +191,74 @@ cases:
 #[derive(Debug, Clone, Copy)]
 pub enum Sdk<'a> {
     /// An SDK crate already on this machine (`rgs plugin new --sdk DIR`: a checkout's
-    /// `plugins/sdk`).
+    /// `plugins/rgs-sdk`).
     At(&'a Path),
-    /// The SDK and its WIT as this `rgs` was built with them, written beside the plugin
-    /// (`DIR/rgs-sdk/`): a scaffold that builds with nothing but `rgs` and cargo.
+    /// The SDK, its types crate and its WIT as this `rgs` was built with them, written beside
+    /// the plugin (`DIR/rgs-sdk/`): a scaffold that builds with nothing but `rgs` and cargo.
     Bundled,
 }
 
-/// The SDK's files as built into `rgs`, and where they go under `DIR/rgs-sdk/` (the SDK's
-/// `wit_bindgen::generate!` reads `../wit/v1.0.0` from its own crate folder).
-const BUNDLED_SDK: [(&str, &str); 4] = [
-    ("sdk/Cargo.toml", SDK_MANIFEST),
+/// The SDK's files as built into `rgs`, and where they go under `DIR/rgs-sdk/`: the layout
+/// of the checkout's `plugins/` (the SDK's `wit_bindgen::generate!` reads `../wit/v1.1.0`,
+/// the types crate includes the frozen 1.0 types from `../../sdk/src/types.rs`).
+const BUNDLED_SDK: [(&str, &str); 9] = [
+    ("rgs-sdk/Cargo.toml", SDK_MANIFEST),
     (
-        "sdk/src/lib.rs",
-        include_str!("../../../plugins/sdk/src/lib.rs"),
+        "rgs-sdk/src/lib.rs",
+        include_str!("../../../plugins/rgs-sdk/src/lib.rs"),
+    ),
+    (
+        "rgs-sdk/src/bindings.rs",
+        include_str!("../../../plugins/rgs-sdk/src/bindings.rs"),
+    ),
+    (
+        "rgs-sdk/src/log.rs",
+        include_str!("../../../plugins/rgs-sdk/src/log.rs"),
+    ),
+    (
+        "rgs-sdk/src/policy.rs",
+        include_str!("../../../plugins/rgs-sdk/src/policy.rs"),
+    ),
+    ("types/Cargo.toml", TYPES_MANIFEST),
+    (
+        "types/src/lib.rs",
+        include_str!("../../../plugins/types/src/lib.rs"),
     ),
     (
         "sdk/src/types.rs",
         include_str!("../../../plugins/sdk/src/types.rs"),
     ),
     (
-        "wit/v1.0.0/policy.wit",
-        include_str!("../../../plugins/wit/v1.0.0/policy.wit"),
+        "wit/v1.1.0/policy.wit",
+        include_str!("../../../plugins/wit/v1.1.0/policy.wit"),
     ),
 ];
 
 /// The SDK's manifest outside the RGS workspace: the workspace's pins written out (a test,
-/// `bundled_sdk_manifest_matches_the_workspace`, fails when they drift).
+/// `bundled_sdk_manifests_match_the_workspace`, fails when they drift).
 pub const SDK_MANIFEST: &str = r#"[package]
-name = "rgs-policy-sdk"
-description = "SDK for RGS decision-policy plugins (WebAssembly components, WIT rgs:policy@1.0.0)"
+name = "rgs-sdk"
+description = "SDK for RGS decision-policy plugins (WebAssembly components of WIT rgs:policy@1.1.0)"
 version = "0.1.0"
 edition = "2024"
 license = "Apache-2.0"
 publish = false
 
 [dependencies]
+rgs-policy-types = { path = "../types" }
 wit-bindgen = { version = "=0.60.0", default-features = false, features = ["macros", "realloc", "std"] }
+"#;
+
+/// The types crate's manifest outside the RGS workspace (checked as [`SDK_MANIFEST`] is).
+pub const TYPES_MANIFEST: &str = r#"[package]
+name = "rgs-policy-types"
+description = "The plugin-facing types of RGS decision policies"
+version = "0.1.0"
+edition = "2024"
+license = "Apache-2.0"
+publish = false
+
+[dependencies]
 thiserror = "2"
 "#;
 
@@ -229,17 +284,17 @@ pub fn new_plugin(dir: &Path, name: &str, sdk: Sdk<'_>) -> Result<Vec<PathBuf>, 
                 std::fs::write(&path, text).map_err(io(&path))?;
                 written.push(path);
             }
-            "\"rgs-sdk/sdk\"".to_string()
+            "\"rgs-sdk/rgs-sdk\"".to_string()
         }
     };
     let cargo = format!(
         "[package]\nname = \"{name}\"\nversion = \"0.1.0\"\nedition = \"2024\"\npublish = false\n\n\
          [lib]\ncrate-type = [\"cdylib\", \"rlib\"]\n\n\
-         [dependencies]\nrgs-policy-sdk = {{ path = {sdk_dep} }}\nthiserror = \"2\"\n\n\
+         [dependencies]\nrgs-sdk = {{ path = {sdk_dep} }}\nthiserror = \"2\"\n\n\
          # A standalone crate, not a member of an enclosing workspace.\n[workspace]\n"
     );
     let readme = format!(
-        "# {name}\n\nAn RGS decision-policy plugin (WIT `rgs:policy@1.0.0`).\n\n\
+        "# {name}\n\nAn RGS decision-policy plugin (WIT `rgs:policy@1.1.0`).\n\n\
          - `cargo test`: the policy's unit tests, natively.\n\
          - `rgs plugin build .`: builds `{name}.wasm`, the component (needs the rustup target \
            `wasm32-unknown-unknown`).\n\

@@ -2,6 +2,7 @@
 //! refused growth is remembered as the trap's cause), the deny-all WASI context of a plugin
 //! that imports WASI, and the epoch ticker that turns wall-clock budgets into deadlines.
 
+use crate::log::PolicyLog;
 use crate::wasi::DenyAllWasi;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -55,7 +56,8 @@ impl Drop for Ticker {
 /// What a plugin's imports ask of the host.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Sandbox {
-    /// It imports nothing (plugins built with the SDK): no WASI at all.
+    /// It imports nothing but the host's own interface of its WIT version (plugins built
+    /// with the SDK: WIT 1.1's `log`): no WASI at all.
     Pure,
     /// It imports WASI 0.2 interfaces only (a Python or JavaScript runtime): it runs
     /// in the deny-all WASI context of [`crate::wasi`].
@@ -66,7 +68,7 @@ impl Sandbox {
     /// Lowercase name, for inspection output.
     pub fn name(self) -> &'static str {
         match self {
-            Sandbox::Pure => "pure (no imports)",
+            Sandbox::Pure => "pure (no WASI imports)",
             Sandbox::DenyAllWasi => {
                 "deny-all WASI 0.2 (no files, no network, fixed clock, seeded random)"
             }
@@ -78,6 +80,8 @@ impl Sandbox {
 pub(crate) struct StoreState {
     pub(crate) limits: Limits,
     pub(crate) wasi: Option<DenyAllWasi>,
+    /// What the plugin logged through `host.log` (WIT 1.1) in this store.
+    pub(crate) log: PolicyLog,
 }
 
 impl StoreState {
@@ -90,6 +94,7 @@ impl StoreState {
                 refused: None,
             },
             wasi,
+            log: PolicyLog::default(),
         }
     }
 }

@@ -431,6 +431,7 @@ impl Plan {
                     pol.decide(
                         seq,
                         timestamp_ms,
+                        &rgs_engine::decide::frame_context(&self.plan, None, None),
                         analysed.analysis.as_ref(),
                         &analysed.missing,
                         analysed.faults.first().map(String::as_str),

@@ -42,7 +42,7 @@ pub enum PluginCmd {
         /// Folder to create (default: ./NAME).
         #[arg(long)]
         dir: Option<PathBuf>,
-        /// An SDK crate on this machine (e.g. a checkout's plugins/sdk); by default the SDK
+        /// An SDK crate on this machine (e.g. a checkout's plugins/rgs-sdk); by default the SDK
         /// and WIT this rgs was built with are written beside the plugin (DIR/rgs-sdk/), so
         /// the crate builds with nothing but rgs and cargo.
         #[arg(long, env = "RGS_POLICY_SDK")]
@@ -161,12 +161,16 @@ fn inspect(plugin: &std::path::Path) -> Result<ExitCode> {
         }
     );
     println!("exports:  {}", info.exports.join(", "));
-    let sandbox = match info
+    let wasi: Vec<&String> = info
         .imports
+        .iter()
+        .filter(|i| !rgs_policy_host::is_host_import(i))
+        .collect();
+    let sandbox = match wasi
         .iter()
         .find(|i| !rgs_policy_host::wasi::is_allowed_wasi_import(i))
     {
-        _ if info.imports.is_empty() => rgs_policy_host::Sandbox::Pure.name().to_string(),
+        _ if wasi.is_empty() => rgs_policy_host::Sandbox::Pure.name().to_string(),
         None => rgs_policy_host::Sandbox::DenyAllWasi.name().to_string(),
         Some(bad) => format!("refused: `{bad}` is neither a policy type nor WASI 0.2"),
     };

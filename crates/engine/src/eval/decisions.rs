@@ -74,12 +74,13 @@ fn decide_all(
     plugin: &mut Plugin,
     frames: &[LabelledAnalysis],
     alpha: Option<f32>,
+    context: &rgs_policy_host::FrameContext,
 ) -> (Confusion, Vec<FrameDecision>) {
     let mut c = Confusion::new(vec!["no_deploy".into(), "deploy".into()]);
     let mut out = Vec::with_capacity(frames.len());
     for (i, f) in frames.iter().enumerate() {
         let fa = decide::wit_analysis(i as u64, None, &f.analysis, alpha);
-        let d = decide::decide(plugin, "primary", &fa);
+        let d = decide::decide(plugin, "primary", &fa, context);
         c.add(usize::from(f.deploy), usize::from(d.deploy));
         out.push(FrameDecision {
             frame: f.frame.clone(),
@@ -156,12 +157,14 @@ pub fn evaluate_decisions(
     let mut policies = Policies::load(plan)?;
     let primary = policies.primary();
     let (alpha, plugin) = (primary.spec.alpha, &mut primary.plugin);
-    let (confusion, decided) = decide_all(plugin, frames, alpha);
+    // Labelled photos carry no fix of the boat: the profile's speed and budget only.
+    let context = decide::frame_context(plan, None, None);
+    let (confusion, decided) = decide_all(plugin, frames, alpha, &context);
     let mut alpha_sweep = Vec::new();
     if plugin.metadata().needs_alpha {
         for k in 0..=20 {
             let alpha = k as f32 * 0.05;
-            let (c, _) = decide_all(plugin, frames, Some(alpha));
+            let (c, _) = decide_all(plugin, frames, Some(alpha), &context);
             let d = c.class(1);
             alpha_sweep.push(SweepPoint {
                 alpha,

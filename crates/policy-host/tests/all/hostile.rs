@@ -214,7 +214,7 @@ fn corpus() -> Vec<Case> {
                 &module("2.0.0", "", "", "", 1),
             ),
             Want::Refused(
-                "rgs:policy/policy@2.0.0, a WIT version this host does not accept (accepted: 1.0.0)",
+                "rgs:policy/policy@2.0.0, a WIT version this host does not accept (accepted: 1.0.0, 1.1.0)",
             ),
         ),
         {

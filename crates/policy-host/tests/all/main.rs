@@ -11,3 +11,4 @@ mod hostile;
 mod init_once;
 mod python;
 mod scaffold;
+mod wit_versions;

@@ -14,7 +14,7 @@ fn bad_names_are_refused() {
     }
     assert!(scaffold::check_name("mean-deploy2").is_ok());
     let dir = tempfile::tempdir().expect("tempdir");
-    let sdk = workspace_root().join("plugins").join("sdk");
+    let sdk = workspace_root().join("plugins").join("rgs-sdk");
     let e = scaffold::new_plugin(dir.path(), "fine", scaffold::Sdk::At(&sdk)).unwrap_err();
     assert!(e.to_string().contains("already exists"), "{e}");
 }
@@ -23,7 +23,7 @@ fn bad_names_are_refused() {
 fn generated_plugin_builds_tests_and_loads() {
     let dir = tempfile::tempdir().expect("tempdir");
     let crate_dir = dir.path().join("mean-deploy");
-    let sdk = workspace_root().join("plugins").join("sdk");
+    let sdk = workspace_root().join("plugins").join("rgs-sdk");
     let files =
         scaffold::new_plugin(&crate_dir, "mean-deploy", scaffold::Sdk::At(&sdk)).expect("scaffold");
     assert!(files.iter().any(|f| f.ends_with("lib.rs")));
@@ -70,7 +70,7 @@ fn generated_plugin_builds_tests_and_loads() {
 /// The SDK that `rgs plugin new` writes beside a plugin (outside this workspace) pins what
 /// the workspace pins for the SDK crate: the same wit-bindgen and thiserror lines.
 #[test]
-fn bundled_sdk_manifest_matches_the_workspace() {
+fn bundled_sdk_manifests_match_the_workspace() {
     let read = |p: &std::path::Path| std::fs::read_to_string(p).expect("manifest");
     let workspace = read(&workspace_root().join("Cargo.toml"));
     let line = |text: &str, key: &str| {
@@ -78,20 +78,33 @@ fn bundled_sdk_manifest_matches_the_workspace() {
             .find(|l| l.starts_with(&format!("{key} = ")))
             .map(str::to_string)
     };
-    for dep in ["wit-bindgen", "thiserror"] {
-        let bundled = line(scaffold::SDK_MANIFEST, dep);
-        assert!(bundled.is_some(), "the bundled SDK manifest names {dep}");
-        assert_eq!(bundled, line(&workspace, dep), "{dep}");
+    let deps = |text: &str| -> Vec<String> {
+        text.split("[dependencies]")
+            .nth(1)
+            .and_then(|rest| rest.split("\n[").next())
+            .unwrap_or_default()
+            .lines()
+            .filter_map(|l| l.split_whitespace().next())
+            .map(str::to_string)
+            .collect()
+    };
+    // each bundled manifest pins what the workspace pins ...
+    for (bundled, dep) in [
+        (scaffold::SDK_MANIFEST, "wit-bindgen"),
+        (scaffold::TYPES_MANIFEST, "thiserror"),
+    ] {
+        let pinned = line(bundled, dep);
+        assert!(pinned.is_some(), "the bundled manifest names {dep}");
+        assert_eq!(pinned, line(&workspace, dep), "{dep}");
     }
-    // ... and those two are all the SDK crate depends on
-    let sdk = read(&workspace_root().join("plugins/sdk/Cargo.toml"));
-    let deps: Vec<&str> = sdk
-        .split("[dependencies]")
-        .nth(1)
-        .and_then(|rest| rest.split("\n[").next())
-        .unwrap_or_default()
-        .lines()
-        .filter_map(|l| l.split_whitespace().next())
-        .collect();
-    assert_eq!(deps, ["wit-bindgen.workspace", "thiserror.workspace"]);
+    // ... and the crates depend on exactly those
+    let sdk = read(&workspace_root().join("plugins/rgs-sdk/Cargo.toml"));
+    assert_eq!(deps(&sdk), ["rgs-policy-types", "wit-bindgen.workspace"]);
+    assert_eq!(
+        deps(scaffold::SDK_MANIFEST),
+        ["rgs-policy-types", "wit-bindgen"]
+    );
+    let types = read(&workspace_root().join("plugins/types/Cargo.toml"));
+    assert_eq!(deps(&types), ["thiserror.workspace"]);
+    assert_eq!(deps(scaffold::TYPES_MANIFEST), ["thiserror"]);
 }

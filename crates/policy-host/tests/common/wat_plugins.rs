@@ -274,3 +274,58 @@ pub fn static_counter() -> Vec<u8> {
         ),
     )
 }
+
+/// The WIT of version 1.1.0.
+pub const WIT_V1_1: &str = include_str!("../../../../plugins/wit/v1.1.0/policy.wit");
+
+/// A `rgs:policy/policy@1.1.0` module (`wat-1-1`): as [`module_from`], but `decide` takes
+/// the frame analysis by pointer (`$a`: 1.1's record is too large to pass flat), and
+/// `imports` may import `rgs:policy/host@1.1.0`. In the record at `$a` (canonical ABI): the
+/// context's `speed-over-ground-mps` tag at +96 and value (f32) at +100,
+/// `latency-budget-ms` tag at +120 and value at +124.
+pub fn policy_module_v1_1(imports: &str, funcs: &str, body: &str, pages: u32) -> String {
+    let m = module_from(&Parts {
+        name: "wat-1-1",
+        version: "1.1.0",
+        imports,
+        funcs,
+        init: "",
+        decide: body,
+        pages,
+    });
+    let flat = "(param i64 i32 i64 i32 i32 i32 i32 f32 i32 i32) (result i32)";
+    assert!(m.contains(flat), "module_from's decide signature changed");
+    m.replace(flat, "(param $a i32) (result i32)")
+}
+
+/// A 1.1 plugin whose `decide` logs `lines` warnings of `len` bytes (`L`s, with a newline
+/// that tries to forge [`FORGED_LINE`]), and decides with the context's speed over ground
+/// as its score when it has one (0.5 otherwise).
+pub fn logger_v1_1(lines: u32, len: u32) -> Vec<u8> {
+    let pages = len / 65536 + 2;
+    let piece = format!(r"\n{FORGED_LINE}");
+    component(
+        &[WIT_V1_1],
+        "plugin",
+        &policy_module_v1_1(
+            r#"(import "rgs:policy/host@1.1.0" "log" (func $log (param i32 i32 i32)))"#,
+            &format!(r#"(data (i32.const 0x980) "{piece}")"#),
+            &format!(
+                "(memory.fill (i32.const 0x10000) (i32.const 0x4c) (i32.const {len}))
+                 (memory.copy (i32.const 0x10010) (i32.const 0x980) (i32.const {piece_len}))
+                 (local.set $i (i32.const 0))
+                 (block $done (loop $l
+                   (br_if $done (i32.ge_u (local.get $i) (i32.const {lines})))
+                   (call $log (i32.const 2) (i32.const 0x10000) (i32.const {len}))
+                   (local.set $i (i32.add (local.get $i) (i32.const 1)))
+                   (br $l)))
+                 (f32.store (i32.const 0x408) (f32.const 0.5))
+                 (if (i32.load8_u (i32.add (local.get $a) (i32.const 96)))
+                   (then (f32.store (i32.const 0x408)
+                     (f32.load (i32.add (local.get $a) (i32.const 100))))))",
+                piece_len = FORGED_LINE.len() + 1
+            ),
+            pages,
+        ),
+    )
+}
