@@ -323,3 +323,152 @@ fn spoofed_jumps_dated_sentences_and_foreign_senders_do_not_move_the_boat() {
     }
     assert!(!stderr.contains("GPS lost"), "{stderr}");
 }
+
+/// The echo sounder's `DPT` at `depth_m` (offset 0.3 m: the transducer below the waterline).
+fn dpt(depth_m: f64) -> String {
+    nmea(&format!("SDDPT,{:.1},0.3", depth_m - 0.3))
+}
+
+#[test]
+fn the_echo_sounders_depth_sizes_each_sets_footprint_and_holds_drops_outside_the_range() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let (made, frames) = live_frames(tmp.path(), 12);
+    let model = make_model(tmp.path(), "tiny");
+    let out = tmp.path().join("out");
+    let port = UdpSocket::bind("127.0.0.1:0")
+        .and_then(|s| s.local_addr())
+        .expect("free port")
+        .port();
+    let camera = format!(
+        "  - {{ id: down, side: centre, source: {{ folder: \"{}\" }}, draft_m: 0.5, fov_deg: {{ along: 60, across: 75 }} }}",
+        frames.display()
+    );
+    let mut setup = Setup::new(model, camera, out.clone());
+    setup.vessel = "{ name: RV Test, speed_mps: 1.0, footprint_along_track_m: 5.0, depth_m: { min: 1.4, max: 10.4 } }".into();
+    setup.extra_decision = String::new();
+    let profile = write_profile(tmp.path(), &setup);
+    let text = std::fs::read_to_string(&profile)
+        .expect("profile")
+        .replace(
+            "outputs:",
+            &format!("gps: {{ nmea_udp: \"127.0.0.1:{port}\", max_fix_age_ms: 300 }}\noutputs:"),
+        )
+        // Drops as often as the decisions ask: the depth is what holds them.
+        .replace("min_spacing_m: 1.0", "min_spacing_m: 0.01")
+        .replace("inventory: 5", "inventory: 100");
+    std::fs::write(&profile, text).expect("profile");
+    let validated = rgs()
+        .args(["validate", "--no-sources"])
+        .arg(&profile)
+        .output()
+        .expect("rgs validate");
+    assert!(
+        validated.status.success(),
+        "{}",
+        String::from_utf8_lossy(&validated.stdout)
+    );
+
+    let mut child = rgs()
+        .args([
+            "--log-level",
+            "info",
+            "run",
+            "--live",
+            "--progress",
+            "never",
+        ])
+        .arg("--profile")
+        .arg(&profile)
+        .arg("--frames")
+        .arg(&frames)
+        .current_dir(repo_root())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("rgs runs");
+    let (rx, reader) = common::stderr_lines(&mut child);
+    loop {
+        let line = rx
+            .recv_timeout(Duration::from_secs(60))
+            .expect("rgs starts its GPS source");
+        if line.contains("GPS position source started") {
+            break;
+        }
+    }
+    // 0 to 6 s at 10 Hz: the fixes, and the depth: 5 m to 3 s, then 15 m (past the range).
+    let sender = UdpSocket::bind("127.0.0.1:0").expect("sender");
+    for k in 0..=60u64 {
+        let t = k * 100;
+        let depth = if t < 3000 { 5.0 } else { 15.0 };
+        let [rmc, gga] = sentences(t);
+        let datagram = format!("{rmc}\r\n{gga}\r\n{}\r\n", dpt(depth));
+        sender
+            .send_to(datagram.as_bytes(), ("127.0.0.1", port))
+            .expect("send");
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    std::thread::sleep(Duration::from_millis(300));
+    let log = out.join("decisions.jsonl");
+    for (i, src) in made.iter().enumerate() {
+        std::fs::copy(src, frames.join(src.file_name().expect("name"))).expect("copy");
+        let t = Instant::now();
+        while rgs_log::read_log(&log)
+            .map(|c| c.records.len())
+            .unwrap_or(0)
+            <= i
+        {
+            assert!(t.elapsed() < Duration::from_secs(60), "no record {i}");
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+    std::fs::write(frames.join("STOP"), b"").expect("STOP");
+    let status = child.wait().expect("rgs ends");
+    let stderr = reader.join().expect("stderr");
+    assert!(status.success(), "{stderr}");
+
+    let recs = rgs_log::read_log(&log).expect("log").records;
+    assert_eq!(recs.len(), 12, "every set is analysed, decided and logged");
+    let footprint = |altitude: f64| 2.0 * altitude * 30f64.to_radians().tan();
+    let mut held = 0;
+    let mut inside_deploys = 0;
+    for (i, r) in recs.iter().enumerate() {
+        let t = i as u64 * 500;
+        assert!(r.analysis.is_some(), "set {i} analysed");
+        let d = r
+            .depth
+            .unwrap_or_else(|| panic!("set {i} at {t} ms has a depth"));
+        let want = match t {
+            ..=2500 => 5.0,
+            3500.. => 15.0,
+            _ => d.depth_m,
+        };
+        assert!((d.depth_m - want).abs() < 1e-9, "set {i} at {t} ms: {d:?}");
+        let altitude = d.altitude_m.expect("the camera gives its draft");
+        assert!((altitude - (want - 0.5)).abs() < 1e-9, "{d:?}");
+        let f = d.footprint_along_m.expect("and its field of view");
+        assert!((f - footprint(altitude)).abs() < 1e-6, "{d:?}");
+        let budget = r.budget_ms.expect("a budget");
+        assert!(
+            (budget - f * 1000.0).abs() < 1e-3,
+            "at 1 m/s: {budget} ms for {f} m"
+        );
+        let outside = !(1.4..=10.4).contains(&d.depth_m);
+        for a in &r.actuation {
+            if outside && r.decision.deploy {
+                assert_eq!(a.outcome, "depth", "set {i} at {} m: {a:?}", d.depth_m);
+                assert!(!a.triggered);
+                held += 1;
+            } else {
+                assert_ne!(a.outcome, "depth", "set {i} at {} m: {a:?}", d.depth_m);
+                inside_deploys += usize::from(a.triggered);
+            }
+        }
+    }
+    assert!(held > 0, "some deploy decision past the range was held");
+    assert!(inside_deploys > 0, "and some inside it dropped");
+    let geojson = std::fs::read_to_string(out.join("track.geojson")).expect("geojson");
+    assert!(
+        geojson.contains("\"depth_m\": 5.0") && geojson.contains("\"depth_m\": 15.0"),
+        "the track shows the depth: {geojson}"
+    );
+}

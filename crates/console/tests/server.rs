@@ -84,6 +84,8 @@ fn record(seq: u64, reason: &str) -> DecisionRecord {
             ..StageLatency::default()
         },
         late_by_ms: None,
+        depth: None,
+        budget_ms: None,
     }
 }
 

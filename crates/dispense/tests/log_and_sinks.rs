@@ -57,6 +57,8 @@ fn record(seq: u64) -> DecisionRecord {
         runtime: None,
         latency_ms: StageLatency::default(),
         late_by_ms: None,
+        depth: None,
+        budget_ms: None,
     }
 }
 

@@ -12,6 +12,10 @@ use std::collections::BTreeMap;
 /// The outcome written for a dispenser that wanted to drop on a late frame set.
 pub const LATE_OUTCOME: &str = "late";
 
+/// The outcome written for a dispenser that wanted to drop where the water is outside the
+/// profile's `vessel.depth_m` (or its depth is unknown).
+pub const DEPTH_OUTCOME: &str = "depth";
+
 /// The outcome written for a dispenser that wanted to drop on the frame set in hand when a
 /// stop signal came (no trigger is sent after the signal).
 pub const STOPPING_OUTCOME: &str = "stopping";

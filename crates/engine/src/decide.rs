@@ -198,9 +198,15 @@ pub fn wit_analysis(
 }
 
 /// What a policy is told of the boat for a frame set (WIT 1.1's frame context): the set's
-/// position and the fix's age, the survey speed, the latency budget. Depth and altitude
-/// stay unknown until the runtime reads an echo sounder.
-pub fn frame_context(plan: &RunPlan, gps: Option<&Gps>, fix: Option<&GpsFix>) -> FrameContext {
+/// position and the fix's age, the survey speed, the water depth and the lowest camera's
+/// height above the seabed when the echo sounder gives a depth, and the set's budget.
+pub fn frame_context(
+    plan: &RunPlan,
+    gps: Option<&Gps>,
+    fix: Option<&GpsFix>,
+    depth: Option<&rgs_log::SeabedDepth>,
+    budget_ms: Option<f64>,
+) -> FrameContext {
     FrameContext {
         position: gps.map(|g| Position {
             latitude: g.lat,
@@ -211,10 +217,9 @@ pub fn frame_context(plan: &RunPlan, gps: Option<&Gps>, fix: Option<&GpsFix>) ->
                 .map(|a| a.round() as u64),
         }),
         speed_over_ground_mps: Some(plan.profile.vessel.speed_mps.get() as f32),
-        depth_m: None,
-        altitude_m: None,
-        latency_budget_ms: plan
-            .budget_ms()
+        depth_m: depth.map(|d| d.depth_m as f32),
+        altitude_m: depth.and_then(|d| d.altitude_m).map(|a| a as f32),
+        latency_budget_ms: budget_ms
             .filter(|b| b.is_finite() && *b >= 0.0)
             .map(|b| b.round().min(f64::from(u32::MAX)) as u32),
     }

@@ -12,6 +12,7 @@ pub mod batch;
 pub mod decide;
 pub mod eval;
 pub mod file_report;
+pub mod geometry;
 pub mod metrics;
 pub mod plan;
 pub mod progress;

@@ -2,7 +2,7 @@
 //! dispensers did with it. `rgs run` and `rgs-batch` (an archive re-decided from analyses made
 //! on a Ray cluster) both build every record here, so they decide and actuate alike.
 
-use crate::actuate::{LATE_OUTCOME, actuate, dispensers};
+use crate::actuate::{DEPTH_OUTCOME, LATE_OUTCOME, actuate, dispensers};
 use crate::analyse::Analysed;
 use crate::decide::Policies;
 use crate::plan::RunPlan;
@@ -29,6 +29,9 @@ pub struct SetInfo {
     pub gps_fix: Option<GpsFix>,
     /// Sets dropped under backpressure before this one.
     pub dropped_before: u64,
+    /// The water depth at the set's time (metres) and the reading's age (ms), from the echo
+    /// sounder.
+    pub depth: Option<(f64, u64)>,
 }
 
 impl SetInfo {
@@ -45,6 +48,7 @@ impl SetInfo {
             }),
             gps,
             dropped_before,
+            depth: None,
         }
     }
 
@@ -94,7 +98,14 @@ pub fn decide_set(
     let mut lat = analysed.latency;
     let seq = info.seq;
     let td = Instant::now();
-    let context = crate::decide::frame_context(plan, info.gps.as_ref(), info.gps_fix.as_ref());
+    let geometry = crate::geometry::set_geometry(plan, info.depth);
+    let context = crate::decide::frame_context(
+        plan,
+        info.gps.as_ref(),
+        info.gps_fix.as_ref(),
+        geometry.depth.as_ref(),
+        geometry.budget_ms,
+    );
     let decided = policies.decide(
         seq,
         info.timestamp_ms,
@@ -109,8 +120,8 @@ pub fn decide_set(
         // The deadline counts from when the runtime had the frame set to when its decision
         // is ready (a live set's wait in the mailbox included).
         lat.total = ms_since(at);
-        late_by_ms = plan
-            .budget_ms()
+        late_by_ms = geometry
+            .budget_ms
             .filter(|b| lat.total > *b)
             .map(|b| lat.total - b);
     } else {
@@ -158,6 +169,8 @@ pub fn decide_set(
         runtime: None,
         latency_ms: lat,
         late_by_ms,
+        depth: geometry.depth,
+        budget_ms: geometry.budget_ms,
     }
 }
 
@@ -168,6 +181,7 @@ pub struct Actuator {
     sink: Sink,
     on_late: OnLate,
     when_empty: WhenEmpty,
+    depth_range: Option<rgs_profile::DepthRange>,
     started: Instant,
 }
 
@@ -179,6 +193,7 @@ impl Actuator {
             sink,
             on_late: plan.profile.vessel.on_late,
             when_empty: plan.profile.dispenser.when_empty,
+            depth_range: plan.profile.vessel.depth_m,
             started: Instant::now(),
         }
     }
@@ -192,7 +207,9 @@ impl Actuator {
     }
 
     /// As [`Actuator::apply`], with the drops held for the reason `held` names (its outcome:
-    /// `paused` by the crew, `stopping` after a stop signal).
+    /// `paused` by the crew, `stopping` after a stop signal). Otherwise a set whose depth is
+    /// outside the profile's `vessel.depth_m`, or unknown with a range set, drops nothing
+    /// (outcome `depth`).
     pub fn apply_held(
         &mut self,
         rec: &mut DecisionRecord,
@@ -207,6 +224,11 @@ impl Actuator {
                 .unwrap_or_else(|| self.started.elapsed().as_millis() as i64),
         };
         let late = rec.late_by_ms.is_some();
+        let held = held.or_else(|| {
+            self.depth_range
+                .is_some_and(|r| !rec.depth.is_some_and(|d| r.contains(d.depth_m)))
+                .then_some(DEPTH_OUTCOME)
+        });
         rec.actuation = actuate(
             rec,
             at,

@@ -101,7 +101,14 @@ pub fn replay_with(
         rep.redecided += 1;
         // The runtime's fail-safe rule (a missing camera when the profile says so), as in
         // `rgs run`; the recorded cause stands for the fault that caused it.
-        let context = crate::decide::frame_context(plan, rec.gps.as_ref(), rec.gps_fix.as_ref());
+        // The context the run gave (the recorded depth and budget), so a replay decides alike.
+        let context = crate::decide::frame_context(
+            plan,
+            rec.gps.as_ref(),
+            rec.gps_fix.as_ref(),
+            rec.depth.as_ref(),
+            rec.budget_ms.or_else(|| plan.budget_ms()),
+        );
         let decided = policies.decide(
             rec.seq,
             rec.timestamp_ms,

@@ -1,5 +1,6 @@
 //! From received lines to fixes on the track, counting what was refused and why.
 
+use crate::depth::{DepthReading, MAX_DEPTH_M, SharedDepth};
 use crate::gate::{Gate, Refusal, Verdict};
 use crate::sentence::{DAY_MS, Sentence, SentenceError, parse_sentence};
 use crate::track::{Fix, SharedTrack};
@@ -57,6 +58,13 @@ pub struct GpsStatus {
     pub last_foreign: Option<SocketAddr>,
     /// The last fix added.
     pub last_fix: Option<LastFix>,
+    /// `DPT` and `DBT` sentences that gave a depth (kept for frame sets).
+    pub depth_readings: u64,
+    /// `DPT` and `DBT` sentences without a depth (no bottom) or with one out of range
+    /// (negative, deeper than [`MAX_DEPTH_M`]): no depth.
+    pub no_depth: u64,
+    /// The last depth kept, metres, and its time (ms since the Unix epoch).
+    pub last_depth: Option<(f64, i64)>,
     /// The last thing that went wrong (a refused sentence, or the source's I/O error).
     pub last_error: Option<String>,
     /// The source's `max_fix_age_ms`.
@@ -178,6 +186,8 @@ pub enum Taken {
     Refused(Refusal),
     /// The sentence gives no fix.
     NoFix,
+    /// A depth reading (metres), kept; `None`: the sentence gives no usable depth.
+    Depth(Option<f64>),
 }
 
 /// Lines in, fixes onto a [`SharedTrack`], counts into a [`GpsStatus`]: what a source
@@ -187,6 +197,7 @@ pub struct NmeaFeed {
     decoder: Decoder,
     gate: Gate,
     track: SharedTrack,
+    depth: SharedDepth,
     status: Arc<Mutex<GpsStatus>>,
 }
 
@@ -203,6 +214,7 @@ impl NmeaFeed {
             decoder: Decoder::new(),
             gate: Gate::new(max_speed_mps),
             track: SharedTrack::new(max_fix_age_ms),
+            depth: SharedDepth::default(),
             status: Arc::new(Mutex::new(GpsStatus {
                 max_fix_age_ms: u64::from(max_fix_age_ms),
                 max_speed_mps,
@@ -214,6 +226,11 @@ impl NmeaFeed {
     /// The track it feeds.
     pub fn track(&self) -> &SharedTrack {
         &self.track
+    }
+
+    /// The depth readings it keeps (`DPT`, `DBT`).
+    pub fn depth(&self) -> &SharedDepth {
+        &self.depth
     }
 
     /// A snapshot of its counters.
@@ -235,7 +252,7 @@ impl NmeaFeed {
     pub fn line(&mut self, line: &str, received_ms: i64) -> Result<Option<Fix>, SentenceError> {
         self.take(line, received_ms).map(|t| match t {
             Taken::Fix(f) | Taken::Restarted(f) => Some(f),
-            Taken::Refused(_) | Taken::NoFix => None,
+            Taken::Refused(_) | Taken::NoFix | Taken::Depth(_) => None,
         })
     }
 
@@ -243,6 +260,18 @@ impl NmeaFeed {
     pub fn take(&mut self, line: &str, received_ms: i64) -> Result<Taken, SentenceError> {
         let parsed = parse_sentence(line);
         let taken = match &parsed {
+            Ok(Sentence::Depth(d)) => {
+                let depth = d
+                    .depth_m
+                    .filter(|m| m.is_finite() && (0.0..=MAX_DEPTH_M).contains(m));
+                if let Some(depth_m) = depth {
+                    self.depth.push(DepthReading {
+                        time_ms: self.gps_time(received_ms),
+                        depth_m,
+                    });
+                }
+                Taken::Depth(depth)
+            }
             Ok(s) => match self.decoder.decode(s, received_ms) {
                 None => Taken::NoFix,
                 Some(f) => {
@@ -304,6 +333,11 @@ impl NmeaFeed {
                             st.no_fix += 1;
                         }
                     }
+                    Taken::Depth(Some(m)) => {
+                        st.depth_readings += 1;
+                        st.last_depth = Some((m, self.gps_time(received_ms)));
+                    }
+                    Taken::Depth(None) => st.no_depth += 1,
                 }
             }
             Err(e) => {
@@ -336,6 +370,17 @@ impl NmeaFeed {
                 Ok(_) => {}
             }
         }
+    }
+
+    /// A time on the GPS's clock for a line received at `received_ms` (a depth sentence has
+    /// no time of its own): the newest fix's time plus the time since it arrived, when it
+    /// arrived within the last minute; else `received_ms` (this machine's clock).
+    fn gps_time(&self, received_ms: i64) -> i64 {
+        const FRESH_MS: i64 = 60_000;
+        self.track
+            .with(|t| t.newest())
+            .filter(|f| (0..=FRESH_MS).contains(&(received_ms - f.received_ms)))
+            .map_or(received_ms, |f| f.time_ms + (received_ms - f.received_ms))
     }
 
     /// Counts a datagram dropped for coming from a sender not allowed.

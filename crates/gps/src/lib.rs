@@ -40,10 +40,13 @@
 //!   others are dropped and counted ([`GpsStatus::foreign_datagrams`]).
 //! - [`FixTrack::at`] interpolates between the two fixes around a time and refuses
 //!   ([`NoFix::TooOld`]) when the nearest fix is more than `max_fix_age_ms` away.
+//! - The echo sounder's `DPT` and `DBT` sentences on the same input give the water depth
+//!   ([`SharedDepth`], [`GpsSource::depth`]), dated on the GPS's clock ([`crate::DepthTrack`]).
 //! - A source thread that fails (the socket, a serial adapter unplugged) logs the error
 //!   with `tracing` and tries again, with a back-off up to 5 s; it stops when its
 //!   [`GpsSource`] is dropped.
 
+mod depth;
 mod feed;
 mod gate;
 mod sentence;
@@ -51,11 +54,14 @@ mod source;
 mod track;
 mod tty;
 
+pub use depth::{DepthAt, DepthReading, DepthTrack, MAX_DEPTH_M, SharedDepth};
 pub use feed::{Decoder, GpsStatus, LastFix, NmeaFeed, Taken};
 pub use gate::{
     FUTURE_TOLERANCE_MS, Gate, POSITION_SCATTER_M, REACQUIRE_FIXES, REACQUIRE_MS, Refusal, Verdict,
     distance_m, reach_m,
 };
-pub use sentence::{Gga, MAX_SENTENCE_LEN, Rmc, Sentence, SentenceError, checksum, parse_sentence};
+pub use sentence::{
+    Depth, Gga, MAX_SENTENCE_LEN, Rmc, Sentence, SentenceError, checksum, parse_sentence,
+};
 pub use source::{GpsError, GpsSource, now_ms};
 pub use track::{Fix, FixTrack, Located, NoFix, SharedTrack};

@@ -1,5 +1,7 @@
 //! One NMEA 0183 sentence: framing and checksum are checked here (every sentence, whatever
-//! its kind), the fields of `GGA` and `RMC` are read by the `nmea` crate.
+//! its kind), the fields of `GGA` and `RMC` are read by the `nmea` crate, those of the
+//! echo sounder's `DPT` and `DBT` here (the crate reads no `DBT`, nor a negative `DPT`
+//! offset).
 
 use chrono::{Datelike, NaiveDate, NaiveTime, Timelike};
 use nmea::ParseResult;
@@ -22,6 +24,8 @@ pub enum Sentence {
     Gga(Gga),
     /// `RMC`: recommended minimum data, date and time.
     Rmc(Rmc),
+    /// `DPT` or `DBT`: the echo sounder's water depth.
+    Depth(Depth),
     /// A well-formed sentence of another kind (`GSV`, `VTG`, proprietary `P...`), not used.
     Other {
         /// Its address field (`GPGSV`, `PUBX`).
@@ -52,6 +56,21 @@ pub struct Rmc {
     pub position: Option<(f64, f64)>,
     /// Status `A` (valid); `V` is a warning: no fix.
     pub valid: bool,
+}
+
+/// What a `DPT` or `DBT` sentence says: the water depth.
+///
+/// - `DPT` (depth of water): the depth below the transducer plus the offset when the offset
+///   is positive (the transducer's depth below the waterline: the depth below the surface);
+///   with a negative offset (a keel reference) the depth below the transducer.
+/// - `DBT` (depth below transducer): the metres field, else feet x 0.3048, else fathoms x
+///   1.8288.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Depth {
+    /// Water depth, metres (`None`: the sounder has no bottom, e.g. out of range).
+    pub depth_m: Option<f64>,
+    /// `DPT` or `DBT`.
+    pub kind: &'static str,
 }
 
 impl Rmc {
@@ -91,12 +110,12 @@ pub enum SentenceError {
         /// What is wrong.
         why: &'static str,
     },
-    /// A `GGA` or `RMC` whose fields do not parse.
+    /// A `GGA`, `RMC`, `DPT` or `DBT` whose fields do not parse.
     #[error("`{sentence}`: the fields of this {kind} sentence do not parse: {why}")]
     Fields {
         /// The sentence.
         sentence: String,
-        /// `GGA` or `RMC`.
+        /// `GGA`, `RMC`, `DPT` or `DBT`.
         kind: &'static str,
         /// The parser's reason.
         why: String,
@@ -199,10 +218,61 @@ pub fn parse_sentence(line: &str) -> Result<Sentence, SentenceError> {
             Ok(_) => Err(fields("not read as RMC".to_string(), "RMC")),
             Err(e) => Err(fields(e.to_string(), "RMC")),
         },
+        "DPT" => dpt(content)
+            .map(|depth_m| {
+                Sentence::Depth(Depth {
+                    depth_m,
+                    kind: "DPT",
+                })
+            })
+            .map_err(|why| fields(why.to_string(), "DPT")),
+        "DBT" => dbt(content)
+            .map(|depth_m| {
+                Sentence::Depth(Depth {
+                    depth_m,
+                    kind: "DBT",
+                })
+            })
+            .map_err(|why| fields(why.to_string(), "DBT")),
         _ => Ok(Sentence::Other {
             address: address.to_string(),
         }),
     }
+}
+
+/// A depth field: empty is `None`; anything but a number is an error.
+fn number(field: &str) -> Result<Option<f64>, &'static str> {
+    if field.is_empty() {
+        return Ok(None);
+    }
+    field
+        .parse::<f64>()
+        .ok()
+        .filter(|v| v.is_finite())
+        .map(Some)
+        .ok_or("a depth field is not a number")
+}
+
+/// The depth of a `DPT` sentence's content (`xxDPT,<depth>,<offset>[,<range>]`): below
+/// the transducer, plus a positive offset (to the waterline).
+fn dpt(content: &str) -> Result<Option<f64>, &'static str> {
+    let f: Vec<&str> = content.split(',').collect();
+    if !(3..=4).contains(&f.len()) {
+        return Err("expected `DPT,<depth>,<offset>[,<range>]`");
+    }
+    let offset = number(f[2])?.filter(|o| *o > 0.0).unwrap_or(0.0);
+    Ok(number(f[1])?.map(|d| d + offset))
+}
+
+/// The depth of a `DBT` sentence's content (`xxDBT,<feet>,f,<metres>,M,<fathoms>,F`):
+/// metres, else feet, else fathoms; `None` when all three are empty.
+fn dbt(content: &str) -> Result<Option<f64>, &'static str> {
+    let f: Vec<&str> = content.split(',').collect();
+    if f.len() != 7 || f[2] != "f" && !f[2].is_empty() || f[4] != "M" && !f[4].is_empty() {
+        return Err("expected `DBT,<feet>,f,<metres>,M,<fathoms>,F`");
+    }
+    let value = |i: usize, factor: f64| number(f[i]).map(|v| v.map(|v| v * factor));
+    Ok(value(3, 1.0)?.or(value(1, 0.3048)?).or(value(5, 1.8288)?))
 }
 
 fn ms_of_day(t: NaiveTime) -> i64 {
@@ -222,6 +292,54 @@ mod tests {
     fn epoch_day() {
         let d = NaiveDate::from_ymd_opt(1970, 1, 2).expect("date");
         assert_eq!(days_since_epoch(d), 1);
+    }
+
+    fn sentence(content: &str) -> String {
+        format!("${content}*{:02X}", checksum(content))
+    }
+
+    #[test]
+    fn depth_from_dpt_and_dbt() {
+        let depth = |content: &str| match parse_sentence(&sentence(content)) {
+            Ok(Sentence::Depth(d)) => d.depth_m,
+            other => panic!("{content}: {other:?}"),
+        };
+        assert_eq!(
+            depth("SDDPT,5.2,0.5"),
+            Some(5.7),
+            "offset to the waterline added"
+        );
+        assert_eq!(
+            depth("SDDPT,5.2,-1.0"),
+            Some(5.2),
+            "keel offset: below the transducer"
+        );
+        assert_eq!(depth("SDDPT,5.2,"), Some(5.2));
+        assert_eq!(depth("SDDPT,,0.5"), None, "no bottom");
+        assert_eq!(
+            depth("SDDPT,12.5,0.0,100"),
+            Some(12.5),
+            "NMEA 3: a range field"
+        );
+        assert!(matches!(
+            parse_sentence(&sentence("SDDPT,deep,0.5")),
+            Err(SentenceError::Fields { kind: "DPT", .. })
+        ));
+        assert_eq!(depth("SDDBT,19.7,f,6.0,M,3.3,F"), Some(6.0));
+        assert_eq!(
+            depth("SDDBT,10.0,f,,M,,F").map(|d| (d * 1e4).round()),
+            Some(30480.0)
+        );
+        assert_eq!(depth("SDDBT,,f,,M,,F"), None);
+        assert!(matches!(
+            parse_sentence(&sentence("SDDBT,x,f,y,M,z,F")),
+            Err(SentenceError::Fields { kind: "DBT", .. })
+        ));
+        assert!(matches!(
+            parse_sentence(&sentence("SDDBT,1,2")),
+            Err(SentenceError::Fields { kind: "DBT", .. })
+        ));
+        assert!(parse_sentence("$SDDBT,19.7,f,6.0,M,3.3,F*00").is_err_and(|e| e.is_checksum()));
     }
 
     #[test]

@@ -75,6 +75,7 @@ pub fn now_ms() -> i64 {
 #[derive(Debug)]
 pub struct GpsSource {
     track: SharedTrack,
+    depth: crate::SharedDepth,
     status: Arc<Mutex<GpsStatus>>,
     stop: Arc<AtomicBool>,
     thread: Option<JoinHandle<()>>,
@@ -169,6 +170,7 @@ impl GpsSource {
     ) -> Result<GpsSource, GpsError> {
         let stop = Arc::new(AtomicBool::new(false));
         let track = feed.track().clone();
+        let depth = feed.depth().clone();
         let status = feed.status_handle();
         let thread = {
             let stop = Arc::clone(&stop);
@@ -181,6 +183,7 @@ impl GpsSource {
         tracing::info!(source = %describe, "GPS source started");
         Ok(GpsSource {
             track,
+            depth,
             status,
             stop,
             thread: Some(thread),
@@ -192,6 +195,11 @@ impl GpsSource {
     /// The track of recent fixes (cheap to clone; never blocks on I/O).
     pub fn track(&self) -> &SharedTrack {
         &self.track
+    }
+
+    /// The echo sounder's recent depths (`DPT`, `DBT` on this input; cheap to clone).
+    pub fn depth(&self) -> &crate::SharedDepth {
+        &self.depth
     }
 
     /// The position at `time_ms` (ms since the Unix epoch, UTC): [`crate::FixTrack::at`].

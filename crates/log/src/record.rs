@@ -75,6 +75,14 @@ pub struct DecisionRecord {
     /// set does not actuate unless the profile says `vessel.on_late: actuate`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub late_by_ms: Option<f64>,
+    /// The water depth at the set's time and what follows from it (the echo sounder's
+    /// `DPT`/`DBT` on the GPS input), when known.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub depth: Option<SeabedDepth>,
+    /// The latency budget this set was held to (ms): from the depth-derived footprint when
+    /// known, else the profile's fixed one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub budget_ms: Option<f64>,
 }
 
 /// A GPS fix (WGS 84 degrees).
@@ -252,6 +260,24 @@ pub struct PolicyDecision {
 
 fn is_zero(n: &u32) -> bool {
     *n == 0
+}
+
+/// The seabed under a frame set: depth, and the cameras' height and footprint from it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct SeabedDepth {
+    /// Water depth, metres.
+    pub depth_m: f64,
+    /// ms between the set's time and the depth reading.
+    pub age_ms: u64,
+    /// The lowest camera's height above the seabed (depth − its `draft_m`), metres, when a
+    /// camera gives its draft.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub altitude_m: Option<f64>,
+    /// The shortest seabed length along the track a camera sees (2 · altitude ·
+    /// tan(`fov_deg.along` / 2)), metres, when a camera gives its draft and field of view.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub footprint_along_m: Option<f64>,
 }
 
 /// One line a policy logged.

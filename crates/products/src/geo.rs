@@ -1,5 +1,6 @@
 //! GeoJSON of the survey track (RFC 7946, typed by the `geojson` crate): one Point per frame
-//! set with a GPS fix, with its decision, coverage and frames, and a LineString of the track.
+//! set with a GPS fix, with its decision, coverage, frames and (when the echo sounder gave
+//! one) the water depth, and a LineString of the track.
 //! QGIS and other GIS tools open it directly.
 
 use geojson::{Feature, FeatureCollection, Geometry, JsonObject};
@@ -31,6 +32,12 @@ pub fn track_geojson(records: &[DecisionRecord]) -> FeatureCollection {
         p.insert("dropped".into(), json!(dropped.join(",")));
         let frames: Vec<&str> = r.frames.iter().map(|f| f.source.as_str()).collect();
         p.insert("frames".into(), json!(frames.join(";")));
+        if let Some(d) = r.depth {
+            p.insert("depth_m".into(), json!(round2(d.depth_m)));
+            if let Some(a) = d.altitude_m {
+                p.insert("altitude_m".into(), json!(round2(a)));
+            }
+        }
         features.push(feature(Geometry::new_point(at), p));
     }
     if line.len() >= 2 {
@@ -47,6 +54,10 @@ fn feature(geometry: Geometry, properties: JsonObject) -> Feature {
         properties: Some(properties),
         ..Feature::default()
     }
+}
+
+fn round2(v: f64) -> f64 {
+    (v * 100.0).round() / 100.0
 }
 
 fn round7(v: f64) -> f64 {

@@ -141,6 +141,14 @@ pub fn render(records: &[DecisionRecord], info: &ReportInfo) -> String {
             format!("{deploys} ({:.1} %)", pct(deploys)),
         ),
         ("Devices dropped", drops.to_string()),
+        (
+            "Drops held for the depth (outside `vessel.depth_m`, or unknown)",
+            records
+                .iter()
+                .map(|r| r.actuation.iter().filter(|a| a.outcome == "depth").count())
+                .sum::<usize>()
+                .to_string(),
+        ),
         ("Fail-safe decisions", fail_safe.to_string()),
         (
             "Frame sets dropped under backpressure",
@@ -188,6 +196,10 @@ pub fn render(records: &[DecisionRecord], info: &ReportInfo) -> String {
                 }
                 h2 { "Coral coverage along the track" }
                 (plot("coverage", "coverage", plot::coverage_svg(records)))
+                @if records.iter().any(|r| r.depth.is_some()) {
+                    h2 { "Depth along the track" }
+                    (plot("depth", "depth", plot::depth_svg(records)))
+                }
                 @if !info.overlays.is_empty() {
                     h2 { "Overlays" }
                     div.thumbs {
@@ -300,12 +312,46 @@ mod tests {
         for id in ["summary", "track", "coverage", "records", "rgs-data"] {
             assert!(html.contains(&format!("id=\"{id}\"")), "id {id}");
         }
-        assert_eq!(html.matches("<tr><td>").count(), 7, "seven summary rows");
+        assert_eq!(html.matches("<tr><td>").count(), 8, "eight summary rows");
+        assert!(!html.contains("id=\"depth\""), "no depth, no depth plot");
         assert!(html.contains("<tr><td>Deploy decisions</td><td>3 (50.0 %)</td></tr>"));
         assert!(html.contains("<tr><td>Mean coral coverage</td><td>25.0 %</td></tr>"));
         assert!(html.contains("<tr><td>Median latency per frame set</td><td>10.0 ms</td></tr>"));
         assert!(html.contains("data-rgs-rendered"));
         assert!(!html.contains("plot-error\">"), "both plots drawn");
+    }
+
+    #[test]
+    fn the_depth_is_plotted_and_drops_held_for_it_counted() {
+        let recs: Vec<_> = (0..6)
+            .map(|i| {
+                let mut r = record(i, true, None, true, "ok");
+                r.depth = Some(rgs_log::SeabedDepth {
+                    depth_m: 4.0 + i as f64 * 2.0,
+                    age_ms: 0,
+                    altitude_m: None,
+                    footprint_along_m: None,
+                });
+                r.actuation = vec![rgs_log::Actuation {
+                    dispenser: "boat".into(),
+                    triggered: i < 4,
+                    outcome: if i < 4 { "deployed" } else { "depth" }.into(),
+                    inventory_left: 10,
+                }];
+                r
+            })
+            .collect();
+        let html = render(&recs, &ReportInfo::default());
+        assert!(html.contains("id=\"depth\""), "the depth plot");
+        let depth_plot = &html[html.find("id=\"depth\"").expect("depth plot")..];
+        assert!(
+            depth_plot.contains(".0 m\n</text>"),
+            "depth labels in metres"
+        );
+        assert!(html.contains(
+            "<tr><td>Drops held for the depth (outside `vessel.depth_m`, or unknown)</td><td>2</td></tr>"
+        ));
+        assert!(!html.contains("plot-error\">"), "every plot drawn");
     }
 
     #[test]

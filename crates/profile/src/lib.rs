@@ -28,9 +28,9 @@ pub use gps::{Gps, GpsError, GpsInput, MaxSpeedMps, NmeaSerial, NmeaUdp, SenderA
 pub use load::{ParsedProfile, ReadError, SourceText, parse, read_file, read_stream};
 pub use model::*;
 pub use newtypes::{
-    BaudRate, CORAL_CLASS, ClassList, DEPLOY_CLASS, DevicePath, FixAgeMs, HostPort, Id, Label,
-    NonNegative, PROFILE_VERSION, Positive, RelPath, STANDARD_BAUD_RATES, Sha256, UnitInterval,
-    ValueError, Version,
+    BaudRate, CORAL_CLASS, ClassList, DEPLOY_CLASS, DevicePath, FixAgeMs, FovDegrees, HostPort, Id,
+    Label, NonNegative, PROFILE_VERSION, Positive, RelPath, STANDARD_BAUD_RATES, Sha256,
+    UnitInterval, ValueError, Version,
 };
 pub use retention::{ByteSize, ByteSizeError, Retention};
 pub use semantic::{MAX_PINNED_BYTES, Pinned, SemanticOptions, SemanticReport, check, sha256_file};

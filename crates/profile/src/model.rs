@@ -3,7 +3,7 @@
 
 use crate::gps::Gps;
 use crate::newtypes::{
-    ClassList, Id, Label, NonNegative, Positive, RelPath, Sha256, UnitInterval, Version,
+    ClassList, FovDegrees, Id, Label, NonNegative, Positive, RelPath, Sha256, UnitInterval, Version,
 };
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
@@ -87,6 +87,29 @@ pub struct Vessel {
     /// the frame set was late and by how many ms.
     #[serde(default, skip_serializing_if = "OnLate::is_default")]
     pub on_late: OnLate,
+    /// The water depths devices are dropped in (the paper worked at 1.4 to 10.4 m), from
+    /// the echo sounder's `DPT`/`DBT` sentences on the `gps:` input. Outside it, or with no
+    /// depth known, no device drops (outcome `depth`); every set is still decided and
+    /// logged.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub depth_m: Option<DepthRange>,
+}
+
+/// A range of water depths, metres.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct DepthRange {
+    /// The shallowest depth devices drop in.
+    pub min: NonNegative,
+    /// The deepest.
+    pub max: Positive,
+}
+
+impl DepthRange {
+    /// Whether `depth_m` is in the range (both ends included).
+    pub fn contains(&self, depth_m: f64) -> bool {
+        (self.min.get()..=self.max.get()).contains(&depth_m)
+    }
 }
 
 /// What the runtime does with a decision that is ready after the latency budget.
@@ -492,6 +515,32 @@ pub struct Camera {
     /// whose target stays inside the source's folder is read; any other is refused).
     #[serde(default, skip_serializing_if = "Symlinks::is_default")]
     pub symlinks: Symlinks,
+    /// How far below the waterline the camera is (m): its height above the seabed is the
+    /// water depth less this.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub draft_m: Option<NonNegative>,
+    /// The camera's field of view (degrees): with its height above the seabed it gives the
+    /// footprint along the track, and so the time a spot stays in view, per frame set.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fov_deg: Option<FieldOfView>,
+}
+
+/// A camera's field of view, degrees, each more than 0 and less than 180.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct FieldOfView {
+    /// Along the track (the boat's heading).
+    pub along: FovDegrees,
+    /// Across the track.
+    pub across: FovDegrees,
+}
+
+impl Camera {
+    /// Seabed length along the track this camera sees from `altitude_m` above the seabed.
+    pub fn footprint_along_at(&self, altitude_m: f64) -> Option<f64> {
+        let fov = self.fov_deg?;
+        (altitude_m > 0.0).then(|| 2.0 * altitude_m * (fov.along.get().to_radians() / 2.0).tan())
+    }
 }
 
 /// Whether frames that are symbolic links are read.

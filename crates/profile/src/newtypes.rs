@@ -29,6 +29,9 @@ pub enum ValueError {
     /// A [`NonNegative`] that is not a finite number >= 0.
     #[error("must be 0 or more, got {0}")]
     Negative(f64),
+    /// A [`FovDegrees`] outside (0, 180).
+    #[error("an angle of view must be more than 0 and less than 180 degrees, got {0}")]
+    NotAFieldOfView(f64),
     /// An [`Id`] outside its alphabet or length.
     #[error(
         "`{}` is not a valid id: use 1-64 lowercase letters, digits, `-` or `_`, starting with a letter or digit",
@@ -208,6 +211,36 @@ impl From<Positive> for f64 {
 }
 schema_impl!(Positive, "Positive", {
     "type": "number", "exclusiveMinimum": 0
+});
+
+/// An angle of view in degrees, more than 0 and less than 180.
+#[derive(Debug, Clone, Copy, PartialEq, PartialOrd, Serialize, Deserialize)]
+#[serde(try_from = "f64", into = "f64")]
+pub struct FovDegrees(f64);
+
+impl FovDegrees {
+    /// The value.
+    pub fn get(self) -> f64 {
+        self.0
+    }
+}
+impl TryFrom<f64> for FovDegrees {
+    type Error = ValueError;
+    fn try_from(v: f64) -> Result<Self, ValueError> {
+        if v.is_finite() && v > 0.0 && v < 180.0 {
+            Ok(FovDegrees(v))
+        } else {
+            Err(ValueError::NotAFieldOfView(v))
+        }
+    }
+}
+impl From<FovDegrees> for f64 {
+    fn from(v: FovDegrees) -> f64 {
+        v.0
+    }
+}
+schema_impl!(FovDegrees, "FovDegrees", {
+    "type": "number", "exclusiveMinimum": 0, "exclusiveMaximum": 180
 });
 
 /// A finite real number >= 0.

@@ -81,6 +81,7 @@ pub fn check(
     c.labeling_and_level(profile);
     c.grid(profile);
     c.latency(profile);
+    c.depth(profile);
     c.providers(profile);
     c.cameras(profile);
     c.fusion(profile);
@@ -157,6 +158,42 @@ impl Checker<'_> {
                     g.cells()
                 ),
             );
+        }
+    }
+
+    /// The depth range, its echo sounder, and the cameras' geometry.
+    fn depth(&mut self, p: &Profile) {
+        if let Some(range) = p.vessel.depth_m {
+            if range.min.get() >= range.max.get() {
+                self.error(
+                    "depth-range",
+                    "vessel.depth_m",
+                    format!(
+                        "`min` ({} m) must be less than `max` ({} m)",
+                        range.min.get(),
+                        range.max.get()
+                    ),
+                );
+            }
+            if p.gps.is_none() {
+                self.error(
+                    "depth-without-sounder",
+                    "vessel.depth_m",
+                    "the depth comes from the echo sounder's `DPT` or `DBT` sentences on the `gps:` input, and this profile has none: no device would ever drop".to_string(),
+                );
+            }
+        }
+        for (i, cam) in p.cameras.iter().enumerate() {
+            if cam.fov_deg.is_some() && cam.draft_m.is_none() {
+                self.warning(
+                    "fov-without-draft",
+                    &format!("cameras[{i}].fov_deg"),
+                    format!(
+                        "camera `{}` gives its field of view but not its `draft_m`: its footprint cannot follow the depth, the fixed footprint is used",
+                        cam.id
+                    ),
+                );
+            }
         }
     }
 

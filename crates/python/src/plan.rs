@@ -431,7 +431,13 @@ impl Plan {
                     pol.decide(
                         seq,
                         timestamp_ms,
-                        &rgs_engine::decide::frame_context(&self.plan, None, None),
+                        &rgs_engine::decide::frame_context(
+                            &self.plan,
+                            None,
+                            None,
+                            None,
+                            self.plan.budget_ms(),
+                        ),
                         analysed.analysis.as_ref(),
                         &analysed.missing,
                         analysed.faults.first().map(String::as_str),

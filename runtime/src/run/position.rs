@@ -64,6 +64,8 @@ struct Reported {
 #[derive(Debug)]
 pub struct Position {
     source: GpsSource,
+    max_age_ms: u64,
+    depth_known: Option<bool>,
     lost: Option<bool>,
     reported: [Reported; 5],
 }
@@ -80,6 +82,8 @@ impl Position {
         );
         Ok(Position {
             source,
+            max_age_ms: u64::from(gps.max_fix_age_ms.get()),
+            depth_known: None,
             lost: None,
             reported: [Reported::default(); 5],
         })
@@ -131,6 +135,28 @@ impl Position {
                 None
             }
         }
+    }
+
+    /// The water depth at frame set `seq`'s time (the echo sounder's `DPT`/`DBT` on the GPS
+    /// input, dated on the GPS's clock) and the reading's age, when one is within
+    /// `gps.max_fix_age_ms`. Losing and regaining the depth are logged once each.
+    pub fn depth(&mut self, seq: u64, timestamp_ms: Option<i64>) -> Option<(f64, u64)> {
+        let t = timestamp_ms.unwrap_or_else(rgs_gps::now_ms);
+        let at = self.source.depth().at(t, self.max_age_ms);
+        match (at.is_some(), self.depth_known) {
+            (true, Some(true)) | (false, Some(false)) => {}
+            (true, _) => tracing::info!(seq, "depth: frame sets carry the echo sounder's depth"),
+            (false, None) => {}
+            (false, Some(true)) => tracing::warn!(
+                seq,
+                "depth lost: no DPT/DBT reading within {} ms of the set",
+                self.max_age_ms
+            ),
+        }
+        if at.is_some() || self.depth_known.is_some() {
+            self.depth_known = Some(at.is_some());
+        }
+        at.map(|d| (d.depth_m, d.age_ms))
     }
 
     /// Logs what the source refused since the last line of each kind, rate-limited.

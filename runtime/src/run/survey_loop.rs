@@ -391,11 +391,12 @@ impl Survey {
         let frames = std::mem::take(&mut analysed.frames);
         let provider = self.provider();
         let mut info = SetInfo::of(seq, set, arrived.dropped_before);
-        if let Some(p) = position
-            && let Some((gps, fix)) = p.locate(info.seq, info.timestamp_ms, info.gps.is_some())
-        {
-            info.gps = Some(gps);
-            info.gps_fix = Some(fix);
+        if let Some(p) = position {
+            if let Some((gps, fix)) = p.locate(info.seq, info.timestamp_ms, info.gps.is_some()) {
+                info.gps = Some(gps);
+                info.gps_fix = Some(fix);
+            }
+            info.depth = p.depth(info.seq, info.timestamp_ms);
         }
         let rec = decide_set(
             &self.plan,

@@ -158,7 +158,7 @@ pub fn evaluate_decisions(
     let primary = policies.primary();
     let (alpha, plugin) = (primary.spec.alpha, &mut primary.plugin);
     // Labelled photos carry no fix of the boat: the profile's speed and budget only.
-    let context = decide::frame_context(plan, None, None);
+    let context = decide::frame_context(plan, None, None, None, plan.budget_ms());
     let (confusion, decided) = decide_all(plugin, frames, alpha, &context);
     let mut alpha_sweep = Vec::new();
     if plugin.metadata().needs_alpha {

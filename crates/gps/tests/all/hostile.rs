@@ -330,8 +330,8 @@ proptest! {
                     prop_assert!(fix.time_ms <= received + FUTURE_TOLERANCE_MS);
                     prop_assert_eq!(after.last().copied(), Some(fix));
                 }
-                Taken::Refused(_) | Taken::NoFix => {
-                    prop_assert_eq!(&before, &after, "a refused sentence changed the track");
+                Taken::Refused(_) | Taken::NoFix | Taken::Depth(_) => {
+                    prop_assert_eq!(&before, &after, "a refused or depth sentence changed the track");
                 }
             }
         }

@@ -352,6 +352,45 @@ pub fn coverage_svg(records: &[DecisionRecord]) -> Result<String, PlotError> {
     })
 }
 
+/// Water depth along the track (the echo sounder's, metres, deeper lower): one point per
+/// frame set that has it, in order.
+pub fn depth_svg(records: &[DecisionRecord]) -> Result<String, PlotError> {
+    let deepest = records
+        .iter()
+        .filter_map(|r| r.depth.map(|d| d.depth_m))
+        .fold(1.0f64, f64::max)
+        * 1.1;
+    svg(COVERAGE_SIZE, |root| {
+        root.fill(&PAPER)?;
+        let mut chart = ChartBuilder::on(&root)
+            .margin(MARGIN)
+            .x_label_area_size(46)
+            .y_label_area_size(66)
+            .build_cartesian_2d(along_track(records.len()), -deepest..0.0f64)?;
+        chart
+            .configure_mesh()
+            .x_desc("frame set (along-track order)")
+            .y_desc("depth")
+            .y_labels(5)
+            .x_label_formatter(&integer_label)
+            .y_label_formatter(&|v| format!("{:.1} m", -v))
+            .label_style(("sans-serif", 13))
+            .axis_desc_style(("sans-serif", 14))
+            .max_light_lines(2)
+            .light_line_style(WHITE)
+            .draw()?;
+        chart.draw_series(LineSeries::new(
+            records
+                .iter()
+                .enumerate()
+                .filter_map(|(i, r)| r.depth.map(|d| (i as f64, -d.depth_m))),
+            COVERAGE.stroke_width(2),
+        ))?;
+        root.present()?;
+        Ok(())
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
