@@ -17,6 +17,7 @@ mod one_door;
 mod plugin_build;
 mod sandbox;
 mod schema;
+mod serial_trigger;
 mod service;
 mod shipped_profiles;
 mod survey;

@@ -6,6 +6,7 @@ use std::process::{Command, Output};
 
 pub mod cdp;
 pub mod fixtures;
+pub mod pty;
 pub mod skip;
 
 /// The repository root.

@@ -73,6 +73,8 @@ fn record(seq: u64, reason: &str) -> DecisionRecord {
             triggered: seq % 2 == 1,
             outcome: "deployed".into(),
             inventory_left: 10,
+            ack_ms: None,
+            ack_missing: false,
         }],
         fail_safe_cause: None,
         provider: Some("cpu".into()),

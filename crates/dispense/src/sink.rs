@@ -1,5 +1,6 @@
-//! Trigger sinks: where "drop now" goes. Standard output (JSON lines), a file, or a UDP or
-//! TCP line-protocol endpoint on the vessel network. Every trigger is one JSON line.
+//! Trigger sinks: where "drop now" goes. Standard output (JSON lines), a file, a UDP or TCP
+//! line-protocol endpoint on the vessel network, or a serial port to the dispenser's
+//! controller ([`crate::serial`]). Every trigger is one JSON line.
 
 use serde::Serialize;
 use std::io::Write;
@@ -29,9 +30,24 @@ pub struct Trigger {
     pub inventory_left: u32,
 }
 
+/// What came back from a delivered trigger.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Delivery {
+    /// ms from sending to the controller's `ack`, when one was awaited and came.
+    pub ack_ms: Option<f64>,
+    /// An `ack` was awaited and did not come in time.
+    pub ack_missing: bool,
+}
+
 /// Sink errors.
 #[derive(Debug, thiserror::Error)]
 pub enum SinkError {
+    /// A serial port's rate is not a standard one.
+    #[error("trigger port: {baud} baud is not a standard rate")]
+    Baud {
+        /// The rate asked for.
+        baud: u32,
+    },
     /// The endpoint address is not `host:port`.
     #[error("trigger endpoint `{0}` is not host:port")]
     BadAddress(String),
@@ -57,6 +73,9 @@ pub enum Sink {
     Udp(SocketAddr, UdpSocket),
     /// One line per trigger on a TCP connection (reconnected once when it broke).
     Tcp(SocketAddr, Option<TcpStream>),
+    /// One line per trigger on a serial port (reopened once when it failed), the
+    /// controller's `ack` awaited when asked.
+    Serial(crate::serial::SerialSink),
     /// Triggers that go nowhere: re-deciding an archived survey (`rgs-batch`) records what
     /// the boat would have dropped without sending it anywhere.
     Discard,
@@ -103,15 +122,22 @@ impl Sink {
         Ok(Sink::Tcp(resolve(addr)?, None))
     }
 
-    /// Sends one trigger.
-    pub fn send(&mut self, t: &Trigger) -> Result<(), SinkError> {
+    /// Sends one trigger; what came back (a serial controller's `ack`) is the delivery.
+    pub fn send(&mut self, t: &Trigger) -> Result<Delivery, SinkError> {
         let mut line = serde_json::to_vec(t).unwrap_or_default();
         line.push(b'\n');
+        if let Sink::Serial(s) = self {
+            return s.send(&line);
+        }
+        self.send_line(&line).map(|()| Delivery::default())
+    }
+
+    fn send_line(&mut self, line: &[u8]) -> Result<(), SinkError> {
         match self {
-            Sink::Discard => Ok(()),
+            Sink::Discard | Sink::Serial(_) => Ok(()),
             Sink::Stdout => {
                 let mut out = std::io::stdout().lock();
-                out.write_all(&line)
+                out.write_all(line)
                     .and_then(|_| out.flush())
                     .map_err(|source| SinkError::Io {
                         target: "stdout".into(),
@@ -119,14 +145,14 @@ impl Sink {
                     })
             }
             Sink::File(p, f) => f
-                .write_all(&line)
+                .write_all(line)
                 .and_then(|_| f.sync_data())
                 .map_err(|source| SinkError::Io {
                     target: p.display().to_string(),
                     source,
                 }),
             Sink::Udp(target, sock) => {
-                sock.send_to(&line, *target)
+                sock.send_to(line, *target)
                     .map(|_| ())
                     .map_err(|source| SinkError::Io {
                         target: format!("udp://{target}"),
@@ -149,7 +175,7 @@ impl Sink {
                         *stream = Some(s);
                     }
                     if let Some(s) = stream.as_mut() {
-                        match s.write_all(&line).and_then(|_| s.flush()) {
+                        match s.write_all(line).and_then(|_| s.flush()) {
                             Ok(()) => return Ok(()),
                             Err(e) if attempt == 0 => {
                                 tracing::warn!(target = %addr, error = %e, "trigger connection broke; reconnecting once");

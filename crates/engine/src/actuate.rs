@@ -96,6 +96,8 @@ pub fn actuate(
                 triggered: false,
                 outcome: held.to_string(),
                 inventory_left: disp.inventory(),
+                ack_ms: None,
+                ack_missing: false,
             });
             continue;
         }
@@ -105,12 +107,15 @@ pub fn actuate(
                 triggered: false,
                 outcome: LATE_OUTCOME.to_string(),
                 inventory_left: disp.inventory(),
+                ack_ms: None,
+                ack_missing: false,
             });
             continue;
         }
         let before = disp.last_drop();
         let outcome = disp.consider(wants, at);
         let mut triggered = false;
+        let mut delivery = rgs_dispense::sink::Delivery::default();
         let mut outcome_name = outcome.as_str().to_string();
         if outcome == Outcome::Deployed {
             let t = Trigger {
@@ -123,7 +128,10 @@ pub fn actuate(
                 inventory_left: disp.inventory(),
             };
             match sink.send(&t) {
-                Ok(()) => triggered = true,
+                Ok(d) => {
+                    triggered = true;
+                    delivery = d;
+                }
                 Err(e) => {
                     tracing::error!(seq = rec.seq, dispenser = %name, error = %e, "trigger not delivered: the drop is not counted");
                     disp.undo_drop(before);
@@ -138,6 +146,8 @@ pub fn actuate(
             triggered,
             outcome: outcome_name,
             inventory_left: disp.inventory(),
+            ack_ms: delivery.ack_ms,
+            ack_missing: delivery.ack_missing,
         });
     }
     out

@@ -52,7 +52,6 @@ mod gate;
 mod sentence;
 mod source;
 mod track;
-mod tty;
 
 pub use depth::{DepthAt, DepthReading, DepthTrack, MAX_DEPTH_M, SharedDepth};
 pub use feed::{Decoder, GpsStatus, LastFix, NmeaFeed, Taken};

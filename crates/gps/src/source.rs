@@ -3,7 +3,6 @@
 
 use crate::feed::{GpsStatus, NmeaFeed};
 use crate::track::{Located, NoFix, SharedTrack};
-use crate::tty;
 use std::io::{self, Read};
 use std::net::{SocketAddr, ToSocketAddrs, UdpSocket};
 use std::os::fd::AsRawFd;
@@ -149,8 +148,8 @@ impl GpsSource {
     }
 
     fn serial_feed(device: &Path, baud: u32, feed: NmeaFeed) -> Result<GpsSource, GpsError> {
-        let speed = tty::speed(baud).ok_or(GpsError::Baud { baud })?;
-        let port = tty::open_raw(device, speed).map_err(|source| GpsError::Open {
+        let speed = rgs_serial::speed(baud).ok_or(GpsError::Baud { baud })?;
+        let port = rgs_serial::open_raw(device, speed).map_err(|source| GpsError::Open {
             device: device.to_path_buf(),
             baud,
             source,
@@ -326,7 +325,7 @@ fn run_udp(
 fn run_serial(
     port: std::fs::File,
     device: &Path,
-    speed: libc::speed_t,
+    speed: rgs_serial::Speed,
     feed: &mut NmeaFeed,
     stop: &AtomicBool,
     what: &str,
@@ -337,7 +336,7 @@ fn run_serial(
     let mut buf = [0u8; 4096];
     while !stop.load(Ordering::Relaxed) {
         let Some(p) = &mut port else {
-            match tty::open_raw(device, speed) {
+            match rgs_serial::open_raw(device, speed) {
                 Ok(p) => {
                     tracing::info!(source = %what, "GPS serial port open again");
                     port = Some(p);
@@ -355,10 +354,10 @@ fn run_serial(
             }
             continue;
         };
-        let failed = match tty::wait_readable(p.as_raw_fd(), POLL_MS as i32) {
-            Ok(tty::Ready::Timeout) => None,
-            Ok(tty::Ready::Gone) => Some("the device hung up".to_string()),
-            Ok(tty::Ready::Data) => match p.read(&mut buf) {
+        let failed = match rgs_serial::wait_readable(p.as_raw_fd(), POLL_MS as i32) {
+            Ok(rgs_serial::Ready::Timeout) => None,
+            Ok(rgs_serial::Ready::Gone) => Some("the device hung up".to_string()),
+            Ok(rgs_serial::Ready::Data) => match p.read(&mut buf) {
                 Ok(0) => Some("end of file: the device hung up".to_string()),
                 Ok(n) => {
                     let now = now_ms();

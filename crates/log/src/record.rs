@@ -328,6 +328,13 @@ pub struct Actuation {
     pub outcome: String,
     /// Devices left after this set.
     pub inventory_left: u32,
+    /// ms from sending the trigger to the controller's `ack` (a serial sink that awaits
+    /// acks).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ack_ms: Option<f64>,
+    /// The controller sent no `ack` within `ack_timeout_ms` (the trigger was sent).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub ack_missing: bool,
 }
 
 /// Hashes of what produced the record.

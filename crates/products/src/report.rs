@@ -337,6 +337,8 @@ mod tests {
                     triggered: i < 4,
                     outcome: if i < 4 { "deployed" } else { "depth" }.into(),
                     inventory_left: 10,
+                    ack_ms: None,
+                    ack_missing: false,
                 }];
                 r
             })

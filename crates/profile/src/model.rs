@@ -3,7 +3,8 @@
 
 use crate::gps::Gps;
 use crate::newtypes::{
-    ClassList, FovDegrees, Id, Label, NonNegative, Positive, RelPath, Sha256, UnitInterval, Version,
+    BaudRate, ClassList, DevicePath, FovDegrees, Id, Label, NonNegative, Positive, RelPath, Sha256,
+    UnitInterval, Version,
 };
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
@@ -783,6 +784,27 @@ pub enum TriggerSink {
     Udp(Label),
     /// Line protocol over TCP to `host:port`.
     Tcp(Label),
+    /// Line protocol on a serial port to the dispenser's controller:
+    /// `serial: {device: /dev/ttyUSB1, baud: 9600, ack_timeout_ms: 200}`.
+    Serial(SerialTrigger),
+}
+
+/// A dispenser controller on a serial port.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct SerialTrigger {
+    /// The serial device, an absolute path (`/dev/serial/by-id/...` keeps naming the same
+    /// controller when it is plugged back in). Reopened when it was unplugged.
+    pub device: DevicePath,
+    /// Line speed in baud, a standard rate (default 4800). Raw, 8N1, no flow control.
+    #[serde(default)]
+    pub baud: BaudRate,
+    /// Wait up to this long (ms) after each trigger for the controller's reply, a line
+    /// `ack` (optionally followed by the frame set's seq) or `{"type":"ack", ...}`; its
+    /// delay goes in the record (`ack_ms`), a missing one is logged (`ack_missing`).
+    /// Absent: no reply is awaited.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ack_timeout_ms: Option<NonZeroU32>,
 }
 
 /// Outputs of a run.

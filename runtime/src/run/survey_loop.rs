@@ -106,6 +106,12 @@ impl Survey {
             TriggerSink::File(p) => Sink::file(&p.resolve(&self.plan.base))?,
             TriggerSink::Udp(a) => Sink::udp(a.as_str())?,
             TriggerSink::Tcp(a) => Sink::tcp(a.as_str())?,
+            TriggerSink::Serial(s) => Sink::Serial(rgs_dispense::serial::SerialSink::open(
+                s.device.as_path(),
+                s.baud.get(),
+                s.ack_timeout_ms
+                    .map(|t| Duration::from_millis(u64::from(t.get()))),
+            )?),
         };
         let mut position = self
             .plan

@@ -2,63 +2,19 @@
 //! read boundaries, and the port "unplugged and plugged back" (the pty closed, a new one
 //! behind the same device path) keeps working.
 
-#![allow(unsafe_code)]
-
 use crate::common;
 
 use common::{DAY, DAY_MS, corrupt, gga, rmc};
 use rgs_gps::GpsSource;
 use rgs_profile::{BaudRate, DevicePath, FixAgeMs, Gps, GpsInput, NmeaSerial};
-use std::fs::File;
 use std::io::Write;
-use std::os::fd::{FromRawFd, OwnedFd};
-use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
+#[path = "../../../../tests/common/pty.rs"]
+mod pty;
+use pty::{link, openpty};
+
 const T0: i64 = DAY * DAY_MS + 10 * 3_600_000;
-
-/// A pseudo-terminal: the master (what the "GPS" writes to), the slave's path, and the
-/// slave kept open until dropped.
-struct Pty {
-    master: File,
-    _slave: OwnedFd,
-    path: PathBuf,
-}
-
-fn openpty() -> Pty {
-    let (mut master, mut slave) = (-1, -1);
-    // SAFETY: two live ints for the descriptors; name, termios and winsize are optional.
-    let rc = unsafe {
-        libc::openpty(
-            &mut master,
-            &mut slave,
-            std::ptr::null_mut(),
-            std::ptr::null(),
-            std::ptr::null(),
-        )
-    };
-    assert_eq!(rc, 0, "openpty: {}", std::io::Error::last_os_error());
-    let mut name = [0 as libc::c_char; 128];
-    // SAFETY: `slave` is open; the buffer and its length match.
-    let rc = unsafe { libc::ttyname_r(slave, name.as_mut_ptr(), name.len()) };
-    assert_eq!(rc, 0, "ttyname_r");
-    // SAFETY: ttyname_r wrote a NUL-terminated string into `name`.
-    let path = unsafe { std::ffi::CStr::from_ptr(name.as_ptr()) }
-        .to_str()
-        .expect("utf-8 tty name")
-        .into();
-    Pty {
-        // SAFETY: both descriptors are open and owned by nothing else.
-        master: unsafe { File::from_raw_fd(master) },
-        _slave: unsafe { OwnedFd::from_raw_fd(slave) },
-        path,
-    }
-}
-
-fn link(target: &Path, at: &Path) {
-    let _ = std::fs::remove_file(at);
-    std::os::unix::fs::symlink(target, at).expect("symlink");
-}
 
 fn wait_for(source: &GpsSource, what: &str, ok: impl Fn(&rgs_gps::GpsStatus) -> bool) {
     let start = Instant::now();

@@ -411,5 +411,23 @@ pub fn trigger(t: &rgs_profile::TriggerSink, base: &Path) -> Reach {
             };
             reach("tcp", a.as_str().to_string(), res)
         }
+        TriggerSink::Serial(sp) => {
+            let device = sp.device.as_path();
+            // Opened and set as the run opens it; nothing is written.
+            let res = match rgs_serial::speed(sp.baud.get()) {
+                None => (
+                    Status::Fail,
+                    format!("{} baud is not a standard rate", sp.baud.get()),
+                ),
+                Some(speed) => match rgs_serial::open_raw_rw(device, speed) {
+                    Ok(_) => (
+                        Status::Ok,
+                        format!("opens at {} baud (raw, 8N1)", sp.baud.get()),
+                    ),
+                    Err(e) => (Status::Fail, format!("cannot open: {e}")),
+                },
+            };
+            reach("serial", device.display().to_string(), res)
+        }
     }
 }

@@ -1,6 +1,7 @@
 //! A serial port in raw mode at a given speed, and waiting for it to be readable (termios
-//! and poll through `libc`). The only unsafe code of the crate: each call passes a valid,
-//! open descriptor and a pointer to a live, initialised struct.
+//! and poll through `libc`): the boat's GPS input (`rgs-gps`) and the serial trigger sink
+//! (`rgs-dispense`). The only unsafe code of these crates: each call passes a valid, open
+//! descriptor and a pointer to a live, initialised struct.
 
 #![allow(unsafe_code)]
 
@@ -11,7 +12,7 @@ use std::os::unix::fs::OpenOptionsExt;
 use std::path::Path;
 
 /// The termios speed constant of a baud rate.
-pub(crate) fn speed(baud: u32) -> Option<libc::speed_t> {
+pub fn speed(baud: u32) -> Option<libc::speed_t> {
     Some(match baud {
         1200 => libc::B1200,
         2400 => libc::B2400,
@@ -28,12 +29,25 @@ pub(crate) fn speed(baud: u32) -> Option<libc::speed_t> {
     })
 }
 
+/// The termios speed constant of a baud rate (the type [`speed`] gives).
+pub type Speed = libc::speed_t;
+
 /// Opens `device` for reading (non-blocking, not as the controlling terminal) and sets it
 /// raw, 8N1, no flow control, receiver on, modem lines ignored, at `speed`; what was in
 /// the input queue before is dropped.
-pub(crate) fn open_raw(device: &Path, speed: libc::speed_t) -> io::Result<File> {
+pub fn open_raw(device: &Path, speed: Speed) -> io::Result<File> {
+    open(device, speed, false)
+}
+
+/// [`open_raw`], open for writing too (a trigger sink that reads the controller's replies).
+pub fn open_raw_rw(device: &Path, speed: Speed) -> io::Result<File> {
+    open(device, speed, true)
+}
+
+fn open(device: &Path, speed: Speed, write: bool) -> io::Result<File> {
     let file = OpenOptions::new()
         .read(true)
+        .write(write)
         .custom_flags(libc::O_NOCTTY | libc::O_NONBLOCK | libc::O_CLOEXEC)
         .open(device)?;
     let fd = file.as_raw_fd();
@@ -69,7 +83,7 @@ fn check(rc: libc::c_int) -> io::Result<()> {
 
 /// What waiting on a descriptor found.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub(crate) enum Ready {
+pub enum Ready {
     /// Bytes to read.
     Data,
     /// Nothing within the time.
@@ -79,7 +93,7 @@ pub(crate) enum Ready {
 }
 
 /// Waits at most `timeout_ms` for `fd` to be readable.
-pub(crate) fn wait_readable(fd: RawFd, timeout_ms: i32) -> io::Result<Ready> {
+pub fn wait_readable(fd: RawFd, timeout_ms: i32) -> io::Result<Ready> {
     let mut p = libc::pollfd {
         fd,
         events: libc::POLLIN,
