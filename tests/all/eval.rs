@@ -341,8 +341,31 @@ fn eval_reproduces_every_model_card() {
                     images.as_os_str(),
                     os("--only"),
                     csv.as_os_str(),
+                    os("--coralnet-csv"),
+                    tmp.path().join(format!("{name}.coralnet.csv")).as_os_str(),
                 ]);
                 assert_eq!(v["level"], "points", "{name}: point level");
+                // The model's class at each point, as CoralNet's annotation CSV: a row per
+                // point used, and per class as many as the confusion's predicted column.
+                let exported =
+                    std::fs::read_to_string(tmp.path().join(format!("{name}.coralnet.csv")))
+                        .expect("the CoralNet CSV");
+                let mut lines = exported.lines();
+                assert_eq!(lines.next(), Some("Name,Row,Column,Label"));
+                let labels: Vec<String> = lines
+                    .map(|l| l.rsplit(',').next().expect("label").to_string())
+                    .collect();
+                assert_eq!(Some(labels.len() as u64), v["points"].as_u64(), "{name}");
+                let classes = v["metrics"]["classes"].as_array().expect("classes");
+                let confusion = v["metrics"]["confusion"].as_array().expect("confusion");
+                for (k, class) in classes.iter().enumerate() {
+                    let predicted: u64 = confusion
+                        .iter()
+                        .map(|row| row[k].as_u64().expect("count"))
+                        .sum();
+                    let exported = labels.iter().filter(|l| Some(l.as_str()) == class.as_str());
+                    assert_eq!(exported.count() as u64, predicted, "{name}: {class}");
+                }
                 assert_eq!(v["points"], want["n"], "{name}: points used");
                 assert_eq!(
                     v["photos"].as_u64(),

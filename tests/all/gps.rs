@@ -355,6 +355,10 @@ fn the_echo_sounders_depth_sizes_each_sets_footprint_and_holds_drops_outside_the
         )
         // Drops as often as the decisions ask: the depth is what holds them.
         .replace("min_spacing_m: 1.0", "min_spacing_m: 0.01")
+        .replace(
+            "  report: ",
+            &format!("  kml: \"{}/track.kml\"\n  report: ", out.display()),
+        )
         .replace("inventory: 5", "inventory: 100");
     std::fs::write(&profile, text).expect("profile");
     let validated = rgs()
@@ -471,4 +475,37 @@ fn the_echo_sounders_depth_sizes_each_sets_footprint_and_holds_drops_outside_the
         geojson.contains("\"depth_m\": 5.0") && geojson.contains("\"depth_m\": 15.0"),
         "the track shows the depth: {geojson}"
     );
+    // The same track as KML: a placemark per set, styled by what happened, with its depth.
+    let kml = std::fs::read_to_string(out.join("track.kml")).expect("kml");
+    let doc = roxmltree::Document::parse(&kml).expect("well-formed KML");
+    let marks: Vec<_> = doc
+        .descendants()
+        .filter(|n| n.has_tag_name("Placemark"))
+        .collect();
+    assert_eq!(
+        marks.len(),
+        recs.len() + 1,
+        "a placemark per set and the track"
+    );
+    for (r, m) in recs.iter().zip(&marks) {
+        let style = m
+            .descendants()
+            .find(|n| n.has_tag_name("styleUrl"))
+            .and_then(|n| n.text())
+            .expect("style");
+        let dropped = r.actuation.iter().any(|a| a.triggered);
+        let want = match (dropped, r.decision.deploy) {
+            (true, _) => "#dropped",
+            (false, true) => "#held",
+            (false, false) => "#no-deploy",
+        };
+        assert_eq!(style, want, "set {}", r.seq);
+        let depth = m
+            .descendants()
+            .find(|n| n.attribute("name") == Some("depth_m"))
+            .and_then(|n| n.descendants().find(|c| c.has_tag_name("value")))
+            .and_then(|n| n.text())
+            .expect("depth");
+        assert_eq!(depth, format!("{:.2}", r.depth.expect("depth").depth_m));
+    }
 }

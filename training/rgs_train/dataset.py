@@ -23,7 +23,7 @@ from __future__ import annotations
 import csv
 import random
 from collections import Counter
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -31,44 +31,12 @@ import numpy as np
 from . import CLASSES, GRID_COLS, GRID_ROWS, INPUT_SIZE, MEAN, STD
 from .grid import GridError, cell_box, cell_of, cell_size
 from .labels import LabelError, coralnet_class
+from .points import load_points
+from .records import DataError, MooreaImage, Point, Sample
 
 MOOREA_DIR = "moorea-mcr-lter"
 CORALNET_DIR = "coralnet-d3-patches"
 TIE_PRIORITY = ("coral", "no_deploy", "deploy")
-
-
-class DataError(ValueError):
-    """Missing or malformed data, with the file and place named."""
-
-
-@dataclass(frozen=True)
-class Point:
-    row: int
-    col: int
-    label: str  # project class
-
-
-@dataclass
-class MooreaImage:
-    name: str
-    path: Path
-    points: list[Point] = field(default_factory=list)
-    dropped: Counter = field(default_factory=Counter)  # source codes dropped
-
-
-@dataclass(frozen=True)
-class Sample:
-    """One patch: where it comes from, the pixel box to crop (None = whole file), its class."""
-
-    # "moorea-cell" | "moorea-point" | "coralnet": the first two name the grid cells and point crops of
-    # any labelled photo set (`sources.py`), Moorea or `--images` (keys of the committed results)
-    source: str
-    path: Path
-    box: tuple[int, int, int, int] | None  # left, top, right, bottom
-    label: str
-    image: str  # photo name (grouping key)
-    row: int = -1  # grid row (cells) or pixel row (points)
-    col: int = -1
 
 
 def data_root_default() -> Path:
@@ -83,15 +51,13 @@ def data_root_default() -> Path:
 
 def load_moorea(data_root: Path) -> list[MooreaImage]:
     """Reads `all_annotations.csv` and maps every point to a project class (the Moorea rule of
-    `labels.py`, through the one point reader of `sources.py`)."""
+    `labels.py`, through the one point reader of `points.py`)."""
     base = data_root / MOOREA_DIR
     ann = base / "all_annotations.csv"
     labelset = base / "labelset.csv"
     for p in (ann, labelset, base / "images"):
         if not p.exists():
             raise DataError(f"{p} does not exist (expected the Moorea MCR LTER set of shared/data)")
-    from .sources import load_points
-
     return load_points(base / "images", ann, labelset)[0]
 
 

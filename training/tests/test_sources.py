@@ -22,7 +22,7 @@ from rgs_train import CLASSES
 from rgs_train.cli import main
 from rgs_train.dataset import DataError
 from rgs_train.onnx_meta import check_model
-from rgs_train.sources import parse_maps, point_class
+from rgs_train.points import parse_maps, point_class
 
 RENAME = {"Porit": "Porites massive", "CCA": "crustose", "Sand": "sand-flat", "Off": "tape", "Macro": "MysteryAlga"}
 MAPS = ["--map", "Porites massive=coral", "--map", "crustose=deploy", "--map", "sand-flat=No Deploy",

@@ -2,7 +2,7 @@
 //! controller (termios raw, 8N1, at the profile's baud rate), reopened once when the
 //! device was unplugged, and the controller's `ack` awaited when the profile asks.
 
-use crate::sink::{Delivery, SinkError};
+use crate::delivery::{Delivery, SinkError};
 use rgs_serial::Ready;
 use std::fs::File;
 use std::io::{Read, Write};

@@ -73,6 +73,8 @@ pub struct OutputPaths {
     pub overlay_ext: &'static str,
     /// GeoJSON track.
     pub geojson: Option<PathBuf>,
+    /// KML track (only when the profile asks for one).
+    pub kml: Option<PathBuf>,
     /// HTML report.
     pub report: Option<PathBuf>,
 }
@@ -92,6 +94,7 @@ impl OutputPaths {
                 overlays: o.overlays.enabled.then(|| d.join("overlays")),
                 overlay_ext,
                 geojson: Some(d.join("track.geojson")),
+                kml: o.kml.as_ref().map(|_| d.join("track.kml")),
                 report: Some(d.join("report.html")),
             },
             None => OutputPaths {
@@ -104,6 +107,7 @@ impl OutputPaths {
                     .map(|d| d.resolve(base)),
                 overlay_ext,
                 geojson: o.geojson.as_ref().map(|g| g.resolve(base)),
+                kml: o.kml.as_ref().map(|k| k.resolve(base)),
                 report: o.report.as_ref().map(|r| r.resolve(base)),
             },
         }
@@ -117,6 +121,7 @@ impl OutputPaths {
             overlays: self.overlays.as_ref().map(|_| d.join("overlays")),
             overlay_ext: self.overlay_ext,
             geojson: Some(d.join("track.geojson")),
+            kml: self.kml.as_ref().map(|_| d.join("track.kml")),
             report: Some(d.join("report.html")),
         }
     }

@@ -819,6 +819,9 @@ pub struct Outputs {
     /// GeoJSON of the track.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub geojson: Option<RelPath>,
+    /// KML of the track (Google Earth): the same sets, styled by what was dropped.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub kml: Option<RelPath>,
     /// Offline HTML report.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub report: Option<RelPath>,

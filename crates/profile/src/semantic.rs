@@ -391,6 +391,12 @@ impl Checker<'_> {
                 g.resolve(self.base_dir).display().to_string(),
             ));
         }
+        if let Some(k) = &o.kml {
+            targets.push((
+                "outputs.kml",
+                k.resolve(self.base_dir).display().to_string(),
+            ));
+        }
         if let Some(r) = &o.report {
             targets.push((
                 "outputs.report",

@@ -48,6 +48,10 @@ pub enum EvalCmd {
         /// Label mapping, `LABEL=CLASS` (or `LABEL=ignore`), repeatable.
         #[arg(long = "map", value_name = "LABEL=CLASS")]
         map: Vec<String>,
+        /// With `--points`, also write the model's class at every point used as CoralNet's
+        /// annotation CSV (`Name,Row,Column,Label`), to compare with CoralNet's classifier.
+        #[arg(long, value_name = "CSV", requires = "points")]
+        coralnet_csv: Option<PathBuf>,
         /// Output format.
         #[arg(long, value_enum, default_value_t = EvalFormat::Table)]
         format: EvalFormat,
@@ -243,6 +247,7 @@ pub fn run(cmd: &EvalCmd) -> Result<ExitCode> {
             labelset,
             only,
             map,
+            coralnet_csv,
             format,
             progress,
         } => {
@@ -259,6 +264,11 @@ pub fn run(cmd: &EvalCmd) -> Result<ExitCode> {
                     only: only.as_deref(),
                 };
                 let e = eval::patches_from_points(*progress, &plan, &set, &map)?;
+                if let Some(out) = coralnet_csv {
+                    let text = eval::coralnet_csv(&e.predictions, &plan.inference.classes);
+                    std::fs::write(out, text)
+                        .with_context(|| format!("writing {}", out.display()))?;
+                }
                 print_points(*format, &set, &e)?;
                 return Ok(ExitCode::SUCCESS);
             }

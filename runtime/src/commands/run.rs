@@ -184,6 +184,9 @@ pub fn run(args: &RunArgs) -> Result<ExitCode> {
     if let Some(g) = &out.geojson {
         eprintln!("rgs run: GeoJSON      {}", g.display());
     }
+    if let Some(k) = &out.kml {
+        eprintln!("rgs run: KML          {}", k.display());
+    }
     if let Some(r) = &out.report {
         eprintln!("rgs run: report       {}", r.display());
     }

@@ -136,7 +136,7 @@ impl Retention {
             max_bytes,
             overlays: overlays.into(),
             overlay_bytes,
-            others: [out.geojson.clone(), out.report.clone()]
+            others: [out.geojson.clone(), out.kml.clone(), out.report.clone()]
                 .into_iter()
                 .flatten()
                 .collect(),

@@ -5,7 +5,7 @@ use super::RunError;
 use rgs_engine::analyse::CameraFrame;
 use rgs_log::{DecisionRecord, read_log};
 use rgs_overlay as overlay;
-use rgs_products::{geo, report};
+use rgs_products::{geo, kml, report};
 use std::path::{Path, PathBuf};
 
 /// Widest overlay written, in pixels.
@@ -51,9 +51,9 @@ pub fn write_overlay(
     Ok(name)
 }
 
-/// Writes the GeoJSON track and the report from the whole decision log.
+/// Writes the GeoJSON and KML tracks and the report from the whole decision log.
 pub fn write_products(out: &super::OutputPaths, info: report::ReportInfo) -> Result<(), RunError> {
-    if out.geojson.is_none() && out.report.is_none() {
+    if out.geojson.is_none() && out.kml.is_none() && out.report.is_none() {
         return Ok(());
     }
     let records = read_log(&out.decision_log)?.records;
@@ -63,6 +63,9 @@ pub fn write_products(out: &super::OutputPaths, info: report::ReportInfo) -> Res
             "geojson",
             &serde_json::to_string_pretty(&geo::track_geojson(&records)).unwrap_or_default(),
         )?;
+    }
+    if let Some(k) = &out.kml {
+        write_file(k, "kml", &kml::track_kml(&records, &info.profile_name))?;
     }
     if let Some(r) = &out.report {
         let mut info = info;

@@ -28,7 +28,9 @@ pub use decisions::{
     DecisionEval, FrameDecision, SweepPoint, ThresholdPoint, decisions, evaluate_decisions,
     pr_curve, pr_curve_csv, sweep_csv,
 };
-pub use points::{PointEval, PointSet, patches_from_points, point_window};
+pub use points::{
+    PointEval, PointPrediction, PointSet, coralnet_csv, patches_from_points, point_window,
+};
 
 /// Evaluation errors.
 #[derive(Debug, thiserror::Error)]

@@ -44,6 +44,45 @@ pub struct PointEval {
     pub photos: usize,
     /// Points of the selected photos whose label maps to no class, by label.
     pub ignored: BTreeMap<String, u64>,
+    /// The model's class at every point used, in photo then CSV order.
+    pub predictions: Vec<PointPrediction>,
+}
+
+/// The model's class at one annotated point.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct PointPrediction {
+    /// The photo, as the points CSV names it.
+    pub name: String,
+    /// Pixel row of the point.
+    pub row: i64,
+    /// Pixel column of the point.
+    pub col: i64,
+    /// Index of the predicted class in the profile's classes.
+    pub class: usize,
+}
+
+/// The predictions as CoralNet's annotation CSV (`Name,Row,Column,Label`, the label a class
+/// name of the profile), to compare with CoralNet's own classifier on the same points.
+pub fn coralnet_csv(predictions: &[PointPrediction], classes: &[String]) -> String {
+    let field = |s: &str| {
+        if s.contains([',', '"', '\n', '\r']) {
+            format!("\"{}\"", s.replace('"', "\"\""))
+        } else {
+            s.to_string()
+        }
+    };
+    let mut out = String::from("Name,Row,Column,Label\n");
+    for p in predictions {
+        let label = classes.get(p.class).map_or("?", String::as_str);
+        out.push_str(&format!(
+            "{},{},{},{}\n",
+            field(&p.name),
+            p.row,
+            p.col,
+            field(label)
+        ));
+    }
+    out
 }
 
 impl PointEval {
@@ -197,6 +236,7 @@ pub fn patches_from_points(
     cfg.grid_cols = 1;
     let mut engine = rgs_infer::Engine::new(cfg).map_err(EvalError::Model)?;
     let mut conf = Confusion::new(classes);
+    let mut predictions = Vec::with_capacity(n_points);
     let bar = crate::progress::Progress::new(progress, Some(n_points as u64), "points");
     let mut photo = FullFrame::default();
     for (name, points) in &by_photo {
@@ -214,6 +254,12 @@ pub fn patches_from_points(
             let crop_name = PathBuf::from(format!("{}[point {row}, {col}]", path.display()));
             let a = engine.analyze_rgb(&crop_name, cw, ch, &rgb)?;
             conf.add(truth, a.patches[0].argmax);
+            predictions.push(PointPrediction {
+                name: name.clone(),
+                row,
+                col,
+                class: a.patches[0].argmax,
+            });
             bar.inc(1);
         }
     }
@@ -222,6 +268,7 @@ pub fn patches_from_points(
         confusion: conf,
         photos: by_photo.len(),
         ignored,
+        predictions,
     })
 }
 
@@ -243,6 +290,24 @@ mod tests {
         assert_eq!((r.top, r.left), (1956 - 489, 1880 - 268));
         let r = point_window(-50, 99_999, 1880, 1956, 4, 7);
         assert_eq!((r.top, r.left), (0, 1880 - 268));
+    }
+
+    #[test]
+    fn coralnet_csv_quotes_what_needs_it() {
+        let classes: Vec<String> = ["no_deploy", "coral", "deploy"]
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
+        let p = |name: &str, class| PointPrediction {
+            name: name.to_string(),
+            row: 10,
+            col: 20,
+            class,
+        };
+        assert_eq!(
+            coralnet_csv(&[p("a.jpg", 1), p("b, \"2\".jpg", 2)], &classes),
+            "Name,Row,Column,Label\na.jpg,10,20,coral\n\"b, \"\"2\"\".jpg\",10,20,deploy\n"
+        );
     }
 
     #[test]
