@@ -2,7 +2,9 @@
 //! `tests/golden/invalid/` is validated and its human output compared with the `.expected`
 //! file beside it (`invalid::NAME`). Inputs too big or too odd to commit (a 50 MB file,
 //! binary garbage, non-UTF-8) are generated here and compared with
-//! `tests/golden/generated/NAME.expected` (`generated::NAME`).
+//! `tests/golden/generated/NAME.expected` (`generated::NAME`). Valid profiles that draw a
+//! warning from a plugin built here (a component from WAT, with its cases beside it) are
+//! compared with `tests/golden/warned/NAME.expected` (`warned::NAME`).
 //!
 //! Golden text holds nothing that depends on the machine: the notes naming the execution
 //! provider that runs the model and the ONNX Runtime build are masked ([`normalise`]) before
@@ -13,6 +15,8 @@
 //! filters as usual. Re-bless with `RGS_BLESS=1 cargo test -p rgs --test golden`.
 
 mod common;
+#[path = "../crates/policy-host/tests/common/wat_plugins.rs"]
+mod wat_plugins;
 
 use common::{check_golden, repo_root, run_in};
 use libtest_mimic::{Arguments, Failed, Trial};
@@ -174,10 +178,92 @@ fn generated_case(name: &str) -> Result<(), Failed> {
     )
 }
 
+/// The valid profiles made here that `rgs validate` warns about, by name.
+const WARNED: [&str; 1] = ["policy-needs-more-memory"];
+
+/// Writes the case `name` of [`WARNED`] into `dir` as `NAME.yaml`: the golden base profile
+/// beside copies of its model and frames, its policy a component made here.
+fn write_warned(dir: &Path, name: &str) {
+    let golden = golden_dir();
+    let copy = |from: &Path, to: &Path| {
+        if let Some(parent) = to.parent() {
+            std::fs::create_dir_all(parent).expect("mkdir");
+        }
+        std::fs::copy(from, to).unwrap_or_else(|e| panic!("{}: {e}", from.display()));
+    };
+    copy(&golden.join("fixtures/model.onnx"), &dir.join("model.onnx"));
+    for side in ["port", "starboard"] {
+        copy(
+            &golden.join("frames").join(side).join("0001.jpg"),
+            &dir.join("frames").join(side).join("0001.jpg"),
+        );
+    }
+    let base = std::fs::read_to_string(golden.join("valid/base.yaml")).expect("base.yaml");
+    let replace = |text: String, from: &str, to: &str| {
+        assert!(text.contains(from), "valid/base.yaml has no `{from}`");
+        text.replace(from, to)
+    };
+    let (wasm, cases, what) = match name {
+        // `decide` grows its memory to 24 MiB and 64 KiB; the profile gives 16 MiB.
+        "policy-needs-more-memory" => (
+            wat_plugins::hungry(384),
+            "classes: [no_deploy, coral, deploy]\nlevel: patch\ncases:\n  - name: grows its memory\n    cameras:\n      - {id: port, side: port, rows: 1, cols: 2, patches: \"DD\"}\n    expect: {deploy: true, score: 0.5}\n",
+            "a policy whose own cases need more memory than the profile gives",
+        ),
+        other => panic!("no warned case named {other}"),
+    };
+    std::fs::create_dir_all(dir.join("policy")).expect("mkdir");
+    std::fs::write(dir.join("policy/policy.wasm"), &wasm).expect("write");
+    std::fs::write(dir.join("policy/cases.yaml"), cases).expect("write");
+    let sha = {
+        use sha2::Digest;
+        sha2::Sha256::digest(&wasm)
+            .iter()
+            .map(|b| format!("{b:02x}"))
+            .collect::<String>()
+    };
+    let mut text = replace(
+        base,
+        "# case: valid: the base every invalid case breaks in one way",
+        &format!("# case: warned: {what}"),
+    );
+    text = replace(text, "../fixtures/model.onnx", "model.onnx");
+    text = replace(text, "../fixtures/policy.wasm", "policy/policy.wasm");
+    text = replace(
+        text,
+        "d6316019a75d34ff0be7a2486ee5c4643ef25f2d122d9ee5bd320862f0b56e7b",
+        &sha,
+    );
+    text = replace(
+        text,
+        "  assets:\n    weights:\n      path: ../fixtures/weights.bin\n      sha256: \"828952d9cad7a0046f7cc2e721abbd561248a6bdc2bdbd76e4d4553e1cb9c9d3\"\n",
+        "",
+    );
+    // a time budget no machine's hiccup reaches: the case is about memory
+    text = replace(text, "time_per_call_ms: 20,", "time_per_call_ms: 200,");
+    std::fs::write(dir.join(format!("{name}.yaml")), text).expect("write");
+}
+
+fn warned_case(name: &str) -> Result<(), Failed> {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    write_warned(tmp.path(), name);
+    let (code, text) = validate_text(tmp.path(), &format!("{name}.yaml"));
+    if code != 0 {
+        return Err(format!("{name}: exit code {code}, expected 0 (valid)\n{text}").into());
+    }
+    if !text.contains("warning[") {
+        return Err(format!("{name}: no warning reported\n{text}").into());
+    }
+    golden(
+        &golden_dir().join("warned").join(format!("{name}.expected")),
+        &text,
+    )
+}
+
 /// Every `.expected` file of the corpus.
 fn expected_files() -> Vec<PathBuf> {
     let mut files = Vec::new();
-    for sub in ["invalid", "generated"] {
+    for sub in ["invalid", "generated", "warned"] {
         for e in std::fs::read_dir(golden_dir().join(sub)).expect("golden folder") {
             let p = e.expect("dir entry").path();
             if p.extension().is_some_and(|x| x == "expected") {
@@ -224,6 +310,7 @@ fn every_golden_file_has_its_case() -> Result<(), Failed> {
                 .and_then(|s| s.to_str());
             match sub {
                 Some("invalid") => !invalid.iter().any(|n| n == stem),
+                Some("warned") => !WARNED.contains(&stem),
                 _ => !GENERATED.contains(&stem),
             }
         })
@@ -293,6 +380,11 @@ fn main() {
     for name in GENERATED {
         trials.push(Trial::test(format!("generated::{name}"), move || {
             generated_case(name)
+        }));
+    }
+    for name in WARNED {
+        trials.push(Trial::test(format!("warned::{name}"), move || {
+            warned_case(name)
         }));
     }
     libtest_mimic::run(&args, trials).exit();

@@ -15,6 +15,8 @@ mod gps;
 mod layout;
 mod one_door;
 mod plugin_build;
+mod plugin_limits;
+mod python_plugins;
 mod sandbox;
 mod schema;
 mod serial_trigger;

@@ -7,7 +7,7 @@
 
 use crate::common;
 #[path = "../../crates/policy-host/tests/common/wat_plugins.rs"]
-mod wat_plugins;
+pub(crate) mod wat_plugins;
 
 use common::{repo_root, rgs};
 use std::path::PathBuf;

@@ -9,6 +9,8 @@ use crate::{admit, plan};
 use rgs_profile::{Checked, Diagnostic, Pass, SourceText};
 use std::path::{Path, PathBuf};
 
+mod limits;
+
 /// What to check.
 #[derive(Debug, Clone, PartialEq, Eq, Default)]
 pub struct ValidateOptions {
@@ -209,6 +211,8 @@ pub struct CheckCache {
     sessions: std::collections::HashMap<String, (Vec<String>, String)>,
     host: Option<rgs_policy_host::PolicyHost>,
     plugins: std::collections::HashMap<String, Result<rgs_policy_host::Plugin, Rejected>>,
+    /// Plugins measured in their own cases ([`limits`]).
+    measured: limits::Measurements,
     /// What was loaded (not taken from the cache) in this run.
     pub loads: Loads,
 }
@@ -416,7 +420,9 @@ fn contract_key(field: &str) -> &'static str {
 }
 
 /// Pass 3 (plugins): every policy loads, its WIT version is accepted, it supports the
-/// profile's level, its settings are accepted and α is there when it needs it.
+/// profile's level, its settings are accepted and α is there when it needs it; one with a
+/// cases file beside its component fits the profile's limits in its own cases ([`limits`]:
+/// warnings).
 fn plugin_checks(
     checked: &Checked,
     cache: &mut CheckCache,
@@ -435,6 +441,7 @@ fn plugin_checks(
     let CheckCache {
         host,
         plugins,
+        measured,
         loads,
         ..
     } = cache;
@@ -473,10 +480,18 @@ fn plugin_checks(
                 // Not kept: the message names the file.
                 Err(e) => {
                     out.extend(admit::load_diagnostics(doc, &spec, &e));
+                    out.extend(limits::diagnostics(doc, host, &spec, false, measured));
                     continue;
                 }
             }
         }
+        out.extend(limits::diagnostics(
+            doc,
+            host,
+            &spec,
+            plugins[&pkey].is_ok(),
+            measured,
+        ));
         match &plugins[&pkey] {
             Err(Rejected { name, problems }) => {
                 out.extend(admit::settings_diagnostics(doc, &spec, name, problems));

@@ -21,9 +21,21 @@ use crate::{Camera, FrameAnalysis, Level, Plugin, PluginConfig, PolicyHost};
 use serde::Deserialize;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+use std::time::Duration;
 
 /// Tolerance on scores and coverage.
 pub const TOLERANCE: f32 = 1e-3;
+
+/// `cfg` with limits roomy enough for an interpreter (componentize-py's CPython starts
+/// afresh for every call): 10 s, 256 MiB (the host's largest memory) and 50e9 fuel per
+/// call. What `rgs plugin test` runs under without a profile, and what `rgs validate`
+/// measures a plugin's own cases under.
+pub fn roomy(mut cfg: PluginConfig) -> PluginConfig {
+    cfg.time_per_call = Duration::from_secs(10);
+    cfg.memory_limit_bytes = 256 << 20;
+    cfg.fuel_per_call = 50_000_000_000;
+    cfg
+}
 
 /// Errors reading or running a cases file.
 #[derive(Debug, thiserror::Error)]
@@ -35,6 +47,13 @@ pub enum CasesError {
         path: PathBuf,
         case: String,
         message: String,
+    },
+    /// The file names another plugin (its `plugin:`).
+    #[error("cases file {path}: written for plugin `{want}`, but this is `{got}`")]
+    OtherPlugin {
+        path: PathBuf,
+        want: String,
+        got: String,
     },
     #[error(transparent)]
     Load(#[from] crate::LoadError),
@@ -259,6 +278,10 @@ pub struct CaseResult {
     pub expected: String,
     /// What differed (empty when passed).
     pub mismatch: String,
+    /// Wall-clock time of the call ([`crate::Outcome::latency`]).
+    pub latency: Duration,
+    /// The largest memory the call asked for ([`crate::Outcome::peak_memory_bytes`]).
+    pub peak_memory_bytes: usize,
 }
 
 /// All results of a cases file.
@@ -272,6 +295,39 @@ impl CasesReport {
     /// Whether every case passed.
     pub fn all_passed(&self) -> bool {
         self.results.iter().all(|r| r.passed)
+    }
+
+    /// The first case whose call asked for the most memory, and that many bytes.
+    pub fn peak_memory(&self) -> Option<(&str, usize)> {
+        self.first_max(|r| r.peak_memory_bytes)
+    }
+
+    /// The slowest case, and its call's time.
+    pub fn slowest(&self) -> Option<(&str, Duration)> {
+        self.first_max(|r| r.latency)
+    }
+
+    fn first_max<T: Ord + Copy>(&self, of: impl Fn(&CaseResult) -> T) -> Option<(&str, T)> {
+        self.results
+            .iter()
+            .fold(None, |best: Option<&CaseResult>, r| match best {
+                Some(b) if of(b) >= of(r) => Some(b),
+                _ => Some(r),
+            })
+            .map(|r| (r.name.as_str(), of(r)))
+    }
+
+    /// One line: the peak memory and the slowest call, each with its case (empty without
+    /// cases).
+    pub fn usage(&self) -> String {
+        match (self.peak_memory(), self.slowest()) {
+            (Some((m_case, m)), Some((t_case, t))) => format!(
+                "peak memory {} ({m_case}), slowest call {:.1} ms ({t_case})",
+                mib(m),
+                t.as_secs_f64() * 1e3
+            ),
+            _ => String::new(),
+        }
     }
 
     /// A plain-text table of the results.
@@ -308,6 +364,11 @@ impl CasesReport {
         }
         s
     }
+}
+
+/// `bytes` in MiB with one decimal (`24.1 MiB`).
+pub fn mib(bytes: usize) -> String {
+    format!("{:.1} MiB", bytes as f64 / f64::from(1u32 << 20))
 }
 
 fn describe(e: &Expect) -> String {
@@ -362,9 +423,10 @@ pub fn run(
         let plugin = &mut loaded[idx].1;
         plugin_name = plugin.metadata().name.clone();
         if let Some(want) = file.plugin.as_ref().filter(|w| **w != plugin_name) {
-            return Err(CasesError::Read {
+            return Err(CasesError::OtherPlugin {
                 path: file.path.clone(),
-                message: format!("written for plugin `{want}`, but this is `{plugin_name}`"),
+                want: want.clone(),
+                got: plugin_name,
             });
         }
         let out = plugin.decide(&case.analysis);
@@ -415,6 +477,8 @@ pub fn run(
             got,
             expected: describe(&case.expect),
             mismatch: mismatch.join("; "),
+            latency: out.latency,
+            peak_memory_bytes: out.peak_memory_bytes,
         });
     }
     Ok(CasesReport {

@@ -1,6 +1,7 @@
 //! Errors at load time and causes of per-frame failures.
 
 use crate::settings::{SchemaError, SettingsProblem};
+use crate::store::Export;
 use crate::text::{MAX_CAUSE_BYTES, bounded, bounded_tail, has_control};
 use std::path::PathBuf;
 use std::time::Duration;
@@ -126,19 +127,31 @@ pub enum FailureCause {
     /// interrupted by the epoch deadline.
     #[error("host call refused: {0}")]
     HostLimit(String),
+    /// A Python plugin (componentize-py) trapped on an uncaught exception or a returned
+    /// value of the wrong type: what its stderr says, in its terms (the export, the
+    /// exception or the type, the plugin's `file:line`, the traceback's last frames; see
+    /// `crates/policy-host/src/python.rs`).
+    #[error("{0}")]
+    Python(String),
 }
 
 /// Longest stderr tail quoted in a failure cause (escaped).
 const STDERR_TAIL: usize = 600;
 
 impl FailureCause {
-    /// Appends the tail of what a WASI plugin wrote to stderr (a Python traceback,
-    /// say) to a trap's or an error's text; both parts are escaped and bounded, the
-    /// whole within [`MAX_CAUSE_BYTES`].
-    pub(crate) fn with_stderr(self, stderr: &str) -> FailureCause {
+    /// What a WASI plugin wrote to stderr, added to a trap's or an error's text: a trap of
+    /// a Python plugin in `calling` becomes [`FailureCause::Python`], read from its
+    /// traceback; otherwise the tail of stderr is appended. Both parts are escaped and
+    /// bounded, the whole within [`MAX_CAUSE_BYTES`].
+    pub(crate) fn with_stderr(self, stderr: &str, calling: Option<Export>) -> FailureCause {
         let stderr = stderr.trim();
         if stderr.is_empty() {
             return self;
+        }
+        if let (FailureCause::Trap(_), Some(export)) = (&self, calling)
+            && let Some(explained) = crate::python::explain(export, stderr)
+        {
+            return FailureCause::Python(explained);
         }
         let tail = bounded_tail(stderr, STDERR_TAIL);
         let head = |m: &str| bounded(m, MAX_CAUSE_BYTES - STDERR_TAIL - 32);
@@ -170,6 +183,7 @@ impl FailureCause {
             FailureCause::Malformed(m) => FailureCause::Malformed(b(m)),
             FailureCause::Instantiate(m) => FailureCause::Instantiate(b(m)),
             FailureCause::HostLimit(m) => FailureCause::HostLimit(b(m)),
+            FailureCause::Python(m) => FailureCause::Python(b(m)),
             other => other,
         }
     }
@@ -187,6 +201,7 @@ impl FailureCause {
             FailureCause::Malformed(_) => "malformed",
             FailureCause::Instantiate(_) => "instantiate",
             FailureCause::HostLimit(_) => "host_limit",
+            FailureCause::Python(_) => "python",
         }
     }
 }

@@ -77,7 +77,14 @@ pub struct PolicyHost {
     options: HostOptions,
     engine_key: String,
     ticker: Arc<Ticker>,
+    /// The components compiled by this host, by sha256, newest last (at most
+    /// [`COMPILED_KEPT`]): a plugin loaded again (other settings, `rgs plugin test`'s
+    /// cases, `rgs validate`'s measurement) is not compiled again.
+    compiled: std::sync::Mutex<Vec<(String, Component)>>,
 }
+
+/// How many compiled components a host keeps in memory.
+const COMPILED_KEPT: usize = 8;
 
 impl std::fmt::Debug for PolicyHost {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -123,6 +130,7 @@ impl PolicyHost {
             options,
             engine_key,
             ticker: Arc::new(ticker),
+            compiled: std::sync::Mutex::new(Vec::new()),
         })
     }
 
@@ -197,12 +205,12 @@ impl PolicyHost {
         };
         tracing::debug!(plugin = %plugin.metadata().name, "init runs on every frame: {why}");
         let (settings, assets) = plugin.init_inputs();
-        let (result, log) = plugin.run(load_budget(cfg), 0, |p, store| {
+        let call = plugin.run(load_budget(cfg), 0, |p, store| {
             Ok(p.init(&mut *store, settings, assets)?
                 .map_err(FailureCause::InitFailed))
         });
-        log.trace(&plugin.metadata().name, None);
-        result.map_err(|cause| init_error(&plugin, cause))?;
+        call.log.trace(&plugin.metadata().name, None);
+        call.result.map_err(|cause| init_error(&plugin, cause))?;
         plugin.init_every_frame(why);
         Ok(plugin)
     }
@@ -239,7 +247,7 @@ impl PolicyHost {
         };
         let (settings, assets) = plugin.init_inputs();
         let budget = load_budget(plugin.config());
-        let (image, log) = plugin.run_in(
+        let call = plugin.run_in(
             budget,
             0,
             |store| {
@@ -258,8 +266,10 @@ impl PolicyHost {
                 Ok(Ok(instrumented.snapshot(store, *instance)))
             },
         );
-        log.trace(&plugin.metadata().name, None);
-        Ok(image?.and_then(|wasm| pre(&wasm, "initialised image")))
+        call.log.trace(&plugin.metadata().name, None);
+        Ok(call
+            .result?
+            .and_then(|wasm| pre(&wasm, "initialised image")))
     }
 
     /// Checks, compiles and asks a plugin for its metadata without calling `init`
@@ -344,9 +354,9 @@ impl PolicyHost {
             Init::EveryFrame { settings, assets },
             Arc::clone(&self.ticker),
         );
-        let (metadata, log) = plugin.run(load_budget(cfg), 0, |p, store| p.metadata(store).map(Ok));
-        log.trace(&path.display().to_string(), None);
-        let metadata = metadata.map_err(|cause| LoadError::Metadata {
+        let call = plugin.run(load_budget(cfg), 0, |p, store| p.metadata(store).map(Ok));
+        call.log.trace(&path.display().to_string(), None);
+        let metadata = call.result.map_err(|cause| LoadError::Metadata {
             path: path.clone(),
             cause,
         })?;
@@ -358,8 +368,35 @@ impl PolicyHost {
         Ok(plugin)
     }
 
-    /// Compiles a component, through the precompiled cache when there is one.
+    /// Compiles a component, through the components this host compiled already and the
+    /// precompiled cache when there is one.
     fn compile(&self, path: &Path, bytes: &[u8], sha: &str) -> Result<Component, LoadError> {
+        let compiled = || self.compiled.lock().unwrap_or_else(|e| e.into_inner());
+        let known = compiled()
+            .iter()
+            .find(|(s, _)| s == sha)
+            .map(|(_, c)| c.clone());
+        if let Some(c) = known {
+            return Ok(c);
+        }
+        // Compiled without the lock held: another plugin's load need not wait for it.
+        let c = self.compile_or_read(path, bytes, sha)?;
+        let mut kept = compiled();
+        kept.retain(|(s, _)| s != sha);
+        if kept.len() >= COMPILED_KEPT {
+            kept.remove(0);
+        }
+        kept.push((sha.to_string(), c.clone()));
+        Ok(c)
+    }
+
+    /// Compiles a component, through the precompiled cache when there is one.
+    fn compile_or_read(
+        &self,
+        path: &Path,
+        bytes: &[u8],
+        sha: &str,
+    ) -> Result<Component, LoadError> {
         let compile = || {
             Component::from_binary(&self.engine, bytes).map_err(|e| LoadError::Compile {
                 path: path.to_path_buf(),

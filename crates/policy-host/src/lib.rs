@@ -40,6 +40,7 @@ mod host;
 mod inspect;
 pub mod log;
 mod plugin;
+mod python;
 pub mod scaffold;
 mod settings;
 pub mod snapshot;

@@ -46,6 +46,18 @@ pub struct Outcome {
     pub alarm: bool,
     /// What the plugin logged (WIT 1.1 `host.log`) in this frame's call, bounded.
     pub log: PolicyLog,
+    /// The largest size in bytes any one linear memory of this frame's instance was created
+    /// with or asked to grow to (refused or not): what `decision.limits.memory_mib` caps.
+    pub peak_memory_bytes: usize,
+}
+
+/// What one call in a fresh store gave.
+pub(crate) struct Call<R> {
+    pub(crate) result: Result<R, FailureCause>,
+    /// What the plugin logged in that store.
+    pub(crate) log: PolicyLog,
+    /// The largest memory it asked for ([`Outcome::peak_memory_bytes`]).
+    pub(crate) peak_memory_bytes: usize,
 }
 
 /// What a frame's fresh instance starts from.
@@ -211,13 +223,13 @@ impl Plugin {
 
     /// Runs `f` on a fresh instance in a fresh, limited store; `frame_index` seeds the
     /// deny-all WASI context's generators (WASI plugins only). Returns what the plugin
-    /// logged in that store beside the result.
+    /// logged in that store and the largest memory it asked for beside the result.
     pub(crate) fn run<R>(
         &self,
         budget: Duration,
         frame_index: u64,
         f: impl FnOnce(&Guest, &mut Store<StoreState>) -> wasmtime::Result<Result<R, FailureCause>>,
-    ) -> (Result<R, FailureCause>, PolicyLog) {
+    ) -> Call<R> {
         self.run_in(budget, frame_index, |store| self.pre.instantiate(store), f)
     }
 
@@ -228,7 +240,7 @@ impl Plugin {
         frame_index: u64,
         instantiate: impl FnOnce(&mut Store<StoreState>) -> wasmtime::Result<I>,
         f: impl FnOnce(&I, &mut Store<StoreState>) -> wasmtime::Result<Result<R, FailureCause>>,
-    ) -> (Result<R, FailureCause>, PolicyLog) {
+    ) -> Call<R> {
         let wasi = (self.sandbox == Sandbox::DenyAllWasi)
             .then(|| DenyAllWasi::new(self.cfg.random_seed, frame_index));
         let mut store = Store::new(
@@ -255,12 +267,17 @@ impl Plugin {
             }
             if !err.is_empty() {
                 tracing::debug!(plugin = %name, frame = frame_index, "plugin stderr: {}", bounded(err.trim_end(), MAX_OUTPUT_LOG_BYTES));
-                result = result.map_err(|cause| cause.with_stderr(&err));
+                let calling = store.data().calling;
+                result = result.map_err(|cause| cause.with_stderr(&err, calling));
             }
         }
         let log = std::mem::take(&mut store.data_mut().log);
         // Whatever the plugin said is cut and escaped here, before it is kept or printed.
-        (result.map_err(FailureCause::bounded), log)
+        Call {
+            result: result.map_err(FailureCause::bounded),
+            log,
+            peak_memory_bytes: store.data().limits.peak,
+        }
     }
 
     pub(crate) fn deadline_ticks(&self, budget: Duration) -> u64 {
@@ -344,7 +361,7 @@ impl Plugin {
     pub fn decide_in(&mut self, analysis: &FrameAnalysis, context: &FrameContext) -> Outcome {
         let start = Instant::now();
         let init = &self.init;
-        let (result, log) = self.run(self.cfg.time_per_call, analysis.frame_index, |g, store| {
+        let call = self.run(self.cfg.time_per_call, analysis.frame_index, |g, store| {
             if let Init::EveryFrame { settings, assets } = init
                 && let Err(e) = g.init(&mut *store, settings, assets)?
             {
@@ -353,6 +370,11 @@ impl Plugin {
             Ok(g.decide(&mut *store, analysis, context)?
                 .map_err(FailureCause::PluginError))
         });
+        let Call {
+            result,
+            log,
+            peak_memory_bytes,
+        } = call;
         log.trace(&self.metadata.name, Some(analysis.frame_index));
         let result = result.and_then(|mut d| {
             check_decision(&d, analysis).map_err(FailureCause::bounded)?;
@@ -376,6 +398,7 @@ impl Plugin {
                     consecutive_failures: 0,
                     alarm: false,
                     log,
+                    peak_memory_bytes,
                 }
             }
             Err(cause) => {
@@ -405,6 +428,7 @@ impl Plugin {
                     consecutive_failures: n,
                     alarm,
                     log,
+                    peak_memory_bytes,
                 }
             }
         }

@@ -1,10 +1,15 @@
 //! `rgs plugin new NAME`: a Rust policy plugin crate that builds and passes its
-//! tests as generated, and `rgs plugin build DIR`: its component.
+//! tests as generated, and `rgs plugin build DIR`: its component. The Python path
+//! (`--lang python`, componentize-py) is [`python`].
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-/// Errors of scaffolding or building a plugin crate.
+mod python;
+
+pub use python::{COMPONENTIZE_PY_VERSION, build_python, is_python_plugin, new_python_plugin};
+
+/// Errors of scaffolding or building a plugin.
 #[derive(Debug, thiserror::Error)]
 pub enum ScaffoldError {
     #[error(
@@ -21,6 +26,13 @@ pub enum ScaffoldError {
     },
     #[error("building {dir}: {message}")]
     Build { dir: PathBuf, message: String },
+    #[error(
+        "componentize-py (which builds a Python plugin) is not installed: looked in {looked}; install it in the Python environment RGS_PYTHON names, or on PATH: pip install componentize-py=={version}"
+    )]
+    NoComponentizePy {
+        looked: String,
+        version: &'static str,
+    },
 }
 
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> ScaffoldError + '_ {
@@ -49,18 +61,25 @@ pub fn check_name(name: &str) -> Result<(), ScaffoldError> {
 const LIB_RS: &str = r##"//! Policy `{{name}}`: deploy iff the mean `deploy` probability over all patches
 //! exceeds alpha. Replace with your rule; keep the tests passing.
 
+use rgs_sdk::settings::SettingsError;
 use rgs_sdk::{
     Asset, Decision, FrameAnalysis, FrameContext, FrameError, Level, Metadata, Policy,
 };
 
 pub struct MeanDeploy;
 
+/// The policy's settings: none yet. A field added here is a setting (`#[serde(default)]`
+/// for an optional one); declare it in `settings_schema` too, which the host checks first.
+#[derive(Debug, rgs_sdk::serde::Deserialize)]
+#[serde(crate = "rgs_sdk::serde", deny_unknown_fields)]
+pub struct Settings {}
+
 /// Why the policy cannot start or decide (the host gets the message).
 #[derive(Debug, thiserror::Error)]
 pub enum MeanDeployError {
-    /// Settings other than none.
-    #[error("this policy takes no settings, got {0}")]
-    Settings(String),
+    /// Settings it does not take (the message names the key and what was expected).
+    #[error(transparent)]
+    Settings(#[from] SettingsError),
     /// The frame analysis is malformed, lacks alpha or the `deploy` class.
     #[error(transparent)]
     Frame(#[from] FrameError),
@@ -80,10 +99,7 @@ impl Policy for MeanDeploy {
     }
 
     fn init(settings: &str, _assets: Vec<Asset>) -> Result<Self, MeanDeployError> {
-        let s = settings.trim();
-        if !(s.is_empty() || s == "{}") {
-            return Err(MeanDeployError::Settings(s.to_string()));
-        }
+        let Settings {} = rgs_sdk::settings::parse(settings)?;
         Ok(MeanDeploy)
     }
 
@@ -153,7 +169,11 @@ mod tests {
         let mut p = MeanDeploy::init("{}", vec![]).unwrap();
         assert!(p.decide(&frame(0.8)).unwrap().deploy);
         assert!(!p.decide(&frame(0.5)).unwrap().deploy);
-        assert!(MeanDeploy::init(r#"{"x": 1}"#, vec![]).is_err());
+        assert!(MeanDeploy::init("", vec![]).is_ok());
+        let Err(e) = MeanDeploy::init(r#"{"x": 1}"#, vec![]) else {
+            panic!("an unknown setting was accepted");
+        };
+        assert_eq!(e.to_string(), "invalid settings: unknown field `x`, there are no fields");
     }
 
     #[test]
@@ -201,8 +221,12 @@ pub enum Sdk<'a> {
 /// The SDK's files as built into `rgs`, and where they go under `DIR/rgs-sdk/`: the layout
 /// of the checkout's `plugins/` (the SDK's `wit_bindgen::generate!` reads `../wit/v1.1.0`,
 /// the types crate includes the frozen 1.0 types from `../../sdk/src/types.rs`).
-const BUNDLED_SDK: [(&str, &str); 9] = [
+const BUNDLED_SDK: [(&str, &str); 10] = [
     ("rgs-sdk/Cargo.toml", SDK_MANIFEST),
+    (
+        "rgs-sdk/src/settings.rs",
+        include_str!("../../../plugins/rgs-sdk/src/settings.rs"),
+    ),
     (
         "rgs-sdk/src/lib.rs",
         include_str!("../../../plugins/rgs-sdk/src/lib.rs"),
@@ -246,6 +270,10 @@ publish = false
 
 [dependencies]
 rgs-policy-types = { path = "../types" }
+serde = { version = "1", features = ["derive"] }
+serde_json = "1"
+serde_path_to_error = "0.1"
+thiserror = "2"
 wit-bindgen = { version = "=0.60.0", default-features = false, features = ["macros", "realloc", "std"] }
 "#;
 
@@ -316,6 +344,17 @@ pub fn new_plugin(dir: &Path, name: &str, sdk: Sdk<'_>) -> Result<Vec<PathBuf>, 
         written.push(path);
     }
     Ok(written)
+}
+
+/// Builds the plugin at `dir` into `dir/<name>.wasm`: a Python one ([`is_python_plugin`])
+/// with componentize-py ([`build_python`]; `target_dir` is not used), else a Rust crate
+/// ([`build_component`]).
+pub fn build(dir: &Path, target_dir: Option<&Path>) -> Result<PathBuf, ScaffoldError> {
+    if is_python_plugin(dir) {
+        build_python(dir)
+    } else {
+        build_component(dir, target_dir)
+    }
 }
 
 /// Builds the plugin crate at `dir` for wasm32-unknown-unknown (release) and
@@ -419,4 +458,19 @@ fn echo_keeping_errors(stderr: impl std::io::Read) -> String {
     } else {
         errors.join("\n")
     }
+}
+
+/// Copies a tool's stderr to ours line by line as it comes, and returns its last `n` lines.
+fn keep_last_lines(stderr: impl std::io::Read, n: usize) -> String {
+    use std::io::BufRead;
+    let mut last: std::collections::VecDeque<String> = std::collections::VecDeque::new();
+    for line in std::io::BufReader::new(stderr).lines() {
+        let Ok(line) = line else { break };
+        eprintln!("{line}");
+        if last.len() == n {
+            last.pop_front();
+        }
+        last.push_back(line);
+    }
+    last.into_iter().collect::<Vec<_>>().join("\n")
 }

@@ -1,6 +1,7 @@
 //! What every frame's fresh store carries and the host enforces on it: the memory cap (a
-//! refused growth is remembered as the trap's cause), the deny-all WASI context of a plugin
-//! that imports WASI, and the epoch ticker that turns wall-clock budgets into deadlines.
+//! refused growth is remembered as the trap's cause, the largest memory asked for as the
+//! call's peak), the deny-all WASI context of a plugin that imports WASI, the export in
+//! flight, and the epoch ticker that turns wall-clock budgets into deadlines.
 
 use crate::log::PolicyLog;
 use crate::wasi::DenyAllWasi;
@@ -76,12 +77,33 @@ impl Sandbox {
     }
 }
 
+/// An export of `rgs:policy/policy` the host calls.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Export {
+    Metadata,
+    Init,
+    Decide,
+}
+
+impl Export {
+    /// Its WIT name.
+    pub(crate) fn name(self) -> &'static str {
+        match self {
+            Export::Metadata => "metadata",
+            Export::Init => "init",
+            Export::Decide => "decide",
+        }
+    }
+}
+
 /// Per-store state: the memory cap and, for WASI plugins, their deny-all context.
 pub(crate) struct StoreState {
     pub(crate) limits: Limits,
     pub(crate) wasi: Option<DenyAllWasi>,
     /// What the plugin logged through `host.log` (WIT 1.1) in this store.
     pub(crate) log: PolicyLog,
+    /// The export called last in this store (the one in flight when it trapped).
+    pub(crate) calling: Option<Export>,
 }
 
 impl StoreState {
@@ -92,9 +114,11 @@ impl StoreState {
             limits: Limits {
                 memory_limit,
                 refused: None,
+                peak: 0,
             },
             wasi,
             log: PolicyLog::default(),
+            calling: None,
         }
     }
 }
@@ -111,11 +135,14 @@ impl wasmtime_wasi::WasiView for StoreState {
     }
 }
 
-/// The memory cap of one store.
+/// The memory cap of one store, and the largest memory asked for in it.
 pub(crate) struct Limits {
     pub(crate) memory_limit: usize,
     /// Set when a growth was refused (the trap's cause).
     pub(crate) refused: Option<(usize, usize)>,
+    /// The largest size in bytes any one linear memory of the store was created with or
+    /// asked to grow to, refused or not: what the cap (per memory) is compared with.
+    pub(crate) peak: usize,
 }
 
 /// A memory growth past the cap (the error the limiter raises).
@@ -144,6 +171,8 @@ impl wasmtime::ResourceLimiter for Limits {
         desired: usize,
         _maximum: Option<usize>,
     ) -> wasmtime::Result<bool> {
+        // Called when a memory is created too (from 0 to its initial size).
+        self.peak = self.peak.max(desired);
         if desired > self.memory_limit {
             self.refused = Some((desired, self.memory_limit));
             return Err(wasmtime::Error::new(MemoryRefused {

@@ -21,6 +21,9 @@
 //! rgs_sdk::register_policy!(AlwaysNo);
 //! ```
 //!
+//! Settings (the JSON object text `init` gets) parse into a type of the plugin's own with
+//! [`settings::parse`], whose errors name the setting and what was expected.
+//!
 //! The types ([`rgs_policy_types`], shared with the policy host) are plain Rust, so the
 //! policy logic compiles natively and is unit-tested with `cargo test`; the WebAssembly
 //! bindings (`plugins/wit/v1.1.0/`) are used only when the crate is built for
@@ -34,9 +37,13 @@ extern crate self as rgs_sdk;
 
 pub mod log;
 mod policy;
+pub mod settings;
 
 pub use policy::Policy;
 pub use rgs_policy_types::*;
+/// serde, for a settings type: `#[derive(rgs_sdk::serde::Deserialize)]` with
+/// `#[serde(crate = "rgs_sdk::serde")]`, parsed by [`settings::parse`].
+pub use serde;
 
 /// Version of the WIT package this SDK builds plugins for.
 pub const WIT_VERSION: &str = "1.1.0";

@@ -3,13 +3,15 @@
 //! - `rgs plugin inspect PLUGIN`: metadata, WIT version, imports, size, sha256.
 //! - `rgs plugin test PLUGIN --cases CASES.yaml [--profile P]`: runs fixtures (under P's
 //!   limits for the plugin, else roomy ones), prints a table, exits 1 on a mismatch.
-//! - `rgs plugin new NAME [--dir DIR]`: scaffolds a Rust plugin crate that builds
-//!   and passes its test as generated.
-//! - `rgs plugin build DIR [--target-dir T]`: builds that crate's component
-//!   (`DIR/<name>.wasm`).
+//! - `rgs plugin new NAME [--dir DIR] [--lang rust|python]`: scaffolds a Rust plugin crate
+//!   (or a Python plugin, componentize-py) that builds and passes its tests as generated.
+//! - `rgs plugin build DIR [--target-dir T]`: builds that plugin's component
+//!   (`DIR/<name>.wasm`): cargo for a crate, componentize-py for a Python folder.
 
 use anyhow::{Context, Result};
-use rgs_policy_host::cases::{CasesFile, run as run_cases};
+// Inspecting and testing check behaviour, not budgets: limits with room enough for an
+// interpreter (componentize-py's CPython starts afresh for every call).
+use rgs_policy_host::cases::{CasesFile, roomy, run as run_cases};
 use rgs_policy_host::{HostOptions, PluginConfig, PolicyHost, inspect_file, level_name, scaffold};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -35,37 +37,42 @@ pub enum PluginCmd {
         #[arg(long)]
         profile: Option<PathBuf>,
     },
-    /// Scaffolds a new Rust plugin crate.
+    /// Scaffolds a new plugin: a Rust crate, or a Python folder (componentize-py).
     New {
         /// Plugin name (lowercase letters, digits, `-`).
         name: String,
         /// Folder to create (default: ./NAME).
         #[arg(long)]
         dir: Option<PathBuf>,
+        /// The plugin's language: `rust` (a crate with the SDK) or `python` (app.py, built
+        /// by componentize-py against the WIT written beside it, DIR/wit/).
+        #[arg(long, value_enum, default_value_t = Lang::Rust)]
+        lang: Lang,
         /// An SDK crate on this machine (e.g. a checkout's plugins/rgs-sdk); by default the SDK
         /// and WIT this rgs was built with are written beside the plugin (DIR/rgs-sdk/), so
-        /// the crate builds with nothing but rgs and cargo.
+        /// the crate builds with nothing but rgs and cargo. Rust only.
         #[arg(long, env = "RGS_POLICY_SDK")]
         sdk: Option<PathBuf>,
     },
-    /// Builds a plugin crate into a component (DIR/<name>.wasm).
+    /// Builds a plugin into a component (DIR/<name>.wasm): a crate with cargo, a Python
+    /// folder (app.py, wit/) with componentize-py (from RGS_PYTHON's environment, else PATH).
     Build {
-        /// The plugin crate folder (relative to the current folder, or absolute).
+        /// The plugin's folder (relative to the current folder, or absolute).
         dir: PathBuf,
         /// Cargo's target folder; one shared by several plugins compiles their dependencies
-        /// once (default: CARGO_TARGET_DIR, else DIR/target).
+        /// once (default: CARGO_TARGET_DIR, else DIR/target). Rust only.
         #[arg(long)]
         target_dir: Option<PathBuf>,
     },
 }
 
-/// Inspecting and testing check behaviour, not budgets: limits with room enough for an
-/// interpreter (componentize-py's CPython starts afresh for every call).
-fn roomy(mut cfg: PluginConfig) -> PluginConfig {
-    cfg.time_per_call = std::time::Duration::from_secs(10);
-    cfg.memory_limit_bytes = 256 << 20;
-    cfg.fuel_per_call = 50_000_000_000;
-    cfg
+/// The language of a new plugin.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Lang {
+    /// A Rust crate with the SDK (WIT 1.1).
+    Rust,
+    /// A Python module built by componentize-py (WIT 1.1).
+    Python,
 }
 
 /// The configuration a profile gives `plugin` (limits, fail-safe, failures allowed): its
@@ -111,30 +118,45 @@ pub fn run(cmd: &PluginCmd) -> Result<ExitCode> {
             );
             let report = run_cases(&host, plugin, &file, &base)?;
             print!("{}", report.table());
+            println!("{}", report.usage());
             Ok(if report.all_passed() {
                 ExitCode::SUCCESS
             } else {
                 ExitCode::from(1)
             })
         }
-        PluginCmd::New { name, dir, sdk } => {
+        PluginCmd::New {
+            name,
+            dir,
+            lang,
+            sdk,
+        } => {
             let dir = dir.clone().unwrap_or_else(|| PathBuf::from(name));
-            let sdk = match sdk {
-                Some(path) => scaffold::Sdk::At(path),
-                None => scaffold::Sdk::Bundled,
+            let files = match lang {
+                Lang::Rust => {
+                    let sdk = match sdk {
+                        Some(path) => scaffold::Sdk::At(path),
+                        None => scaffold::Sdk::Bundled,
+                    };
+                    scaffold::new_plugin(&dir, name, sdk)?
+                }
+                Lang::Python => scaffold::new_python_plugin(&dir, name)?,
             };
-            let files = scaffold::new_plugin(&dir, name, sdk)?;
             for f in files {
                 println!("wrote {}", f.display());
             }
+            let first = match lang {
+                Lang::Rust => "cargo test && ",
+                Lang::Python => "",
+            };
             println!(
-                "next: cd {} && cargo test && rgs plugin build .",
+                "next: cd {} && {first}rgs plugin build . && rgs plugin test {name}.wasm --cases cases.yaml",
                 dir.display()
             );
             Ok(ExitCode::SUCCESS)
         }
         PluginCmd::Build { dir, target_dir } => {
-            let out = scaffold::build_component(dir, target_dir.as_deref())?;
+            let out = scaffold::build(dir, target_dir.as_deref())?;
             let bytes =
                 std::fs::read(&out).with_context(|| format!("reading {}", out.display()))?;
             println!(

@@ -90,7 +90,7 @@ macro_rules! shared_since_v1_0 {
 mod v1_0;
 mod v1_1;
 
-use crate::store::StoreState;
+use crate::store::{Export, StoreState};
 use rgs_policy_types::{Asset, Decision, FrameAnalysis, FrameContext, Metadata};
 use wasmtime::component::{Instance, InstancePre, Linker};
 use wasmtime::{Engine, Store};
@@ -215,6 +215,7 @@ pub(crate) enum Guest {
 impl Guest {
     /// `metadata()`.
     pub(crate) fn metadata(&self, store: &mut Store<StoreState>) -> wasmtime::Result<Metadata> {
+        store.data_mut().calling = Some(Export::Metadata);
         match self {
             Guest::V1_0(g) => v1_0::metadata(g, store),
             Guest::V1_1(g) => v1_1::metadata(g, store),
@@ -228,6 +229,7 @@ impl Guest {
         settings: &str,
         assets: &[Asset],
     ) -> wasmtime::Result<Result<(), String>> {
+        store.data_mut().calling = Some(Export::Init);
         match self {
             Guest::V1_0(g) => v1_0::init(g, store, settings, assets),
             Guest::V1_1(g) => v1_1::init(g, store, settings, assets),
@@ -241,6 +243,7 @@ impl Guest {
         analysis: &FrameAnalysis,
         context: &FrameContext,
     ) -> wasmtime::Result<Result<Decision, String>> {
+        store.data_mut().calling = Some(Export::Decide);
         match self {
             Guest::V1_0(g) => v1_0::decide(g, store, analysis),
             Guest::V1_1(g) => v1_1::decide(g, store, analysis, context),

@@ -182,17 +182,23 @@ fn precompiled_cache_is_used_and_checked() {
         .join(format!("{sha}-{}.cwasm", host.engine_key()));
     assert!(art.exists(), "cache artifact written at {}", art.display());
     let t = std::time::Instant::now();
-    let host2 = PolicyHost::new(opts).expect("host");
+    let host2 = PolicyHost::new(opts.clone()).expect("host");
     host2
         .load(&PluginConfig::new(&path, &sha))
         .expect("cached load");
     println!("load from cache: {:?}", t.elapsed());
-    // A corrupted artifact is detected by its checksum and replaced.
+    // A corrupted artifact is detected by its checksum and replaced (by a host that has
+    // not compiled the plugin yet: one that has keeps the component it compiled).
     let mut b = std::fs::read(&art).expect("read");
     let n = b.len() / 2;
     b[n] ^= 0x55;
     std::fs::write(&art, &b).expect("write");
-    let mut p = host2
+    host2
+        .load(&PluginConfig::new(&path, &sha))
+        .expect("loads the component it compiled");
+    assert_eq!(std::fs::read(&art).expect("read"), b, "not read again");
+    let host3 = PolicyHost::new(opts).expect("host");
+    let mut p = host3
         .load(&PluginConfig::new(&path, &sha))
         .expect("recompiles");
     let f = {

@@ -9,6 +9,7 @@ mod builtins;
 mod dist;
 mod hostile;
 mod init_once;
+mod peak;
 mod python;
 mod scaffold;
 mod wit_versions;

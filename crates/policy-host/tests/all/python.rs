@@ -1,7 +1,8 @@
 //! Python policy plugins (componentize-py) in the same host: the example of
 //! `plugins/examples/coral-guard-py` (built by `cargo xtask setup`) passes its cases,
-//! and a nosy Python plugin gets nothing from the deny-all WASI context: no files,
-//! no network, no environment, a fixed clock and seeded randomness.
+//! a nosy Python plugin gets nothing from the deny-all WASI context (no files, no
+//! network, no environment, a fixed clock and seeded randomness), and a researcher's
+//! mistakes are said in Python's terms, not as a trap inside componentize-py.
 //!
 //! Without componentize-py or the built example these tests skip with a visible message
 //! (the workspace's one skip rule, `tests/common/skip.rs`); under `RGS_REQUIRE_DATA=1`
@@ -176,7 +177,10 @@ fn python_plugin_gets_nothing_from_the_deny_all_wasi_context() {
         ("hog", Err(("memory", "memory refused"))),
         (
             "raise",
-            Err(("trap", "ValueError: a bug in the researcher's code")),
+            Err((
+                "python",
+                "`decide` raised ValueError: a bug in the researcher's code at app.py:",
+            )),
         ),
     ];
     let mut rows = Vec::new();
@@ -258,4 +262,101 @@ fn python_plugin_gets_nothing_from_the_deny_all_wasi_context() {
     let mut p7 = host.load(&cfg).expect("loads");
     let seeded = p7.decide(&other);
     assert_ne!(seeded.decision.reason, clock_reason, "the seed is not used");
+}
+
+/// The line of `tests/python/<fixture>/app.py` holding `text` (1-based).
+fn line_of(fixture: &str, text: &str) -> usize {
+    let src = std::fs::read_to_string(
+        PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+            .join("tests/python")
+            .join(fixture)
+            .join("app.py"),
+    )
+    .expect("fixture app.py");
+    src.lines()
+        .position(|l| l.contains(text))
+        .map(|i| i + 1)
+        .unwrap_or_else(|| panic!("{fixture}/app.py has no `{text}`"))
+}
+
+#[test]
+fn a_python_plugins_mistakes_are_said_in_its_own_terms() {
+    let Some((path, bytes)) = build_fixture("broken") else {
+        return;
+    };
+    let host = host();
+    let ratio = line_of("broken", "return deploy / others");
+    let decide = line_of("broken", "score=ratio(1, 0)");
+    let init = line_of("broken", "print(limits[\"max_coral\"])");
+    let no_line = "componentize-py converts the value after `decide` has returned, so no line of the plugin's code is known: look at what `decide` returns)";
+    let cases: Vec<(&str, String)> = vec![
+        (
+            "dict",
+            format!(
+                "`decide` returned dict, expected Decision (it has no attribute `reason`; {no_line}"
+            ),
+        ),
+        (
+            "none-returned",
+            "`decide` returned None, expected Decision (it has no attribute `reason`".to_string(),
+        ),
+        (
+            "score-text",
+            "`decide` returned a value that does not convert to Decision: TypeError: must be real number, not str".to_string(),
+        ),
+        (
+            "side-dict",
+            "`decide` returned dict in `sides`, expected SideDecision".to_string(),
+        ),
+        (
+            "zero-division",
+            format!(
+                "`decide` raised ZeroDivisionError: division by zero at app.py:{ratio} in ratio; traceback (most recent call last): app.py:{decide} in decide > app.py:{ratio} in ratio"
+            ),
+        ),
+    ];
+    for (bug, want) in &cases {
+        let mut cfg = python_cfg(&path, &bytes);
+        cfg.settings = serde_json::json!({ "bug": bug });
+        let mut p = host.load(&cfg).expect("broken loads");
+        let o = p.decide(&frame(0, Some(0.4), &[("port", 9, 5)]));
+        let cause = o.cause.as_ref().expect("a fail-safe decision");
+        let text = cause.to_string();
+        println!("{bug}: [{}] {text}", cause.kind());
+        assert!(o.fail_safe && !o.decision.deploy, "{bug}");
+        assert_eq!(cause.kind(), "python", "{bug}: {text}");
+        assert!(
+            text.starts_with(want.as_str()),
+            "{bug}:\n{text}\nwanted\n{want}"
+        );
+        // componentize-py's own panic is not the message
+        assert!(
+            !text.contains("panicked") && !text.contains("runtime/src/lib.rs"),
+            "{bug}: {text}"
+        );
+        assert!(text.len() <= rgs_policy_host::MAX_CAUSE_BYTES, "{bug}");
+        assert!(
+            o.decision
+                .reason
+                .starts_with("fail-safe (no deploy): `decide` "),
+            "{bug}: {}",
+            o.decision.reason
+        );
+    }
+    // a mistake in `init` refuses the load, naming the line
+    let mut cfg = python_cfg(&path, &bytes);
+    cfg.settings = serde_json::json!({ "bug": "init-raises" });
+    let e = host.load(&cfg).unwrap_err().to_string();
+    println!("init-raises: {e}");
+    assert!(
+        e.contains(&format!(
+            "`init` refused the settings/assets: `init` raised KeyError: 'max_coral' at app.py:{init} in init"
+        )),
+        "{e}"
+    );
+    // and the plugin without a mistake decides
+    cfg.settings = serde_json::json!({ "bug": "none" });
+    let mut p = host.load(&cfg).expect("loads");
+    let o = p.decide(&frame(0, Some(0.4), &[("port", 9, 5)]));
+    assert!(!o.fail_safe && o.decision.reason == "ok", "{:?}", o.cause);
 }

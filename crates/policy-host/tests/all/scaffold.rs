@@ -68,7 +68,8 @@ fn generated_plugin_builds_tests_and_loads() {
 }
 
 /// The SDK that `rgs plugin new` writes beside a plugin (outside this workspace) pins what
-/// the workspace pins for the SDK crate: the same wit-bindgen and thiserror lines.
+/// the workspace pins for the SDK crate: the same wit-bindgen, serde, serde_json,
+/// serde_path_to_error and thiserror lines.
 #[test]
 fn bundled_sdk_manifests_match_the_workspace() {
     let read = |p: &std::path::Path| std::fs::read_to_string(p).expect("manifest");
@@ -91,6 +92,10 @@ fn bundled_sdk_manifests_match_the_workspace() {
     // each bundled manifest pins what the workspace pins ...
     for (bundled, dep) in [
         (scaffold::SDK_MANIFEST, "wit-bindgen"),
+        (scaffold::SDK_MANIFEST, "serde"),
+        (scaffold::SDK_MANIFEST, "serde_json"),
+        (scaffold::SDK_MANIFEST, "serde_path_to_error"),
+        (scaffold::SDK_MANIFEST, "thiserror"),
         (scaffold::TYPES_MANIFEST, "thiserror"),
     ] {
         let pinned = line(bundled, dep);
@@ -99,10 +104,27 @@ fn bundled_sdk_manifests_match_the_workspace() {
     }
     // ... and the crates depend on exactly those
     let sdk = read(&workspace_root().join("plugins/rgs-sdk/Cargo.toml"));
-    assert_eq!(deps(&sdk), ["rgs-policy-types", "wit-bindgen.workspace"]);
+    assert_eq!(
+        deps(&sdk),
+        [
+            "rgs-policy-types",
+            "serde.workspace",
+            "serde_json.workspace",
+            "serde_path_to_error.workspace",
+            "thiserror.workspace",
+            "wit-bindgen.workspace"
+        ]
+    );
     assert_eq!(
         deps(scaffold::SDK_MANIFEST),
-        ["rgs-policy-types", "wit-bindgen"]
+        [
+            "rgs-policy-types",
+            "serde",
+            "serde_json",
+            "serde_path_to_error",
+            "thiserror",
+            "wit-bindgen"
+        ]
     );
     let types = read(&workspace_root().join("plugins/types/Cargo.toml"));
     assert_eq!(deps(&types), ["thiserror.workspace"]);

@@ -206,6 +206,39 @@ pub fn spinner() -> Vec<u8> {
     )
 }
 
+/// `decide` grows its memory (1 page of 64 KiB) by `pages` pages, then decides: a frame's
+/// call asks for `1 + pages` pages at its peak.
+pub fn hungry(pages: u32) -> Vec<u8> {
+    component(
+        &[WIT_V1],
+        "plugin",
+        &policy_module(
+            "",
+            "",
+            &format!("(drop (memory.grow (i32.const {pages})))"),
+            1,
+        ),
+    )
+}
+
+/// `decide` counts to `iterations` before it decides: a slow call that ends.
+pub fn slow(iterations: u32) -> Vec<u8> {
+    component(
+        &[WIT_V1],
+        "plugin",
+        &policy_module(
+            "",
+            "",
+            &format!(
+                "(loop $l
+                   (local.set $i (i32.add (local.get $i) (i32.const 1)))
+                   (br_if $l (i32.lt_u (local.get $i) (i32.const {iterations}))))"
+            ),
+            1,
+        ),
+    )
+}
+
 /// `decide` asks `wasi:random` for `len` secure random bytes (and then decides).
 pub fn random_asker(len: u64) -> Vec<u8> {
     let world = world_importing(&["wasi:random/random@0.2.0"]);
