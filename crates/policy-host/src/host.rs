@@ -206,8 +206,7 @@ impl PolicyHost {
         tracing::debug!(plugin = %plugin.metadata().name, "init runs on every frame: {why}");
         let (settings, assets) = plugin.init_inputs();
         let call = plugin.run(load_budget(cfg), 0, |p, store| {
-            Ok(p.init(&mut *store, settings, assets)?
-                .map_err(FailureCause::InitFailed))
+            p.init(&mut *store, settings, assets)
         });
         call.log.trace(&plugin.metadata().name, None);
         call.result.map_err(|cause| init_error(&plugin, cause))?;
@@ -258,7 +257,7 @@ impl PolicyHost {
             },
             |(p, instance): &(Guest, Instance), store| {
                 if let Err(e) = p.init(&mut *store, settings, assets)? {
-                    return Ok(Err(FailureCause::InitFailed(e)));
+                    return Ok(Err(e));
                 }
                 // Reading the state back is the host's work, not the plugin's budget.
                 let _ = store.set_fuel(plugin.config().fuel_per_call);

@@ -365,10 +365,9 @@ impl Plugin {
             if let Init::EveryFrame { settings, assets } = init
                 && let Err(e) = g.init(&mut *store, settings, assets)?
             {
-                return Ok(Err(FailureCause::InitFailed(e)));
+                return Ok(Err(e));
             }
-            Ok(g.decide(&mut *store, analysis, context)?
-                .map_err(FailureCause::PluginError))
+            g.decide(&mut *store, analysis, context)
         });
         let Call {
             result,

@@ -74,7 +74,7 @@ macro_rules! shared_since_v1_0 {
             store: &mut Store<StoreState>,
             settings: &str,
             assets: &[t::Asset],
-        ) -> wasmtime::Result<Result<(), String>> {
+        ) -> wasmtime::Result<Result<(), crate::FailureCause>> {
             let assets: Vec<w::Asset> = assets
                 .iter()
                 .map(|a| w::Asset {
@@ -82,7 +82,9 @@ macro_rules! shared_since_v1_0 {
                     bytes: a.bytes.clone(),
                 })
                 .collect();
-            g.rgs_policy_policy().call_init(store, settings, &assets)
+            Ok(g.rgs_policy_policy()
+                .call_init(store, settings, &assets)?
+                .map_err(crate::FailureCause::InitFailed))
         }
     };
 }
@@ -228,7 +230,7 @@ impl Guest {
         store: &mut Store<StoreState>,
         settings: &str,
         assets: &[Asset],
-    ) -> wasmtime::Result<Result<(), String>> {
+    ) -> wasmtime::Result<Result<(), crate::FailureCause>> {
         store.data_mut().calling = Some(Export::Init);
         match self {
             Guest::V1_0(g) => v1_0::init(g, store, settings, assets),
@@ -242,7 +244,7 @@ impl Guest {
         store: &mut Store<StoreState>,
         analysis: &FrameAnalysis,
         context: &FrameContext,
-    ) -> wasmtime::Result<Result<Decision, String>> {
+    ) -> wasmtime::Result<Result<Decision, crate::FailureCause>> {
         store.data_mut().calling = Some(Export::Decide);
         match self {
             Guest::V1_0(g) => v1_0::decide(g, store, analysis),

@@ -37,8 +37,9 @@ pub(crate) fn decide(
     g: &Plugin,
     store: &mut Store<StoreState>,
     a: &t::FrameAnalysis,
-) -> wasmtime::Result<Result<t::Decision, String>> {
+) -> wasmtime::Result<Result<t::Decision, crate::FailureCause>> {
     Ok(g.rgs_policy_policy()
         .call_decide(store, &analysis(a))?
-        .map(decision))
+        .map(decision)
+        .map_err(crate::FailureCause::PluginError))
 }

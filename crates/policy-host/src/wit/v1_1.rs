@@ -54,10 +54,11 @@ pub(crate) fn decide(
     store: &mut Store<StoreState>,
     a: &t::FrameAnalysis,
     c: &t::FrameContext,
-) -> wasmtime::Result<Result<t::Decision, String>> {
+) -> wasmtime::Result<Result<t::Decision, crate::FailureCause>> {
     Ok(g.rgs_policy_policy()
         .call_decide(store, &analysis(a, c))?
-        .map(decision))
+        .map(decision)
+        .map_err(crate::FailureCause::PluginError))
 }
 
 /// Defines `host.log`: the message is read from the guest's memory in place and only its
