@@ -115,7 +115,7 @@ fn github_format_emits_workflow_annotations() {
     let first = text.lines().next().expect("a line");
     assert_eq!(
         first,
-        "::error file=invalid/unknown-nested-key.yaml,line=7,col=3,title=rgs validate%3A unknown-key::vessel.sped_mps: unknown key `sped_mps`: did you mean `speed_mps`? (expected one of `name`, `speed_mps`, `footprint_along_track_m`, `latency_budget_ms`, `on_late`)"
+        "::error file=invalid/unknown-nested-key.yaml,line=7,col=3,title=rgs validate%3A unknown-key::vessel.sped_mps: unknown key `sped_mps`: did you mean `speed_mps`? (expected one of `name`, `speed_mps`, `footprint_along_track_m`, `latency_budget_ms`, `on_late`, `depth_m`)"
     );
 }
 

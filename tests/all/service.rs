@@ -153,7 +153,13 @@ fn sigterm_mid_survey_then_resume_auto_equals_an_uninterrupted_run_and_a_second_
         .as_ref()
         .expect("every record names its runtime");
     assert_eq!(rt.version, env!("CARGO_PKG_VERSION"));
-    assert_eq!(rt.wit, vec!["rgs:policy@1.0.0".to_string()]);
+    assert_eq!(
+        rt.wit,
+        vec![
+            "rgs:policy@1.0.0".to_string(),
+            "rgs:policy@1.1.0".to_string()
+        ]
+    );
     assert!(!rt.onnxruntime.is_empty() && !rt.commit.is_empty());
 
     // A restart, as the unit does it, finishes the same log: nothing lost or repeated.

@@ -184,9 +184,9 @@ fn render_report_in_chromium(report: &Path, rows: usize) {
         "the report's script ran and rendered {rows} rows:\n{log}"
     );
     assert_eq!(
-        dom.matches("<tr><td").count() - 7,
+        dom.matches("<tr><td").count() - 8,
         rows,
-        "summary (7) + one row per frame set"
+        "summary (8) + one row per frame set"
     );
     for bad in ["Uncaught", "SyntaxError", "TypeError", "ReferenceError"] {
         assert!(!log.contains(bad), "console error in the report: {log}");
