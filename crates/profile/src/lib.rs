@@ -8,6 +8,7 @@
 
 pub mod checked;
 pub mod diagnostic;
+pub mod dispenser;
 pub mod gps;
 pub mod hints;
 pub mod load;
@@ -17,6 +18,7 @@ pub mod reference;
 pub mod retention;
 pub mod schema;
 pub mod semantic;
+pub mod vessel;
 pub mod yaml;
 
 pub use checked::{
@@ -24,6 +26,7 @@ pub use checked::{
     check_with as check_profile_with, load, load_source,
 };
 pub use diagnostic::{Diagnostic, Pass, Position, Severity};
+pub use dispenser::*;
 pub use gps::{Gps, GpsError, GpsInput, MaxSpeedMps, NmeaSerial, NmeaUdp, SenderAddr};
 pub use load::{ParsedProfile, ReadError, SourceText, parse, read_file, read_stream};
 pub use model::*;
@@ -34,3 +37,4 @@ pub use newtypes::{
 };
 pub use retention::{ByteSize, ByteSizeError, Retention};
 pub use semantic::{MAX_PINNED_BYTES, Pinned, SemanticOptions, SemanticReport, check, sha256_file};
+pub use vessel::*;
