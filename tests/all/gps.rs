@@ -7,10 +7,9 @@
 use crate::common;
 
 use common::fixtures::*;
-use common::{repo_root, rgs};
+use common::rgs;
 use std::net::UdpSocket;
-use std::process::Stdio;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 /// The demo frames' time: 2026-12-01 09:00:00 UTC, frame i at i x 0.5 s.
 const DAY: &str = "011226";
@@ -79,33 +78,9 @@ fn frame_sets_get_the_boats_fix_nearest_their_time_and_survive_a_dropout() {
     );
     std::fs::write(&profile, text).expect("profile");
 
-    let mut child = rgs()
-        .args([
-            "--log-level",
-            "info",
-            "run",
-            "--live",
-            "--progress",
-            "never",
-        ])
-        .arg("--profile")
-        .arg(&profile)
-        .arg("--frames")
-        .arg(&frames)
-        .current_dir(repo_root())
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("rgs runs");
-    let (rx, reader) = common::stderr_lines(&mut child);
-    loop {
-        let line = rx
-            .recv_timeout(Duration::from_secs(60))
-            .expect("rgs starts its GPS source");
-        if line.contains("GPS position source started") {
-            break;
-        }
-    }
+    let log = out.join("decisions.jsonl");
+    let run = LiveRun::start(&profile, &frames, &log);
+    run.wait_for_line("GPS position source started");
     // The recorded stream, 0 to 6 s at 10 Hz; nothing from 1.6 s to 4.4 s (the dropout);
     // every seventh sentence with a wrong checksum.
     let sender = UdpSocket::bind("127.0.0.1:0").expect("sender");
@@ -129,22 +104,8 @@ fn frame_sets_get_the_boats_fix_nearest_their_time_and_survive_a_dropout() {
         std::thread::sleep(Duration::from_millis(2));
     }
     std::thread::sleep(Duration::from_millis(300));
-    let log = out.join("decisions.jsonl");
-    for (i, src) in made.iter().enumerate() {
-        std::fs::copy(src, frames.join(src.file_name().expect("name"))).expect("copy");
-        let t = Instant::now();
-        while rgs_log::read_log(&log)
-            .map(|c| c.records.len())
-            .unwrap_or(0)
-            <= i
-        {
-            assert!(t.elapsed() < Duration::from_secs(60), "no record {i}");
-            std::thread::sleep(Duration::from_millis(50));
-        }
-    }
-    std::fs::write(frames.join("STOP"), b"").expect("STOP");
-    let status = child.wait().expect("rgs ends");
-    let stderr = reader.join().expect("stderr");
+    run.feed(&made, 0..made.len());
+    let (status, stderr) = run.stop();
     assert!(status.success(), "{stderr}");
     assert!(bad > 0);
 
@@ -225,33 +186,9 @@ fn spoofed_jumps_dated_sentences_and_foreign_senders_do_not_move_the_boat() {
     );
     std::fs::write(&profile, text).expect("profile");
 
-    let mut child = rgs()
-        .args([
-            "--log-level",
-            "info",
-            "run",
-            "--live",
-            "--progress",
-            "never",
-        ])
-        .arg("--profile")
-        .arg(&profile)
-        .arg("--frames")
-        .arg(&frames)
-        .current_dir(repo_root())
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("rgs runs");
-    let (rx, reader) = common::stderr_lines(&mut child);
-    loop {
-        let line = rx
-            .recv_timeout(Duration::from_secs(60))
-            .expect("rgs starts its GPS source");
-        if line.contains("GPS position source started") {
-            break;
-        }
-    }
+    let log = out.join("decisions.jsonl");
+    let run = LiveRun::start(&profile, &frames, &log);
+    run.wait_for_line("GPS position source started");
     let plotter = UdpSocket::bind("127.0.0.1:0").expect("sender");
     let foreign = UdpSocket::bind("127.0.0.2:0").expect("a sender on 127.0.0.2");
     let send = |s: &UdpSocket, line: &str| {
@@ -280,22 +217,8 @@ fn spoofed_jumps_dated_sentences_and_foreign_senders_do_not_move_the_boat() {
         std::thread::sleep(Duration::from_millis(2));
     }
     std::thread::sleep(Duration::from_millis(300));
-    let log = out.join("decisions.jsonl");
-    for (i, src) in made.iter().enumerate() {
-        std::fs::copy(src, frames.join(src.file_name().expect("name"))).expect("copy");
-        let t = Instant::now();
-        while rgs_log::read_log(&log)
-            .map(|c| c.records.len())
-            .unwrap_or(0)
-            <= i
-        {
-            assert!(t.elapsed() < Duration::from_secs(60), "no record {i}");
-            std::thread::sleep(Duration::from_millis(50));
-        }
-    }
-    std::fs::write(frames.join("STOP"), b"").expect("STOP");
-    let status = child.wait().expect("rgs ends");
-    let stderr = reader.join().expect("stderr");
+    run.feed(&made, 0..made.len());
+    let (status, stderr) = run.stop();
     assert!(status.success(), "{stderr}");
 
     // Every frame set, the spoofed 200 ms included, is placed on the boat's true track.
@@ -372,33 +295,9 @@ fn the_echo_sounders_depth_sizes_each_sets_footprint_and_holds_drops_outside_the
         String::from_utf8_lossy(&validated.stdout)
     );
 
-    let mut child = rgs()
-        .args([
-            "--log-level",
-            "info",
-            "run",
-            "--live",
-            "--progress",
-            "never",
-        ])
-        .arg("--profile")
-        .arg(&profile)
-        .arg("--frames")
-        .arg(&frames)
-        .current_dir(repo_root())
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("rgs runs");
-    let (rx, reader) = common::stderr_lines(&mut child);
-    loop {
-        let line = rx
-            .recv_timeout(Duration::from_secs(60))
-            .expect("rgs starts its GPS source");
-        if line.contains("GPS position source started") {
-            break;
-        }
-    }
+    let log = out.join("decisions.jsonl");
+    let run = LiveRun::start(&profile, &frames, &log);
+    run.wait_for_line("GPS position source started");
     // 0 to 6 s at 10 Hz: the fixes, and the depth: 5 m to 3 s, then 15 m (past the range).
     let sender = UdpSocket::bind("127.0.0.1:0").expect("sender");
     for k in 0..=60u64 {
@@ -412,22 +311,8 @@ fn the_echo_sounders_depth_sizes_each_sets_footprint_and_holds_drops_outside_the
         std::thread::sleep(Duration::from_millis(2));
     }
     std::thread::sleep(Duration::from_millis(300));
-    let log = out.join("decisions.jsonl");
-    for (i, src) in made.iter().enumerate() {
-        std::fs::copy(src, frames.join(src.file_name().expect("name"))).expect("copy");
-        let t = Instant::now();
-        while rgs_log::read_log(&log)
-            .map(|c| c.records.len())
-            .unwrap_or(0)
-            <= i
-        {
-            assert!(t.elapsed() < Duration::from_secs(60), "no record {i}");
-            std::thread::sleep(Duration::from_millis(50));
-        }
-    }
-    std::fs::write(frames.join("STOP"), b"").expect("STOP");
-    let status = child.wait().expect("rgs ends");
-    let stderr = reader.join().expect("stderr");
+    run.feed(&made, 0..made.len());
+    let (status, stderr) = run.stop();
     assert!(status.success(), "{stderr}");
 
     let recs = rgs_log::read_log(&log).expect("log").records;

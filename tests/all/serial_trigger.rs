@@ -3,17 +3,13 @@
 //! controller unplugged and plugged back in under the same device name is reopened; a
 //! controller that does not answer is recorded as `ack_missing`, the trigger still sent.
 
-use crate::common;
-
-use common::fixtures::*;
-use common::pty::{Pty, link, openpty};
-use common::{repo_root, rgs};
+use crate::common::fixtures::*;
+use crate::common::pty::{Pty, link, openpty};
 use std::io::{Read, Write};
 use std::os::fd::AsRawFd;
-use std::process::Stdio;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 /// A controller on the master side of `pty`: it keeps every line it reads and answers `ack
 /// <seq>` after 15 ms to the triggers `answers` accepts, until told to stop (it then lets go
@@ -72,12 +68,6 @@ impl Controller {
     }
 }
 
-fn records(log: &std::path::Path) -> Vec<rgs_log::DecisionRecord> {
-    rgs_log::read_log(log)
-        .map(|c| c.records)
-        .unwrap_or_default()
-}
-
 #[test]
 fn drops_go_to_a_serial_controller_acked_and_survive_an_unplug() {
     let tmp = tempfile::tempdir().expect("tempdir");
@@ -101,34 +91,9 @@ fn drops_go_to_a_serial_controller_acked_and_survive_an_unplug() {
         .replace("inventory: 5", "inventory: 100");
     std::fs::write(&profile, text).expect("profile");
 
-    let mut child = rgs()
-        .args(["run", "--live", "--progress", "never"])
-        .arg("--profile")
-        .arg(&profile)
-        .arg("--frames")
-        .arg(&frames)
-        .current_dir(repo_root())
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("rgs runs");
-    let (rx, reader) = common::stderr_lines(&mut child);
     let log = out.join("decisions.jsonl");
-    let feed = |range: std::ops::Range<usize>| {
-        for i in range {
-            let src = &made[i];
-            std::fs::copy(src, frames.join(src.file_name().expect("name"))).expect("copy");
-            let t = Instant::now();
-            while records(&log).len() <= i {
-                if t.elapsed() > Duration::from_secs(60) {
-                    let said: Vec<String> = rx.try_iter().collect();
-                    panic!("no record {i}; rgs said:\n{}", said.join("\n"));
-                }
-                std::thread::sleep(Duration::from_millis(20));
-            }
-        }
-    };
-    feed(0..6);
+    let run = LiveRun::start(&profile, &frames, &log);
+    run.feed(&made, 0..6);
     // Unplugged, and another controller plugged in under the same name; this one answers
     // the even frame sets only.
     let first_lines = first_controller.stop();
@@ -136,14 +101,12 @@ fn drops_go_to_a_serial_controller_acked_and_survive_an_unplug() {
     let second = openpty();
     link(&second.path, &device);
     let second_controller = Controller::on(&second, |seq| seq % 2 == 0);
-    feed(6..12);
-    std::fs::write(frames.join("STOP"), b"").expect("STOP");
-    let status = child.wait().expect("rgs ends");
-    let stderr = reader.join().expect("stderr");
+    run.feed(&made, 6..12);
+    let (status, stderr) = run.stop();
     assert!(status.success(), "{stderr}");
     let second_lines = second_controller.stop();
 
-    let recs = records(&log);
+    let recs = rgs_log::read_log(&log).expect("log").records;
     assert_eq!(recs.len(), 12);
     let sent: Vec<(u64, &rgs_log::Actuation)> = recs
         .iter()

@@ -176,3 +176,89 @@ pub fn one_camera(frames: &Path) -> String {
         frames.display()
     )
 }
+
+/// A live `rgs run --live --profile P --frames F` (stderr read line by line), fed frame by
+/// frame by the test: the shape of the GPS, depth and serial-trigger tests.
+pub struct LiveRun {
+    child: std::process::Child,
+    lines: std::sync::mpsc::Receiver<String>,
+    reader: std::thread::JoinHandle<String>,
+    frames: PathBuf,
+    log: PathBuf,
+}
+
+impl LiveRun {
+    /// Starts the run at log level info; `log` is the decision log it writes.
+    pub fn start(profile: &Path, frames: &Path, log: &Path) -> LiveRun {
+        let mut child = super::rgs()
+            .args([
+                "--log-level",
+                "info",
+                "run",
+                "--live",
+                "--progress",
+                "never",
+            ])
+            .arg("--profile")
+            .arg(profile)
+            .arg("--frames")
+            .arg(frames)
+            .current_dir(repo_root())
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .expect("rgs runs");
+        let (lines, reader) = super::stderr_lines(&mut child);
+        LiveRun {
+            child,
+            lines,
+            reader,
+            frames: frames.to_path_buf(),
+            log: log.to_path_buf(),
+        }
+    }
+
+    /// Waits (at most 60 s) for a stderr line containing `what`.
+    pub fn wait_for_line(&self, what: &str) {
+        loop {
+            let line = self
+                .lines
+                .recv_timeout(std::time::Duration::from_secs(60))
+                .unwrap_or_else(|e| panic!("rgs said no `{what}`: {e}"));
+            if line.contains(what) {
+                return;
+            }
+        }
+    }
+
+    /// The records written so far.
+    pub fn records(&self) -> Vec<rgs_log::DecisionRecord> {
+        rgs_log::read_log(&self.log)
+            .map(|c| c.records)
+            .unwrap_or_default()
+    }
+
+    /// Copies `made[i]` into the watched folder for each `i` of `range`, each time waiting
+    /// (at most 60 s) for its record; a timeout shows what rgs said.
+    pub fn feed(&self, made: &[PathBuf], range: std::ops::Range<usize>) {
+        for i in range {
+            let src = &made[i];
+            std::fs::copy(src, self.frames.join(src.file_name().expect("name"))).expect("copy");
+            let t = std::time::Instant::now();
+            while self.records().len() <= i {
+                if t.elapsed() > std::time::Duration::from_secs(60) {
+                    let said: Vec<String> = self.lines.try_iter().collect();
+                    panic!("no record {i}; rgs said:\n{}", said.join("\n"));
+                }
+                std::thread::sleep(std::time::Duration::from_millis(20));
+            }
+        }
+    }
+
+    /// Ends the run (the `STOP` file); its exit status and all it said on stderr.
+    pub fn stop(mut self) -> (std::process::ExitStatus, String) {
+        std::fs::write(self.frames.join("STOP"), b"").expect("STOP");
+        let status = self.child.wait().expect("rgs ends");
+        (status, self.reader.join().expect("stderr"))
+    }
+}
