@@ -137,12 +137,7 @@ fn a_scaffold_with_nothing_but_rgs_and_cargo_builds_tests_and_runs() {
         tmp.path(),
         &Setup::new(model, one_camera(&frames), out.clone()),
     );
-    let dist = plugin_path("patch-threshold");
-    let text = std::fs::read_to_string(&profile)
-        .expect("profile")
-        .replace(&dist.display().to_string(), &wasm.display().to_string())
-        .replace(&sha256(&dist), &sha256(&wasm));
-    std::fs::write(&profile, text).expect("write");
+    use_plugin(&profile, &wasm);
     let ran = rgs()
         .arg("run")
         .arg("--profile")

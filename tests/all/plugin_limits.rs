@@ -36,12 +36,7 @@ fn validate_warns_when_a_plugins_own_cases_are_slower_than_the_profiles_budget()
                 ..Setup::new(model.clone(), one_camera(&frames), d.join("out"))
             },
         );
-        let dist = plugin_path("patch-threshold");
-        let text = std::fs::read_to_string(&profile)
-            .expect("profile")
-            .replace(&dist.display().to_string(), &wasm.display().to_string())
-            .replace(&sha256(&dist), &sha256(&wasm));
-        std::fs::write(&profile, text).expect("write");
+        use_plugin(&profile, &wasm);
         let out = rgs()
             .args([
                 "--log-level",

@@ -186,12 +186,7 @@ fn validate_warns_when_a_plugins_own_cases_need_more_memory_than_the_profile_giv
                 ..Setup::new(model.clone(), one_camera(&frames), d.join("out"))
             },
         );
-        let dist = plugin_path("patch-threshold");
-        let text = std::fs::read_to_string(&profile)
-            .expect("profile")
-            .replace(&dist.display().to_string(), &wasm.display().to_string())
-            .replace(&sha256(&dist), &sha256(&wasm));
-        std::fs::write(&profile, text).expect("write");
+        use_plugin(&profile, &wasm);
         let out = rgs()
             .args([
                 "--log-level",
@@ -204,7 +199,7 @@ fn validate_warns_when_a_plugins_own_cases_need_more_memory_than_the_profile_giv
             .arg(&profile)
             .output()
             .expect("rgs validate");
-        (out.status.code(), self::text(&out))
+        (out.status.code(), text(&out))
     };
     // CPython (12.4 MiB of linear memory for this example) at 8 MiB: refused at load (an
     // error), and its cases say what it needs

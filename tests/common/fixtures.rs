@@ -104,6 +104,17 @@ pub fn plugin_path(name: &str) -> PathBuf {
         .join(format!("{name}.wasm"))
 }
 
+/// Points the profile at `wasm` (path and sha256 pin) instead of the built-in
+/// patch-threshold that [`write_profile`] names: a profile for a plugin the test built.
+pub fn use_plugin(profile: &Path, wasm: &Path) {
+    let dist = plugin_path("patch-threshold");
+    let text = std::fs::read_to_string(profile)
+        .expect("profile")
+        .replace(&dist.display().to_string(), &wasm.display().to_string())
+        .replace(&sha256(&dist), &sha256(wasm));
+    std::fs::write(profile, text).expect("write");
+}
+
 pub fn write_profile(dir: &Path, s: &Setup) -> PathBuf {
     let plugin = plugin_path(s.plugin);
     let text = format!(

@@ -319,22 +319,29 @@ pub fn track_svg(records: &[DecisionRecord]) -> Result<String, PlotError> {
     })
 }
 
-/// Coral coverage along the track: one point per frame set that has it, in order.
-pub fn coverage_svg(records: &[DecisionRecord]) -> Result<String, PlotError> {
+/// A value along the track: one point per frame set that has it (`value`), in order, on a
+/// y axis over `y` labelled `y_desc` with `y_label`.
+fn along_track_svg(
+    records: &[DecisionRecord],
+    y: std::ops::Range<f64>,
+    y_desc: &str,
+    y_label: &dyn Fn(&f64) -> String,
+    value: impl Fn(&DecisionRecord) -> Option<f64>,
+) -> Result<String, PlotError> {
     svg(COVERAGE_SIZE, |root| {
         root.fill(&PAPER)?;
         let mut chart = ChartBuilder::on(&root)
             .margin(MARGIN)
             .x_label_area_size(46)
             .y_label_area_size(66)
-            .build_cartesian_2d(along_track(records.len()), 0.0..1.0f64)?;
+            .build_cartesian_2d(along_track(records.len()), y)?;
         chart
             .configure_mesh()
             .x_desc("frame set (along-track order)")
-            .y_desc("coral coverage")
+            .y_desc(y_desc)
             .y_labels(5)
             .x_label_formatter(&integer_label)
-            .y_label_formatter(&|v| format!("{:.0} %", v * 100.0))
+            .y_label_formatter(y_label)
             .label_style(("sans-serif", 13))
             .axis_desc_style(("sans-serif", 14))
             .max_light_lines(2)
@@ -344,12 +351,23 @@ pub fn coverage_svg(records: &[DecisionRecord]) -> Result<String, PlotError> {
             records
                 .iter()
                 .enumerate()
-                .filter_map(|(i, r)| r.coverage.map(|c| (i as f64, c.clamp(0.0, 1.0)))),
+                .filter_map(|(i, r)| value(r).map(|v| (i as f64, v))),
             COVERAGE.stroke_width(2),
         ))?;
         root.present()?;
         Ok(())
     })
+}
+
+/// Coral coverage along the track: one point per frame set that has it, in order.
+pub fn coverage_svg(records: &[DecisionRecord]) -> Result<String, PlotError> {
+    along_track_svg(
+        records,
+        0.0..1.0,
+        "coral coverage",
+        &|v| format!("{:.0} %", v * 100.0),
+        |r| r.coverage.map(|c| c.clamp(0.0, 1.0)),
+    )
 }
 
 /// Water depth along the track (the echo sounder's, metres, deeper lower): one point per
@@ -360,35 +378,13 @@ pub fn depth_svg(records: &[DecisionRecord]) -> Result<String, PlotError> {
         .filter_map(|r| r.depth.map(|d| d.depth_m))
         .fold(1.0f64, f64::max)
         * 1.1;
-    svg(COVERAGE_SIZE, |root| {
-        root.fill(&PAPER)?;
-        let mut chart = ChartBuilder::on(&root)
-            .margin(MARGIN)
-            .x_label_area_size(46)
-            .y_label_area_size(66)
-            .build_cartesian_2d(along_track(records.len()), -deepest..0.0f64)?;
-        chart
-            .configure_mesh()
-            .x_desc("frame set (along-track order)")
-            .y_desc("depth")
-            .y_labels(5)
-            .x_label_formatter(&integer_label)
-            .y_label_formatter(&|v| format!("{:.1} m", -v))
-            .label_style(("sans-serif", 13))
-            .axis_desc_style(("sans-serif", 14))
-            .max_light_lines(2)
-            .light_line_style(WHITE)
-            .draw()?;
-        chart.draw_series(LineSeries::new(
-            records
-                .iter()
-                .enumerate()
-                .filter_map(|(i, r)| r.depth.map(|d| (i as f64, -d.depth_m))),
-            COVERAGE.stroke_width(2),
-        ))?;
-        root.present()?;
-        Ok(())
-    })
+    along_track_svg(
+        records,
+        -deepest..0.0,
+        "depth",
+        &|v| format!("{:.1} m", -v),
+        |r| r.depth.map(|d| -d.depth_m),
+    )
 }
 
 #[cfg(test)]
