@@ -18,6 +18,7 @@ mod ort;
 mod package;
 mod plugins;
 mod python;
+mod registry;
 mod rings;
 mod util;
 
@@ -99,6 +100,9 @@ fn setup(root: &std::path::Path) -> Result<()> {
         examples::ensure_python_examples(root)
     })?;
     util::timed("setup: Chromium", || browser::ensure_chromium(root))?;
+    util::timed("setup: the OCI registry", || {
+        registry::ensure_docker_registry(root)
+    })?;
     util::timed("setup: the rgs Python package", || {
         python::ensure_rgs_package(root)
     })?;

@@ -4,12 +4,18 @@
 //! reports these findings ([`crate::validate`]) and every command that loads the policies
 //! ([`crate::decide::Policies::load`]: `run`, `replay`, `eval`, Python) refuses the profile
 //! with the same findings, so a profile the validator refuses never runs.
+//!
+//! Before those, the door's plugin supply ([`crate::supply`], re-exported here): `oci://`
+//! plugins resolved through the cache and registry, and every plugin's signature checked
+//! against `plugins.trust.keys`, run by [`crate::plan::plan`] and `rgs validate` alike.
 
 use crate::file_report::FileReport;
 use crate::plan::PolicySpec;
 use rgs_policy_host::{LoadError, Plugin, ProfileCheckError};
 use rgs_profile::yaml::Document;
 use rgs_profile::{Diagnostic, Pass};
+
+pub use crate::supply::{INSECURE_VAR, OFFLINE_VAR, PluginSource, supply_plugins};
 
 /// The findings of a plugin that did not load, at the key they are about.
 pub fn load_diagnostics(doc: &Document, spec: &PolicySpec, e: &LoadError) -> Vec<Diagnostic> {

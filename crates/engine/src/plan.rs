@@ -106,8 +106,13 @@ fn prepare_with(
     plan(checked, path)
 }
 
-/// Plans a checked profile (refused when the semantic pass found an error).
-pub fn plan(checked: Checked, profile_path: Option<PathBuf>) -> Result<RunPlan, PlanError> {
+/// Plans a checked profile (refused when the semantic pass found an error): its `oci://`
+/// plugins are supplied and every plugin's signature checked first
+/// ([`crate::supply::supply_plugins`], with [`crate::supply::PluginSource::from_env`]).
+pub fn plan(mut checked: Checked, profile_path: Option<PathBuf>) -> Result<RunPlan, PlanError> {
+    if !checked.has_errors() {
+        crate::supply::supply_plugins(&mut checked, &crate::supply::PluginSource::from_env());
+    }
     if checked.has_errors() {
         return Err(PlanError::Rejected(Box::new(FileReport::checked(&checked))));
     }
@@ -255,7 +260,6 @@ pub struct Unverified {
 /// first reference whose pin was not verified.
 fn plugin_config(
     checked: &Checked,
-    policy: &FileRef,
     settings: &serde_json::Map<String, serde_json::Value>,
     assets: &BTreeMap<rgs_profile::Id, FileRef>,
     key: &str,
@@ -265,7 +269,7 @@ fn plugin_config(
     let wasm = checked
         .pinned(&policy_key)
         .ok_or(Unverified { key: policy_key })?;
-    let mut cfg = rgs_policy_host::PluginConfig::new(wasm.path.clone(), policy.sha256.as_str());
+    let mut cfg = rgs_policy_host::PluginConfig::new(wasm.path.clone(), &wasm.sha256);
     cfg.wasm_bytes = Some(wasm.bytes.clone());
     cfg.settings = serde_json::Value::Object(settings.clone());
     for name in assets.keys() {
@@ -290,26 +294,24 @@ fn plugin_config(
 pub fn policy_specs(checked: &Checked) -> Vec<Result<PolicySpec, Unverified>> {
     let d = &checked.profile().decision;
     let mut out = vec![
-        plugin_config(checked, &d.policy, &d.settings, &d.assets, "decision").map(|config| {
-            PolicySpec {
-                name: "primary".into(),
-                key: "decision".into(),
-                alpha: d.alpha.map(|a| a.get() as f32),
-                config,
-            }
+        plugin_config(checked, &d.settings, &d.assets, "decision").map(|config| PolicySpec {
+            name: "primary".into(),
+            key: "decision".into(),
+            alpha: d.alpha.map(|a| a.get() as f32),
+            config,
         }),
     ];
     for (i, s) in d.shadow.iter().enumerate() {
         let ShadowPolicy {
             name,
-            policy,
+            policy: _,
             alpha,
             settings,
             assets,
         } = s;
         let key = format!("decision.shadow[{i}]");
         out.push(
-            plugin_config(checked, policy, settings, assets, &key).map(|config| PolicySpec {
+            plugin_config(checked, settings, assets, &key).map(|config| PolicySpec {
                 name: name.to_string(),
                 alpha: alpha.map(|a| a.get() as f32),
                 config,

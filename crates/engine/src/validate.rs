@@ -22,6 +22,9 @@ pub struct ValidateOptions {
     /// Skip checking that the cameras' sources exist (`--no-sources`: a machine that is not
     /// the boat). `rgs run` always checks them.
     pub no_sources: bool,
+    /// Never touch the network (`--offline`): an `oci://` plugin or signature that is not
+    /// in the plugin cache is an error.
+    pub offline: bool,
 }
 
 /// One input as given on the command line.
@@ -150,8 +153,12 @@ pub fn validate_source_with(
     } else {
         rgs_profile::SemanticOptions::with_sources()
     };
-    let checked = rgs_profile::check_profile_with(loaded, semantic);
+    let mut checked = rgs_profile::check_profile_with(loaded, semantic);
+    let mut source = crate::supply::PluginSource::from_env();
+    source.offline |= opts.offline;
+    let supply_notes = crate::supply::supply_plugins(&mut checked, &source);
     let mut report = FileReport::checked(&checked);
+    report.notes.extend(supply_notes);
     if let Some(cfg) = plan::inference_config(&checked) {
         model_checks(
             &checked,

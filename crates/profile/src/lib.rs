@@ -14,6 +14,7 @@ pub mod hints;
 pub mod load;
 pub mod model;
 pub mod newtypes;
+pub mod plugins;
 pub mod reference;
 pub mod retention;
 pub mod schema;
@@ -35,6 +36,7 @@ pub use newtypes::{
     Label, NonNegative, PROFILE_VERSION, Positive, RelPath, STANDARD_BAUD_RATES, Sha256,
     UnitInterval, ValueError, Version,
 };
+pub use plugins::{OciRef, OciRefError, PluginRef, Plugins, Trust};
 pub use retention::{ByteSize, ByteSizeError, Retention};
 pub use semantic::{MAX_PINNED_BYTES, Pinned, SemanticOptions, SemanticReport, check, sha256_file};
 pub use vessel::*;

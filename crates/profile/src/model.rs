@@ -4,8 +4,10 @@
 use crate::dispenser::Dispenser;
 use crate::gps::Gps;
 use crate::newtypes::{
-    ClassList, FovDegrees, Id, Label, NonNegative, Positive, RelPath, Sha256, UnitInterval, Version,
+    ClassList, FovDegrees, Id, Label, NonNegative, Positive, RelPath, UnitInterval, Version,
 };
+pub use crate::plugins::FileRef;
+use crate::plugins::{PluginRef, Plugins};
 use crate::vessel::Vessel;
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
@@ -51,6 +53,10 @@ pub struct Profile {
     /// (default 2000): a frame whose nearest fix is further away in time gets no position.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub gps: Option<Gps>,
+    /// What every policy plugin must satisfy: `plugins: {trust: {keys: [programme.pub]}}`
+    /// refuses a plugin without a valid signature by one of the keys.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub plugins: Option<Plugins>,
 }
 
 /// A list that must have at least one item.
@@ -204,16 +210,6 @@ impl Backbone {
             Backbone::Other(n) => n.as_str(),
         }
     }
-}
-
-/// A file pinned by its SHA-256.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
-#[serde(deny_unknown_fields)]
-pub struct FileRef {
-    /// Path, relative to the profile file.
-    pub path: RelPath,
-    /// Expected SHA-256 of the file's bytes.
-    pub sha256: Sha256,
 }
 
 /// Model input size.
@@ -438,6 +434,15 @@ pub struct Camera {
     /// footprint along the track, and so the time a spot stays in view, per frame set.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub fov_deg: Option<FieldOfView>,
+    /// Added to this camera's frame times (ms) to put them on this machine's clock (a camera
+    /// whose clock runs 1.2 s behind: `1200`); GPS placement and timed drops use the
+    /// corrected times.
+    #[serde(default, skip_serializing_if = "is_zero_ms")]
+    pub clock_offset_ms: i32,
+}
+
+fn is_zero_ms(v: &i32) -> bool {
+    *v == 0
 }
 
 /// A camera's field of view, degrees, each more than 0 and less than 180.
@@ -580,8 +585,9 @@ pub enum OnMissingCamera {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Decision {
-    /// The policy plugin (a WebAssembly component).
-    pub policy: FileRef,
+    /// The policy plugin (a WebAssembly component): `{path, sha256}`, or
+    /// `oci://REGISTRY/REPO@sha256:DIGEST` (fetched once into the plugin cache).
+    pub policy: PluginRef,
     /// The deployment threshold α in [0, 1] (the paper: 0.4 thresholding, 0.3 spatial
     /// aggregation). Required when the policy needs it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -647,8 +653,8 @@ pub enum FailSafe {
 pub struct ShadowPolicy {
     /// Unique name in logs.
     pub name: Id,
-    /// The policy plugin.
-    pub policy: FileRef,
+    /// The policy plugin (`{path, sha256}` or `oci://REGISTRY/REPO@sha256:DIGEST`).
+    pub policy: PluginRef,
     /// Its α.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub alpha: Option<UnitInterval>,

@@ -248,6 +248,7 @@ impl Checker<'_> {
                 ),
             );
         }
+        self.timed_drops(p);
         // The GPS refuses fixes faster than its maximum: at or below the survey speed it
         // would refuse the boat's own track.
         if let Some(g) = &p.gps
@@ -260,6 +261,38 @@ impl Checker<'_> {
                     "the GPS would refuse fixes faster than {} m/s, but the boat surveys at {} m/s (`vessel.speed_mps`): give a maximum well above the survey speed (default 10)",
                     g.max_speed_mps.get(),
                     v.speed_mps.get()
+                ),
+            );
+        }
+    }
+
+    /// A timed drop's lead: the time from capture to the dispenser over the spot, less the
+    /// actuator's delay, is what is left to decide in.
+    fn timed_drops(&mut self, p: &Profile) {
+        let d = &p.dispenser;
+        let Some(offset) = d.offset_m else {
+            if d.lead_ms > 0 {
+                self.warning(
+                    "lead-without-offset",
+                    "dispenser.lead_ms",
+                    format!(
+                        "`lead_ms: {}` is used only for timed drops: give `dispenser.offset_m` (where the dispenser sits from the camera's view centre), or triggers go out as soon as each decision is made",
+                        d.lead_ms
+                    ),
+                );
+            }
+            return;
+        };
+        let speed = p.vessel.speed_mps.get();
+        let left = offset.along.get() / speed * 1000.0 - f64::from(d.lead_ms);
+        if left < MIN_PLAUSIBLE_BUDGET_MS {
+            self.warning(
+                "dispenser-too-close",
+                "dispenser.offset_m.along",
+                format!(
+                    "a dispenser {} m aft of the view centre at {speed} m/s, with a {} ms lead, leaves {left:.0} ms from capture to trigger: too little to analyse and decide, most drops would be late",
+                    offset.along.get(),
+                    d.lead_ms
                 ),
             );
         }
@@ -519,15 +552,20 @@ impl Checker<'_> {
     }
 
     fn files(&mut self, p: &Profile) {
-        let mut refs: Vec<(String, &FileRef)> = vec![
-            ("classifier.model".to_string(), &p.classifier.model),
-            ("decision.policy".to_string(), &p.decision.policy),
-        ];
+        // An `oci://` plugin is resolved (cache, registry) and checked by the engine's
+        // admission, which adds it to the verified files under the same key.
+        let mut refs: Vec<(String, &FileRef)> =
+            vec![("classifier.model".to_string(), &p.classifier.model)];
+        if let Some(f) = p.decision.policy.as_file() {
+            refs.push(("decision.policy".to_string(), f));
+        }
         for (name, f) in &p.decision.assets {
             refs.push((format!("decision.assets.{name}"), f));
         }
         for (i, s) in p.decision.shadow.iter().enumerate() {
-            refs.push((format!("decision.shadow[{i}].policy"), &s.policy));
+            if let Some(f) = s.policy.as_file() {
+                refs.push((format!("decision.shadow[{i}].policy"), f));
+            }
             for (name, f) in &s.assets {
                 refs.push((format!("decision.shadow[{i}].assets.{name}"), f));
             }

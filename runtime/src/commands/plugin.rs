@@ -7,10 +7,13 @@
 //!   (or a Python plugin, componentize-py) that builds and passes its tests as generated.
 //! - `rgs plugin build DIR [--target-dir T]`: builds that plugin's component
 //!   (`DIR/<name>.wasm`): cargo for a crate, componentize-py for a Python folder.
+//! - `rgs plugin push / pull / sign / verify / keygen`: OCI registries and cosign
+//!   signatures ([`super::plugin_registry`]).
 
 use anyhow::{Context, Result};
 // Inspecting and testing check behaviour, not budgets: limits with room enough for an
 // interpreter (componentize-py's CPython starts afresh for every call).
+use super::plugin_registry::{self as registry, RegistryArgs};
 use rgs_policy_host::cases::{CasesFile, roomy, run as run_cases};
 use rgs_policy_host::{HostOptions, PluginConfig, PolicyHost, inspect_file, level_name, scaffold};
 use std::path::PathBuf;
@@ -64,6 +67,60 @@ pub enum PluginCmd {
         #[arg(long)]
         target_dir: Option<PathBuf>,
     },
+    /// Pushes a component to an OCI registry as a plugin artifact (its metadata as
+    /// annotations) and prints the `oci://REGISTRY/REPO@sha256:DIGEST` a profile pins.
+    Push {
+        /// The component (.wasm).
+        plugin: PathBuf,
+        /// Where: `oci://REGISTRY/REPO:TAG`.
+        reference: String,
+        #[command(flatten)]
+        registry: RegistryArgs,
+    },
+    /// Fetches a plugin (by tag or digest) into the content-addressed plugin cache.
+    Pull {
+        /// `oci://REGISTRY/REPO:TAG` or `oci://REGISTRY/REPO@sha256:DIGEST`.
+        reference: String,
+        /// Also write the component to this file.
+        #[arg(long, short)]
+        out: Option<PathBuf>,
+        /// Never touch the network: succeed only from the cache.
+        #[arg(long)]
+        offline: bool,
+        #[command(flatten)]
+        registry: RegistryArgs,
+    },
+    /// Signs a plugin with an ECDSA P-256 private key (unencrypted PKCS#8 PEM): an
+    /// `oci://` plugin gets a cosign signature in its repository (`sha256-DIGEST.sig`), a
+    /// local file a cosign `sign-blob` signature beside it (`FILE.sig`).
+    Sign {
+        /// A local .wasm or `oci://REGISTRY/REPO[:TAG|@sha256:DIGEST]`.
+        plugin: String,
+        /// The private key (PEM).
+        #[arg(long)]
+        key: PathBuf,
+        #[command(flatten)]
+        registry: RegistryArgs,
+    },
+    /// Checks a plugin's signature against public keys, as a profile's `plugins.trust`
+    /// does at load; exits 1 when none of the keys signs it.
+    Verify {
+        /// A local .wasm (its `FILE.sig`) or an `oci://` plugin.
+        plugin: String,
+        /// Public keys (PEM `PUBLIC KEY`); any one of them suffices.
+        #[arg(long = "key", required = true)]
+        keys: Vec<PathBuf>,
+        /// Never touch the network: the plugin and its signatures from the cache.
+        #[arg(long)]
+        offline: bool,
+        #[command(flatten)]
+        registry: RegistryArgs,
+    },
+    /// Writes a new signing key pair: PREFIX.key (private, PKCS#8 PEM) and PREFIX.pub.
+    Keygen {
+        /// The files' common prefix.
+        prefix: PathBuf,
+    },
 }
 
 /// The language of a new plugin.
@@ -98,6 +155,29 @@ fn profile_limits(profile: &std::path::Path, plugin: &std::path::Path) -> Result
 /// Runs `rgs plugin ...`.
 pub fn run(cmd: &PluginCmd) -> Result<ExitCode> {
     match cmd {
+        PluginCmd::Push {
+            plugin,
+            reference,
+            registry: r,
+        } => registry::push(plugin, reference, r),
+        PluginCmd::Pull {
+            reference,
+            out,
+            offline,
+            registry: r,
+        } => registry::pull(reference, out.as_deref(), *offline, r),
+        PluginCmd::Sign {
+            plugin,
+            key,
+            registry: r,
+        } => registry::sign(plugin, key, r),
+        PluginCmd::Verify {
+            plugin,
+            keys,
+            offline,
+            registry: r,
+        } => registry::verify(plugin, keys, *offline, r),
+        PluginCmd::Keygen { prefix } => registry::keygen(prefix),
         PluginCmd::Inspect { plugin } => inspect(plugin),
         PluginCmd::Test {
             plugin,

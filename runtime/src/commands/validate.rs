@@ -39,6 +39,11 @@ pub struct ValidateArgs {
     /// not the boat (CI, pre-commit). `rgs run` checks them at start.
     #[arg(long)]
     pub no_sources: bool,
+    /// Never touch the network: an `oci://` plugin (or its signature) must already be in
+    /// the plugin cache (`RGS_PLUGIN_CACHE`, else `~/.cache/rgs/plugins`). `RGS_OFFLINE=1`
+    /// does the same for every command.
+    #[arg(long)]
+    pub offline: bool,
     /// The ONNX Runtime library for the model checks (after ORT_DYLIB_PATH, before the
     /// project-local default).
     #[arg(long)]
@@ -58,6 +63,7 @@ pub fn run(args: &ValidateArgs) -> Result<ExitCode> {
         schema_only: args.schema_only,
         ort_dylib: args.onnxruntime.clone(),
         no_sources: args.no_sources,
+        offline: args.offline,
     };
     let mut reports = Vec::with_capacity(inputs.len());
     // Each distinct model and plugin is checked once per run (keyed by sha256).
