@@ -22,6 +22,31 @@ pub struct Analysis {
     pub classes: Vec<String>,
     pub level: rgs_profile::Level,
     pub result: CameraResult,
+    pub facts: FrameFacts,
+}
+
+/// What the decoder found of a frame, besides its pixels.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct FrameFacts {
+    /// Full-resolution width and height, after EXIF orientation.
+    pub width: u32,
+    pub height: u32,
+    /// The JPEG DCT scale denominator it was decoded at (1: full resolution).
+    pub decode_scale: u32,
+    /// The EXIF orientation applied (1: none; always 1 for an array).
+    pub orientation: u16,
+}
+
+impl FrameFacts {
+    /// The facts of an engine's analysis.
+    pub fn of(a: &rgs_infer::FrameAnalysis) -> FrameFacts {
+        FrameFacts {
+            width: a.width,
+            height: a.height,
+            decode_scale: a.decode_scale,
+            orientation: a.exif.orientation,
+        }
+    }
 }
 
 #[pymethods]
@@ -42,6 +67,31 @@ impl Analysis {
     #[getter]
     fn cols(&self) -> u32 {
         self.result.cols
+    }
+
+    /// Full-resolution width of the frame in pixels, after EXIF orientation.
+    #[getter]
+    fn width(&self) -> u32 {
+        self.facts.width
+    }
+
+    /// Full-resolution height of the frame in pixels, after EXIF orientation.
+    #[getter]
+    fn height(&self) -> u32 {
+        self.facts.height
+    }
+
+    /// The JPEG DCT scale denominator the frame was decoded at: 1 (full resolution), or 2,
+    /// 4, 8 when every grid cell stays at least the model input at that reduction.
+    #[getter]
+    fn decode_scale(&self) -> u32 {
+        self.facts.decode_scale
+    }
+
+    /// The EXIF orientation applied before tiling (1: none; always 1 for an array).
+    #[getter]
+    fn orientation(&self) -> u16 {
+        self.facts.orientation
     }
 
     /// Class probabilities, a float32 array of shape (rows, cols, classes).

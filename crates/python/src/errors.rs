@@ -96,6 +96,28 @@ impl Diagnostic {
 /// A [`ProfileError`] for a refused profile: the message names the profile and its first
 /// error; `diagnostics` holds every finding, `report` the validator's human report.
 pub fn profile_error(py: Python<'_>, report: &FileReport) -> PyErr {
+    refused_profile(py, report, &report.name)
+}
+
+/// The error of an override (`with_decision`, `rgs.replay(alpha=..., settings=...)`): a
+/// refusal is a [`ProfileError`] whose diagnostics are those a profile holding the values
+/// gets, its message naming the override.
+pub fn override_error(
+    py: Python<'_>,
+    e: &crate::overrides::OverrideError,
+    o: &crate::overrides::DecisionOverride,
+) -> PyErr {
+    match e {
+        crate::overrides::OverrideError::Rejected(report) => refused_profile(
+            py,
+            report,
+            &format!("{} with the override {}", report.name, o.describe()),
+        ),
+        other => rgs_err(other),
+    }
+}
+
+fn refused_profile(py: Python<'_>, report: &FileReport, what: &str) -> PyErr {
     let diags: Vec<Diagnostic> = report
         .diagnostics
         .iter()
@@ -116,8 +138,7 @@ pub fn profile_error(py: Python<'_>, report: &FileReport) -> PyErr {
         .map(Diagnostic::__str__)
         .unwrap_or_default();
     let msg = format!(
-        "{} is not a valid profile ({} error(s)); first: {first}",
-        report.name,
+        "{what} is not a valid profile ({} error(s)); first: {first}",
         report.errors()
     );
     let err = ProfileError::new_err(msg);

@@ -3,16 +3,22 @@
 //! and plans a profile as `rgs validate` and `rgs run` do, frames are analysed by the same
 //! engine and frame reader, decisions by the same [`rgs_engine::decide::Policies`], and an archived
 //! survey is re-decided by [`rgs_engine::batch::decide_survey`], which builds its records as
-//! `rgs run` does. The GIL is released while a model or a policy runs.
+//! `rgs run` does. `Plan.analyze_many` runs frames through the runtime's decode pipeline
+//! ([`rgs_infer::Pipeline`]), and an α / settings override (`with_decision`, `rgs.replay(...,
+//! alpha=...)`) goes through the profile's own load / check / admit door (`overrides`). The
+//! GIL is released while a model or a policy runs.
 //!
 //! The Python side (`python/rgs/`) adds what is Python's own: finding the ONNX Runtime of
-//! the `onnxruntime` package, the decision log as Arrow / pandas tables, and `rgs-batch`
-//! on Ray Data.
+//! the `onnxruntime` package, the decision log as Arrow / pandas / xarray tables, and
+//! `rgs-batch` on Ray Data.
 
 mod analysis;
 mod archive;
 mod errors;
+mod image;
 mod log;
+mod many;
+mod overrides;
 mod plan;
 
 use pyo3::prelude::*;

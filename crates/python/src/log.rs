@@ -51,20 +51,41 @@ pub fn read_log(path: PathBuf) -> PyResult<LogRecords> {
 }
 
 /// Re-decides every record of `log` with the plan's policies (as `rgs replay`); with
-/// `out`, writes the re-decided log there. Returns the report (`identical`, differences).
+/// `out`, writes the re-decided log there. `alpha` / `settings` override the actuating
+/// policy's (as `Plan.with_decision`: checked exactly as a profile holding them). Returns
+/// the report (`identical`, differences) with the override and the α and settings that ran.
 #[pyfunction]
-#[pyo3(signature = (log, plan, out=None))]
+#[pyo3(signature = (log, plan, out=None, alpha=None, settings=None))]
 pub fn replay(
     py: Python<'_>,
     log: PathBuf,
     plan: &Plan,
     out: Option<PathBuf>,
+    alpha: Option<Bound<'_, PyAny>>,
+    settings: Option<Bound<'_, PyAny>>,
 ) -> PyResult<Py<PyAny>> {
+    let o = crate::overrides::from_py(py, alpha.as_ref(), settings.as_ref())?;
+    let derived = if o.is_empty() {
+        None
+    } else {
+        let merged = plan.overrides.then(&o);
+        Some(
+            py.detach(|| plan.derive(merged.clone()))
+                .map_err(|e| crate::errors::override_error(py, &e, &merged))?,
+        )
+    };
+    let runs = derived.as_ref().unwrap_or(plan);
     let rep = py
-        .detach(|| rgs_engine::replay::replay(&log, &plan.plan, out.as_deref()))
+        .detach(|| rgs_engine::replay::replay(&log, &runs.plan, out.as_deref()))
         .map_err(|e| rgs_err(&e))?;
     let v = to_py(py, &rep)?;
-    v.bind(py).set_item("identical", rep.identical())?;
+    let d = v.bind(py);
+    d.set_item("identical", rep.identical())?;
+    let overrides = (!runs.overrides.is_empty()).then(|| runs.overrides.json());
+    d.set_item("override", to_py(py, &overrides)?)?;
+    d.set_item("profile", &runs.plan.source)?;
+    d.set_item("alpha", runs.plan.profile.decision.alpha.map(|a| a.get()))?;
+    d.set_item("settings", to_py(py, &runs.plan.profile.decision.settings)?)?;
     Ok(v)
 }
 

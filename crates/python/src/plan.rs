@@ -2,31 +2,38 @@
 //! policies loaded and admitted (`rgs_engine::admit`); the model is loaded on first use and
 //! kept for the plan's life.
 
-use crate::analysis::{Analysis, Decision};
+use crate::analysis::{Analysis, Decision, FrameFacts};
 use crate::archive;
 use crate::errors::{FrameError, chain, profile_error, rgs_err};
-use numpy::{PyReadonlyArray1, PyReadonlyArray3, PyUntypedArrayMethods};
+use crate::image::{frame_of, image_arg};
+use crate::overrides::{DecisionOverride, OverrideError};
+use numpy::PyReadonlyArray1;
 use pyo3::prelude::*;
-use pyo3::pybacked::PyBackedBytes;
 use pyo3::types::{PyBytes, PyDict, PyList};
 use rgs_engine::analyse::camera_sides;
 use rgs_engine::analyse::{AnalysisFault, CameraResult, ReportedFault, analyse_frame, assemble};
 use rgs_engine::batch::{ArchivedFrame, decide_survey};
 use rgs_engine::decide::{Policies, PolicyLoadError};
 use rgs_engine::plan::{PlanError, RunPlan};
-use rgs_frames::{Frame, Payload};
+use rgs_frames::Payload;
 use rgs_log::{Gps, StageLatency};
 use rgs_profile::ProfileInput;
 use std::path::PathBuf;
-use std::sync::Mutex;
+use std::sync::{Arc, Mutex};
 
 /// A checked profile ready to run: `analyze` frames, `decide` frame sets, re-decide a
 /// whole archived survey.
 #[pyclass(frozen, module = "rgs")]
 pub struct Plan {
-    pub(crate) plan: RunPlan,
+    /// What runs: the loaded plan, or the loaded plan with `overrides` applied.
+    pub(crate) plan: Arc<RunPlan>,
+    /// The plan as `rgs.load` made it (what every override is applied to).
+    pub(crate) loaded: Arc<RunPlan>,
+    /// What `with_decision` / `rgs.replay(alpha=..., settings=...)` changed of `loaded`.
+    pub(crate) overrides: DecisionOverride,
     ort: Option<PathBuf>,
-    engine: Mutex<Option<rgs_infer::Engine>>,
+    /// The model, shared by the plans derived from one `rgs.load` (only the decision differs).
+    engine: Arc<Mutex<Option<rgs_infer::Engine>>>,
     policies: Mutex<Option<Policies>>,
 }
 
@@ -57,10 +64,13 @@ pub fn load(py: Python<'_>, path: PathBuf, onnxruntime: Option<PathBuf>) -> PyRe
         Err(PolicyLoadError::Refused(report)) => return Err(profile_error(py, &report)),
         Err(e) => return Err(rgs_err(&e)),
     };
+    let plan = Arc::new(plan);
     Ok(Plan {
+        loaded: plan.clone(),
         plan,
+        overrides: DecisionOverride::default(),
         ort: onnxruntime,
-        engine: Mutex::new(None),
+        engine: Arc::new(Mutex::new(None)),
         policies: Mutex::new(Some(policies)),
     })
 }
@@ -71,7 +81,7 @@ fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
 
 impl Plan {
     /// Runs `f` on the loaded model (loading it on first use).
-    fn with_engine<R>(
+    pub(crate) fn with_engine<R>(
         &self,
         f: impl FnOnce(&mut rgs_infer::Engine) -> R,
     ) -> Result<R, rgs_infer::InferError> {
@@ -97,14 +107,35 @@ impl Plan {
         self.plan.profile.classifier.classes.names().to_vec()
     }
 
-    fn analysis(&self, camera: Option<String>, source: String, r: CameraResult) -> Analysis {
+    pub(crate) fn analysis(
+        &self,
+        camera: Option<String>,
+        source: String,
+        r: CameraResult,
+        facts: FrameFacts,
+    ) -> Analysis {
         Analysis {
             camera,
             source,
             classes: self.classes(),
             level: self.plan.profile.classifier.level,
             result: r,
+            facts,
         }
+    }
+
+    /// This plan's model and ONNX Runtime with another decision (`overrides` applied to
+    /// the loaded plan), its policies loaded and admitted.
+    pub(crate) fn derive(&self, overrides: DecisionOverride) -> Result<Plan, OverrideError> {
+        let (plan, policies) = crate::overrides::apply(&self.loaded, &overrides)?;
+        Ok(Plan {
+            plan: Arc::new(plan),
+            loaded: self.loaded.clone(),
+            overrides,
+            ort: self.ort.clone(),
+            engine: self.engine.clone(),
+            policies: Mutex::new(Some(policies)),
+        })
     }
 
     fn camera_ids(&self) -> Vec<String> {
@@ -115,68 +146,6 @@ impl Plan {
             .map(|c| c.id.to_string())
             .collect()
     }
-}
-
-/// What `analyze` was given.
-enum Image {
-    Path(PathBuf),
-    Bytes(PyBackedBytes),
-    Rgb {
-        width: u32,
-        height: u32,
-        rgb: Vec<u8>,
-    },
-}
-
-/// `image` as `analyze` takes it. An array is checked from its shape alone (H x W x 3, at
-/// most `max_pixels` pixels) before any of its bytes is copied, and read in its logical
-/// (C) order whatever its memory order or strides: a C-contiguous array is copied as it
-/// lies, any other (Fortran order, negative strides, a slice, a broadcast view) element by
-/// element through its strides.
-fn image_arg(image: &Bound<'_, PyAny>, max_pixels: u64, name: &str) -> PyResult<Image> {
-    if let Ok(b) = image.extract::<PyBackedBytes>() {
-        return Ok(Image::Bytes(b));
-    }
-    if let Ok(a) = image.extract::<PyReadonlyArray3<'_, u8>>() {
-        let shape = a.shape();
-        if shape[2] != 3 {
-            return Err(pyo3::exceptions::PyValueError::new_err(format!(
-                "an image array must be H x W x 3 uint8 (RGB); this one is {}x{}x{}",
-                shape[0], shape[1], shape[2]
-            )));
-        }
-        let (h, w) = (shape[0] as u64, shape[1] as u64);
-        let pixels = h.saturating_mul(w);
-        if pixels > max_pixels {
-            let e = rgs_infer::FrameError::TooManyPixels {
-                width: w,
-                height: h,
-                pixels,
-                max: max_pixels,
-            };
-            return Err(FrameError::new_err(format!("frame {name}: {e}")));
-        }
-        let dim = |n: u64| {
-            u32::try_from(n).map_err(|_| pyo3::exceptions::PyValueError::new_err("image too large"))
-        };
-        let (width, height) = (dim(w)?, dim(h)?);
-        let rgb = if a.is_c_contiguous() {
-            a.as_slice()
-                .map_err(|e| pyo3::exceptions::PyValueError::new_err(e.to_string()))?
-                .to_vec()
-        } else {
-            // ndarray iterates in logical order through the strides (negative ones too).
-            a.as_array().iter().copied().collect()
-        };
-        return Ok(Image::Rgb { width, height, rgb });
-    }
-    if let Ok(p) = image.extract::<PathBuf>() {
-        return Ok(Image::Path(p));
-    }
-    Err(pyo3::exceptions::PyTypeError::new_err(format!(
-        "analyze() takes encoded image bytes, a path, or an H x W x 3 uint8 numpy array, not {}",
-        image.get_type().name()?
-    )))
 }
 
 /// One row of an archived survey, as `decide_survey` takes it.
@@ -338,37 +307,8 @@ impl Plan {
         let max_pixels = self.plan.inference.max_pixels;
         let array_name = name.clone().unwrap_or_else(|| "<array>".to_string());
         let image = image_arg(image, max_pixels, &array_name)?;
-        let cam = camera.clone().unwrap_or_default();
-        let (source, payload) = match image {
-            Image::Path(p) => {
-                let source = name.unwrap_or_else(|| p.display().to_string());
-                (source, Payload::File(p))
-            }
-            Image::Bytes(b) => (
-                name.unwrap_or_else(|| "<bytes>".to_string()),
-                Payload::Encoded {
-                    format: String::new(),
-                    bytes: b.to_vec(),
-                },
-            ),
-            Image::Rgb { width, height, rgb } => (
-                array_name,
-                Payload::Raw {
-                    width,
-                    height,
-                    encoding: "rgb8".to_string(),
-                    step: width * 3,
-                    data: rgb,
-                },
-            ),
-        };
-        let frame = Frame {
-            camera: cam,
-            source: source.clone(),
-            timestamp_ms: None,
-            gps: None,
-            payload,
-        };
+        let frame = frame_of(image, camera.clone(), name, "");
+        let source = frame.source.clone();
         let r = py
             .detach(|| {
                 self.with_engine(|e| {
@@ -378,9 +318,85 @@ impl Plan {
             })
             .map_err(|e| rgs_err(&e))?;
         match r {
-            Ok(a) => Ok(self.analysis(camera, source, CameraResult::of(&a.analysis))),
+            Ok(a) => Ok(self.analysis(
+                camera,
+                source,
+                CameraResult::of(&a.analysis),
+                FrameFacts::of(&a.analysis),
+            )),
             Err(fault) => Err(FrameError::new_err(fault.to_string())),
         }
+    }
+
+    /// Analyses many frames through the runtime's own decode pipeline (decode workers
+    /// reading, decoding and tiling frames ahead of the model, as `rgs run` analyses a
+    /// folder), each exactly as `analyze` would. Returns a list in input order holding an
+    /// `rgs.Analysis` for each frame analysed and an `rgs.FrameError` (returned, not raised:
+    /// with `source`, `index` and `refused`) for each one that could not be: one bad frame
+    /// never stops the batch. `progress`: True writes a counter line to `sys.stderr`, a
+    /// callable is called as `progress(done, total, failed)`. `workers`: decode workers
+    /// (default: one per core the model leaves).
+    #[pyo3(signature = (images, camera=None, progress=None, workers=None))]
+    fn analyze_many(
+        &self,
+        py: Python<'_>,
+        images: &Bound<'_, PyAny>,
+        camera: Option<String>,
+        progress: Option<Bound<'_, PyAny>>,
+        workers: Option<usize>,
+    ) -> PyResult<Py<PyList>> {
+        many_py::analyze_many(self, py, images, camera, progress.as_ref(), workers)
+    }
+
+    /// The pixels of `image` (a path, bytes, or an array, returned as given) as the runtime
+    /// decodes them: an H x W x 3 uint8 RGB array, EXIF orientation applied, at full
+    /// resolution, or with `reduced` at the DCT scale `analyze` decodes it at.
+    #[pyo3(signature = (image, reduced=false))]
+    fn decode<'py>(
+        &self,
+        py: Python<'py>,
+        image: &Bound<'py, PyAny>,
+        reduced: bool,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        crate::image::decode(&self.plan, py, image, reduced)
+    }
+
+    /// This plan with its decision policy's `alpha` and/or `settings` replaced (settings
+    /// merged key by key; a key set to None is removed), checked exactly as a profile
+    /// holding those values would be. Shares this plan's model.
+    #[pyo3(signature = (alpha=None, settings=None))]
+    fn with_decision(
+        &self,
+        py: Python<'_>,
+        alpha: Option<Bound<'_, PyAny>>,
+        settings: Option<Bound<'_, PyAny>>,
+    ) -> PyResult<Plan> {
+        let o = crate::overrides::from_py(py, alpha.as_ref(), settings.as_ref())?;
+        let merged = self.overrides.then(&o);
+        py.detach(|| self.derive(merged.clone()))
+            .map_err(|e| crate::errors::override_error(py, &e, &merged))
+    }
+
+    /// What `with_decision` changed of the loaded profile (`{"alpha": ..., "settings":
+    /// ...}`), or None.
+    #[getter(overrides)]
+    fn py_overrides(&self, py: Python<'_>) -> PyResult<Option<Py<PyAny>>> {
+        if self.overrides.is_empty() {
+            return Ok(None);
+        }
+        to_py(py, &self.overrides.json()).map(Some)
+    }
+
+    /// The actuating policy's α, as it runs (None when the profile sets none).
+    #[getter]
+    fn alpha(&self) -> Option<f64> {
+        self.plan.profile.decision.alpha.map(|a| a.get())
+    }
+
+    /// The actuating policy's settings, as they run.
+    #[getter]
+    fn settings(&self, py: Python<'_>) -> PyResult<Py<PyAny>> {
+        to_py(py, &self.plan.profile.decision.settings)
     }
 
     /// Decides one frame set: an `Analysis`, or a list of them (one per camera; an
@@ -587,4 +603,167 @@ pub fn to_py<T: serde::Serialize>(py: Python<'_>, v: &T) -> PyResult<Py<PyAny>> 
     let text =
         serde_json::to_string(v).map_err(|e| crate::errors::RgsError::new_err(e.to_string()))?;
     Ok(py.import("json")?.call_method1("loads", (text,))?.unbind())
+}
+
+/// `Plan.analyze_many` (see its docstring above) on [`crate::many`]'s pipeline run.
+mod many_py {
+    use crate::many::{BatchError, Job, Outcome, run};
+    use crate::errors::{FrameError, rgs_err};
+    use crate::image::{frame_of, image_arg};
+    use super::Plan;
+    use pyo3::prelude::*;
+    use pyo3::types::PyList;
+    use std::time::{Duration, Instant};
+
+    /// How progress is shown: not at all, a counter line on `sys.stderr`, or a callable.
+    enum Show {
+        Nothing,
+        Stderr,
+        Call(Py<PyAny>),
+    }
+
+    /// One progress report: `done` of `total` items, `failed` of them without an analysis.
+    fn report(
+        py: Python<'_>,
+        show: &Show,
+        (done, total, failed): (usize, usize, usize),
+        started: Instant,
+        end: bool,
+    ) -> PyResult<()> {
+        py.check_signals()?;
+        match show {
+            Show::Nothing => Ok(()),
+            Show::Call(f) => f.call1(py, (done, total, failed)).map(|_| ()),
+            Show::Stderr => {
+                let secs = started.elapsed().as_secs_f64().max(1e-9);
+                let rate = done as f64 / secs;
+                let eta = if rate > 0.0 && !end {
+                    format!(", ETA {:.0} s", (total - done) as f64 / rate)
+                } else {
+                    String::new()
+                };
+                let line = format!(
+                    "\ranalysed {done}/{total} frames, {failed} failed, {rate:.1} frames/s{eta}{}",
+                    if end { "\n" } else { "" }
+                );
+                let err = py.import("sys")?.getattr("stderr")?;
+                err.call_method1("write", (line,))?;
+                err.call_method0("flush")?;
+                Ok(())
+            }
+        }
+    }
+
+    /// Analyses `images` through the decode pipeline; a list in input order of
+    /// `rgs.Analysis` or `rgs.FrameError` (not raised).
+    pub fn analyze_many(
+        plan: &Plan,
+        py: Python<'_>,
+        images: &Bound<'_, PyAny>,
+        camera: Option<String>,
+        progress: Option<&Bound<'_, PyAny>>,
+        workers: Option<usize>,
+    ) -> PyResult<Py<PyList>> {
+        if workers == Some(0) {
+            return Err(pyo3::exceptions::PyValueError::new_err(
+                "workers must be at least 1 (None: one per core the model leaves)",
+            ));
+        }
+        let show = match progress {
+            None => Show::Nothing,
+            Some(p) if p.is_callable() => Show::Call(p.clone().unbind()),
+            Some(p) if p.is_truthy()? => Show::Stderr,
+            Some(_) => Show::Nothing,
+        };
+        let max_pixels = plan.plan.inference.max_pixels;
+        let max_bytes = plan.plan.inference.max_bytes;
+        let mut slots: Vec<Option<Py<PyAny>>> = Vec::new();
+        let mut jobs = Vec::new();
+        for (i, item) in images.try_iter()?.enumerate() {
+            let item = item?;
+            slots.push(None);
+            let name = format!("<item {i}>");
+            match image_arg(&item, max_pixels, &name) {
+                Ok(image) => {
+                    let frame = frame_of(image, camera.clone(), None, &format!(" {i}"));
+                    jobs.push(Job::new(i, frame, max_bytes));
+                }
+                // A frame over the limits is that item's error; a wrong type or shape is
+                // the caller's, raised before anything runs.
+                Err(e) if e.is_instance_of::<FrameError>(py) => {
+                    let v = e.value(py);
+                    v.setattr("source", &name)?;
+                    v.setattr("index", i)?;
+                    v.setattr("refused", true)?;
+                    slots[i] = Some(v.clone().into_any().unbind());
+                }
+                Err(e) => return Err(e),
+            }
+        }
+        let total = slots.len();
+        let early = total - jobs.len();
+        let started = Instant::now();
+        let mut raised: Option<PyErr> = None;
+        let ran = py.detach(|| {
+            plan.with_engine(|engine| {
+                let options = crate::many::options(engine, workers);
+                run(
+                    engine,
+                    jobs,
+                    options,
+                    Duration::from_millis(200),
+                    |done, failed, end| {
+                        let counts = (early + done, total, early + failed);
+                        match Python::attach(|py| report(py, &show, counts, started, end)) {
+                            Ok(()) => true,
+                            Err(e) => {
+                                raised = Some(e);
+                                false
+                            }
+                        }
+                    },
+                )
+            })
+        });
+        let results = match ran.map_err(|e| rgs_err(&e))? {
+            Ok(r) => r,
+            Err(BatchError::Interrupted) => {
+                return Err(raised.unwrap_or_else(|| rgs_err(&BatchError::Interrupted)));
+            }
+            Err(e) => return Err(rgs_err(&e)),
+        };
+        if total > 0 && results.is_empty() {
+            // every item failed before the pipeline: report once, at the end
+            report(py, &show, (total, total, early), started, true)?;
+        }
+        for r in results {
+            let i = r.job.index;
+            let source = r.job.frame.source.clone();
+            slots[i] = Some(match r.outcome {
+                Outcome::Analysed(result, facts) => {
+                    Py::new(py, plan.analysis(camera.clone(), source, result, facts))?.into_any()
+                }
+                Outcome::Failed { message, refused } => {
+                    let e = FrameError::new_err(message);
+                    let v = e.value(py);
+                    v.setattr("source", source)?;
+                    v.setattr("index", i)?;
+                    v.setattr("refused", refused)?;
+                    v.clone().into_any().unbind()
+                }
+            });
+        }
+        let out = PyList::empty(py);
+        for (i, s) in slots.into_iter().enumerate() {
+            match s {
+                Some(v) => out.append(v)?,
+                None => {
+                    return Err(crate::errors::RgsError::new_err(format!(
+                        "item {i}: the decode pipeline gave no result (internal error)"
+                    )));
+                }
+            }
+        }
+        Ok(out.unbind())
+    }
 }

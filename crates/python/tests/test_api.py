@@ -98,8 +98,10 @@ def test_analyze_takes_a_path_bytes_or_an_array(moorea):
     rgb = np.asarray(Image.open(f).convert("RGB"))
     c = plan.analyze(rgb)
     assert c.probs.shape == (4, 7, 3)
-    # The array skips the DCT-scaled decode of the file: close, not identical.
-    assert np.abs(c.probs - a.probs).max() < 0.05
+    # Pillow's JPEG decoder is not the runtime's: close, not identical (the bound and its
+    # cause: test_science.py::test_an_array_differs_from_its_file_only_by_the_jpeg_decoder).
+    assert np.abs(c.probs - a.probs).max() < 0.01
+    assert np.array_equal(plan.analyze(plan.decode(f)).probs, a.probs)
     with pytest.raises(ValueError):
         plan.analyze(np.zeros((8, 8, 4), np.uint8))
     with pytest.raises(TypeError):

@@ -9,6 +9,10 @@ Everything here runs the same library code as the ``rgs`` binary::
     d = plan.decide(a)                                  # the profile's policy, sandboxed
     for rec in rgs.read_log("out/decisions.jsonl"): ...
     rgs.read_log("out/decisions.jsonl").to_pandas()
+    rgs.read_log("out/decisions.jsonl").to_pandas(probs=True)  # + probabilities, shadows, outcomes
+    rgs.read_log("out/decisions.jsonl").to_xarray()            # set x camera x row x col x class
+    plan.analyze_many(paths, progress=True)             # the runtime's decode pipeline
+    rgs.replay("out/decisions.jsonl", plan, alpha=0.3)  # a sweep point, no YAML written
 
 ONNX Runtime: ``ORT_DYLIB_PATH`` when set, else the library of the ``onnxruntime`` package
 installed in this environment (``pip install rgs[cpu]``, or onnxruntime-gpu / a Jetson wheel),
@@ -189,13 +193,71 @@ class Log:
     def __iter__(self) -> Iterator[dict[str, Any]]:
         return iter(_rgs.read_log(self.path))
 
-    def to_arrow(self):
-        """The records as a ``pyarrow.Table``, one flat row each (needs pyarrow)."""
+    def to_arrow(self, probs: bool = False):
+        """The records as a ``pyarrow.Table``, one flat row each (needs pyarrow); with
+        ``probs``, the columns of ``to_pandas(probs=True)``."""
+        if probs:
+            import pyarrow as pa
+
+            return pa.Table.from_pandas(self.to_pandas(probs=True), preserve_index=False)
         return records_table(list(self))
 
-    def to_pandas(self):
-        """The records as a ``pandas.DataFrame`` (needs pyarrow and pandas)."""
-        return self.to_arrow().to_pandas()
+    def to_pandas(self, probs: bool = False):
+        """The records as a ``pandas.DataFrame``, one row per frame set (needs pyarrow and
+        pandas).
+
+        Without ``probs``: the 25 flat columns of ``to_arrow`` (``seq``, ``deploy``,
+        ``score``, ``reason``, ..., the whole record as JSON text in ``record``).
+
+        With ``probs=True``, the same row per frame set gains typed columns (nullable
+        pandas dtypes: ``<NA>`` where a set has no such entry):
+
+        - ``cause``, ``policy_coverage``, ``decide_latency_us``: the actuating decision's
+          fail-safe cause, the coverage its policy reported, its time;
+        - ``side_<side>_deploy``, ``side_<side>_score``: its per-side decisions;
+        - ``shadow_<name>_deploy`` / ``_score`` / ``_reason`` / ``_fail_safe`` / ``_cause``
+          / ``_coverage`` (and ``shadow_<name>_side_<side>_deploy``): each shadow policy's;
+        - ``actuation_<dispenser>_triggered`` / ``_outcome`` / ``_inventory_left``: what
+          each dispenser did;
+        - ``p_<camera>_r<row>_c<col>_<class>``: every patch's class probability (float32,
+          NaN where the set has no analysis of that camera), row-major as logged.
+
+        The wide form is one feature row per frame set (for a model or a scatter plot); for
+        the tidy long form (one row per set, camera, patch and class) take
+        ``to_xarray()["probs"].to_dataframe()``.
+        """
+        if not probs:
+            return self.to_arrow().to_pandas()
+        import pandas as pd
+
+        from . import tables
+
+        records = list(self)
+        flat = records_table(records).to_pandas()
+        return pd.concat([flat, tables.extra_columns(records)], axis=1)
+
+    def to_xarray(self):
+        """The records as an ``xarray.Dataset`` (needs xarray).
+
+        - ``probs``: float32 over ``(set, camera, row, col, class)``, NaN where a set has
+          no analysis of a camera (its frame was missing or failed);
+        - coordinates: ``seq`` and ``time`` along ``set`` (``ds.sel(seq=12)`` works),
+          ``camera`` (ids), ``row``, ``col``, ``class`` (names in model output order),
+          ``side``, ``shadow`` (shadow policy names), ``dispenser``;
+        - per set: ``deploy``, ``score``, ``reason``, ``fail_safe``, ``fail_safe_cause``,
+          ``coverage``, ``drops``, ``lat``, ``lon``, ``late_by_ms``;
+        - ``side_deploy`` / ``side_score`` over ``(set, side)``, ``shadow_deploy`` /
+          ``shadow_score`` / ``shadow_reason`` / ``shadow_fail_safe`` over ``(set,
+          shadow)``, ``triggered`` / ``outcome`` / ``inventory_left`` over ``(set,
+          dispenser)``. Flags that a set may lack are floats: 1.0 true, 0.0 false, NaN
+          absent (so ``ds.shadow_deploy.mean("set")`` is the shadow's deploy rate).
+
+        ``ds.probs.sel(**{"class": "deploy"}).mean(["row", "col"])`` is each set's mean
+        p(deploy) per camera; ``ds.probs.to_dataframe()`` the tidy long table.
+        """
+        from . import tables
+
+        return tables.to_xarray(list(self), self.path)
 
 
 def read_log(path: "str | os.PathLike[str]") -> Log:
@@ -206,7 +268,33 @@ def read_log(path: "str | os.PathLike[str]") -> Log:
     return Log(path)
 
 
-def replay(log: "str | os.PathLike[str]", plan: Plan, out: "str | os.PathLike[str] | None" = None) -> dict[str, Any]:
+def replay(
+    log: "str | os.PathLike[str]",
+    plan: Plan,
+    out: "str | os.PathLike[str] | None" = None,
+    *,
+    alpha: Any = None,
+    settings: "dict[str, Any] | None" = None,
+) -> dict[str, Any]:
     """Re-decides a log with a plan's policies (as ``rgs replay``); ``out`` writes the new log.
-    Returns the report: ``records``, ``redecided``, ``not_identical``, ``identical``, ..."""
-    return _rgs.replay(os.fspath(log), plan, None if out is None else os.fspath(out))
+
+    ``alpha`` and ``settings`` override the actuating policy's (``decision.alpha``, and
+    ``decision.settings`` key by key, a key set to None removed) for this replay, without
+    writing a profile: the profile with those values goes through the same load, check and
+    plugin admission as a profile file, so a value the profile could not hold raises
+    ``rgs.ProfileError`` with the diagnostics ``rgs validate`` gives a file holding it (same
+    code, key path and message; line and column of the key in the plan's profile).
+    A sweep::
+
+        for a in (0.2, 0.3, 0.4, 0.5):
+            r = rgs.replay(log, plan, alpha=a)
+            print(a, r["deploys_replayed"], r["deploy_changed"])
+
+    Returns the report: ``records``, ``redecided``, ``without_analysis``,
+    ``deploy_changed``, ``not_identical``, ``identical``, ``deploys_recorded``,
+    ``deploys_replayed``, ``differences`` (the first 50), and what ran: ``override``
+    (``{"alpha": ..., "settings": ...}`` as given, None without), ``alpha`` and
+    ``settings`` (the actuating policy's, override applied) and ``profile``."""
+    return _rgs.replay(
+        os.fspath(log), plan, None if out is None else os.fspath(out), alpha=alpha, settings=settings
+    )
