@@ -2,7 +2,9 @@
 //! source, fed by a local sender on 127.0.0.1 replaying a recorded-style stream (RMC + GGA at
 //! 10 Hz, some sentences with bad checksums, a dropout). Each frame set gets the fix nearest
 //! its time, interpolated, with the fix's age in the record; in the dropout it keeps its
-//! EXIF position, and the run says the GPS was lost.
+//! EXIF position, and the run says the GPS was lost. The camera's clock runs 400 ms behind
+//! (`clock_offset_ms: 400`): sets are placed at the corrected time. The RMC's speed and
+//! course reach the records, and a GPS time weeks off this machine's clock is warned about.
 
 use crate::common;
 
@@ -72,10 +74,12 @@ fn frame_sets_get_the_boats_fix_nearest_their_time_and_survive_a_dropout() {
         &Setup::new(model, one_camera(&frames), out.clone()),
     );
     let text = std::fs::read_to_string(&profile).expect("profile");
-    let text = text.replace(
-        "outputs:",
-        &format!("gps: {{ nmea_udp: \"127.0.0.1:{port}\", max_fix_age_ms: 300 }}\noutputs:"),
-    );
+    let text = text
+        .replace(
+            "outputs:",
+            &format!("gps: {{ nmea_udp: \"127.0.0.1:{port}\", max_fix_age_ms: 300 }}\noutputs:"),
+        )
+        .replace("side: centre,", "side: centre, clock_offset_ms: 400,");
     std::fs::write(&profile, text).expect("profile");
 
     let log = out.join("decisions.jsonl");
@@ -112,7 +116,7 @@ fn frame_sets_get_the_boats_fix_nearest_their_time_and_survive_a_dropout() {
     let recs = rgs_log::read_log(&log).expect("log").records;
     assert_eq!(recs.len(), 12);
     for (i, r) in recs.iter().enumerate() {
-        let t = i as u64 * 500;
+        let t = i as u64 * 500 + 400;
         let fix = r.gps_fix.expect("every set has a position: GPS or EXIF");
         let gps = r.gps.expect("position");
         let in_dropout = t > 1500 + 300 && t < 4500 - 300;
@@ -136,7 +140,12 @@ fn frame_sets_get_the_boats_fix_nearest_their_time_and_survive_a_dropout() {
                 (gps.lat - lat).abs() < 2e-6 && (gps.lon - lon).abs() < 2e-6,
                 "set {i}: {gps:?} vs ({lat}, {lon})"
             );
+            let m = r.motion.expect("the RMC's speed and course");
+            assert!((m.sog_mps - 1.9 * 1852.0 / 3600.0).abs() < 1e-3, "{m:?}");
+            assert_eq!(m.cog_deg, Some(90.0));
         }
+        let offset = r.gps_clock_offset_ms.expect("the clock check");
+        assert!(offset > 86_400_000.0, "GPS time is weeks behind this clock: {offset}");
     }
     assert!(recs.iter().any(|r| {
         r.gps_fix
@@ -145,6 +154,11 @@ fn frame_sets_get_the_boats_fix_nearest_their_time_and_survive_a_dropout() {
     assert!(
         stderr.contains("GPS lost"),
         "the run says the GPS was lost:\n{stderr}"
+    );
+    assert_eq!(
+        stderr.matches("this machine's clock is").count(),
+        1,
+        "the clock offset is warned about once:\n{stderr}"
     );
 }
 

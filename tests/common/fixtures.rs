@@ -266,6 +266,19 @@ impl LiveRun {
         }
     }
 
+    /// Sends `signal` to the run (`TERM`, `KILL`, with kill(1)) and waits for it to end;
+    /// its exit status and all it said on stderr.
+    pub fn signal(mut self, signal: &str) -> (std::process::ExitStatus, String) {
+        let pid = self.child.id().to_string();
+        let sent = Command::new("kill")
+            .args([&format!("-{signal}"), &pid])
+            .status()
+            .expect("kill runs");
+        assert!(sent.success(), "kill -{signal} {pid}");
+        let status = self.child.wait().expect("rgs ends");
+        (status, self.reader.join().expect("stderr"))
+    }
+
     /// Ends the run (the `STOP` file); its exit status and all it said on stderr.
     pub fn stop(mut self) -> (std::process::ExitStatus, String) {
         std::fs::write(self.frames.join("STOP"), b"").expect("STOP");

@@ -75,6 +75,7 @@ fn record(seq: u64, reason: &str) -> DecisionRecord {
             inventory_left: 10,
             ack_ms: None,
             ack_missing: false,
+            ..Default::default()
         }],
         fail_safe_cause: None,
         provider: Some("cpu".into()),
@@ -88,6 +89,8 @@ fn record(seq: u64, reason: &str) -> DecisionRecord {
         late_by_ms: None,
         depth: None,
         budget_ms: None,
+        motion: None,
+        gps_clock_offset_ms: None,
     }
 }
 

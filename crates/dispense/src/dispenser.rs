@@ -58,7 +58,13 @@ pub struct Dispenser {
     speed_mps: f64,
     inventory: u32,
     last_drop: Option<TrackPoint>,
+    /// The latest drops, oldest first (at most [`RECENT_DROPS`]): a timed drop given back
+    /// ([`Dispenser::give_back`]) leaves the one before it as the last.
+    recent: std::collections::VecDeque<TrackPoint>,
 }
+
+/// How many of the latest drops a dispenser remembers for [`Dispenser::give_back`].
+pub const RECENT_DROPS: usize = 64;
 
 impl Dispenser {
     /// A loaded dispenser.
@@ -74,6 +80,7 @@ impl Dispenser {
             speed_mps,
             inventory,
             last_drop: None,
+            recent: std::collections::VecDeque::new(),
         }
     }
 
@@ -119,12 +126,30 @@ impl Dispenser {
         }
         self.inventory -= 1;
         self.last_drop = Some(at);
+        if self.recent.len() == RECENT_DROPS {
+            self.recent.pop_front();
+        }
+        self.recent.push_back(at);
         Outcome::Deployed
+    }
+
+    /// Gives back a drop counted at `at` whose device never left (a timed drop's trigger
+    /// was cancelled or refused): the device is counted again and spacing is measured from
+    /// the drop before it.
+    pub fn give_back(&mut self, at: TrackPoint) {
+        if let Some(i) = self.recent.iter().rposition(|p| *p == at) {
+            self.recent.remove(i);
+            self.inventory += 1;
+            if self.last_drop == Some(at) {
+                self.last_drop = self.recent.back().copied();
+            }
+        }
     }
 
     /// Takes back the last drop (its trigger could not be sent).
     pub fn undo_drop(&mut self, previous_last: Option<TrackPoint>) {
         self.inventory += 1;
+        self.recent.pop_back();
         self.last_drop = previous_last;
     }
 
@@ -181,6 +206,21 @@ mod tests {
         assert_eq!(d.consider(true, at(1)), Outcome::Deployed);
         assert_eq!(d.consider(true, at(2)), Outcome::Empty);
         assert!(d.is_empty());
+    }
+
+    #[test]
+    fn a_drop_given_back_counts_again_and_spacing_goes_back_to_the_one_before() {
+        let mut d = Dispenser::new("boat", 2.0, 1.0, 5);
+        assert_eq!(d.consider(true, at(0)), Outcome::Deployed);
+        assert_eq!(d.consider(true, at(3000)), Outcome::Deployed);
+        assert_eq!(d.inventory(), 3);
+        d.give_back(at(3000));
+        assert_eq!(d.inventory(), 4);
+        assert_eq!(d.last_drop(), Some(at(0)));
+        // A point that was never a drop changes nothing.
+        d.give_back(at(7));
+        assert_eq!(d.inventory(), 4);
+        assert_eq!(d.consider(true, at(1500)), Outcome::TooClose);
     }
 
     #[test]

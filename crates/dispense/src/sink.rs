@@ -28,6 +28,10 @@ pub struct Trigger {
     pub lon: Option<f64>,
     /// Devices left after this drop.
     pub inventory_left: u32,
+    /// A timed drop: when it is due, ms since the Unix epoch (the moment the dispenser is
+    /// over the decided spot, less its lead); it is sent at that moment.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub due_ms: Option<i64>,
 }
 
 pub use crate::delivery::{Delivery, SinkError};

@@ -59,6 +59,8 @@ fn record(seq: u64) -> DecisionRecord {
         late_by_ms: None,
         depth: None,
         budget_ms: None,
+        motion: None,
+        gps_clock_offset_ms: None,
     }
 }
 
@@ -141,6 +143,7 @@ fn trigger(seq: u64) -> Trigger {
         lat: Some(-17.48),
         lon: Some(-149.83),
         inventory_left: 7,
+        due_ms: None,
     }
 }
 
@@ -326,4 +329,84 @@ fn a_seq_that_repeats_or_goes_backwards_is_refused_by_every_reader_naming_the_li
         .collect();
     std::fs::write(&path, text).expect("write");
     assert_eq!(read_log(&path).expect("a gap reads").records.len(), 2);
+}
+
+fn scheduled(seq: u64, due_ms: i64) -> DecisionRecord {
+    let mut r = record(seq);
+    r.actuation = vec![Actuation {
+        dispenser: "boat".into(),
+        outcome: SCHEDULED_OUTCOME.into(),
+        inventory_left: 9,
+        schedule: Some(Schedule {
+            due_ms,
+            capture_ms: due_ms - 1300,
+            basis: TimeBasis::Capture,
+            speed_mps: 1.0,
+            speed_source: SpeedSource::Profile,
+            landing: r.gps,
+            late_by_ms: None,
+        }),
+        ..Actuation::default()
+    }];
+    r
+}
+
+fn trigger_line(seq: u64, event: TriggerEvent, due_ms: i64) -> TriggerRecord {
+    TriggerRecord {
+        format: LOG_FORMAT,
+        trigger: event,
+        seq,
+        dispenser: "boat".into(),
+        due_ms,
+        at_ms: due_ms + 1,
+        ack_ms: None,
+        ack_missing: false,
+        reason: (event != TriggerEvent::Sent).then(|| "stopped".to_string()),
+    }
+}
+
+#[test]
+fn trigger_lines_fold_into_their_records_for_every_reader_and_unsent_ones_are_found() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let path = dir.path().join("decisions.jsonl");
+    let (mut log, _) = DecisionLog::open(&path, false).expect("open");
+    log.append(&scheduled(0, 5_000)).expect("append");
+    log.append(&record(1)).expect("append");
+    log.append(&scheduled(2, 6_000)).expect("append");
+    log.append_trigger(&trigger_line(0, TriggerEvent::Sent, 5_000))
+        .expect("trigger");
+    log.append(&scheduled(3, 7_000)).expect("append");
+    log.append_trigger(&trigger_line(2, TriggerEvent::Cancelled, 6_000))
+        .expect("trigger");
+    log.append(&scheduled(4, 8_000)).expect("append");
+    drop(log);
+
+    let c = read_log(&path).expect("reads");
+    assert_eq!(c.triggers.len(), 2);
+    let outcomes = |recs: &[DecisionRecord]| -> Vec<String> {
+        recs.iter()
+            .map(|r| r.actuation.first().map_or("-".into(), |a| a.outcome.clone()))
+            .collect()
+    };
+    let expected = ["deployed", "-", "cancelled", "scheduled", "scheduled"];
+    assert_eq!(outcomes(&c.records), expected);
+    assert!(c.records[0].actuation[0].triggered);
+    assert_eq!(c.records[0].actuation[0].sent_ms, Some(5_001));
+    assert_eq!(
+        c.records[2].actuation[0].reason.as_deref(),
+        Some("stopped")
+    );
+    // The streaming reader gives the same records in the same order.
+    let streamed: Vec<DecisionRecord> = LogReader::open(&path)
+        .expect("open")
+        .collect::<Result<_, _>>()
+        .expect("reads");
+    assert_eq!(streamed, c.records);
+    // A resumed run finds the two never sent.
+    let (_, resumed) = DecisionLog::open(&path, true).expect("resume");
+    let unsent = resumed.expect("resumed").unsent;
+    assert_eq!(
+        unsent,
+        vec![(3, "boat".to_string(), 7_000), (4, "boat".to_string(), 8_000)]
+    );
 }

@@ -119,6 +119,9 @@ pub enum BatchError {
         /// The profile's cameras.
         known: String,
     },
+    /// The trigger timer thread could not start.
+    #[error("the trigger timer could not start: {0}")]
+    Timer(#[source] std::io::Error),
     /// The log could not be written or renamed.
     #[error(transparent)]
     Log(#[from] LogError),
@@ -193,7 +196,8 @@ pub fn decide_survey(
         })?;
     }
     let (mut writer, _) = DecisionLog::open(&partial, false)?;
-    let mut actuator = Actuator::new(plan, &[], Sink::Discard);
+    let mut actuator =
+        Actuator::new(plan, &[], Sink::Discard, Default::default()).map_err(BatchError::Timer)?;
     let mut summary = RunSummary {
         provider: provider.to_string(),
         ..RunSummary::default()
@@ -209,7 +213,7 @@ pub fn decide_survey(
             .map(|f| frame_ref(&f.camera, &f.source, f.timestamp_ms))
             .collect();
         let gps = set.frames.iter().find_map(|f| f.gps);
-        let info = SetInfo::new(seq, frames, gps, 0);
+        let info = SetInfo::new(seq, frames, gps, 0).correct_clocks(plan);
         let results = set
             .frames
             .into_iter()

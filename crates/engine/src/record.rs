@@ -2,13 +2,16 @@
 //! dispensers did with it. `rgs run` and `rgs-batch` (an archive re-decided from analyses made
 //! on a Ray cluster) both build every record here, so they decide and actuate alike.
 
-use crate::actuate::{DEPTH_OUTCOME, LATE_OUTCOME, actuate, dispensers};
+use crate::actuate::{DEPTH_OUTCOME, LATE_OUTCOME, Moment, actuate, dispensers};
 use crate::analyse::Analysed;
 use crate::decide::Policies;
 use crate::plan::RunPlan;
 use crate::summary::RunSummary;
+use crate::timed::Timing;
 use rgs_dispense::dispenser::{Dispenser, TrackPoint};
+use rgs_dispense::schedule::{Fired, Hooks, Pending, Scheduler};
 use rgs_dispense::sink::Sink;
+use rgs_log::TriggerRecord;
 use rgs_log::{Analysis, DecisionRecord, FixSource, FrameRef, Gps, GpsFix, LOG_FORMAT};
 use rgs_profile::{OnLate, WhenEmpty};
 use std::collections::BTreeMap;
@@ -32,6 +35,10 @@ pub struct SetInfo {
     /// The water depth at the set's time (metres) and the reading's age (ms), from the echo
     /// sounder.
     pub depth: Option<(f64, u64)>,
+    /// The boat's speed and course over ground at the set's time, from the GPS.
+    pub motion: Option<rgs_log::Motion>,
+    /// This machine's clock minus GPS time (ms), from the newest fix.
+    pub gps_clock_offset_ms: Option<f64>,
 }
 
 impl SetInfo {
@@ -49,7 +56,28 @@ impl SetInfo {
             gps,
             dropped_before,
             depth: None,
+            motion: None,
+            gps_clock_offset_ms: None,
         }
+    }
+
+    /// Puts each frame's time on this machine's clock by its camera's
+    /// `cameras[].clock_offset_ms` (the set's time follows): what GPS placement, the record
+    /// and timed drops use.
+    pub fn correct_clocks(mut self, plan: &RunPlan) -> SetInfo {
+        for f in &mut self.frames {
+            let offset = plan
+                .profile
+                .cameras
+                .iter()
+                .find(|c| c.id.as_str() == f.camera)
+                .map_or(0, |c| i64::from(c.clock_offset_ms));
+            if let Some(t) = f.timestamp_ms.as_mut() {
+                *t += offset;
+            }
+        }
+        self.timestamp_ms = self.frames.iter().filter_map(|f| f.timestamp_ms).min();
+        self
     }
 
     /// The record's view of a frame set from a frame source.
@@ -171,6 +199,8 @@ pub fn decide_set(
         late_by_ms,
         depth: geometry.depth,
         budget_ms: geometry.budget_ms,
+        motion: info.motion,
+        gps_clock_offset_ms: info.gps_clock_offset_ms,
     }
 }
 
@@ -178,43 +208,79 @@ pub fn decide_set(
 #[derive(Debug)]
 pub struct Actuator {
     dispensers: BTreeMap<String, Dispenser>,
-    sink: Sink,
+    scheduler: Scheduler,
+    /// Timed drops queued and not yet sent, refused or cancelled: the point each is spaced
+    /// from, to give it back.
+    scheduled: BTreeMap<(u64, String), TrackPoint>,
+    timing: Option<Timing>,
     on_late: OnLate,
     when_empty: WhenEmpty,
     depth_range: Option<rgs_profile::DepthRange>,
     started: Instant,
 }
 
+/// Why timed drops still queued are cancelled when a stop signal came.
+pub const CANCEL_STOPPING: &str = "the run was stopped before its time";
+/// Why timed drops still queued are cancelled when the crew paused actuation.
+pub const CANCEL_PAUSED: &str = "the crew paused actuation before its time";
+/// How long the end of a run waits for timed drops still queued to go out.
+pub const MAX_FINISH_WAIT: std::time::Duration = std::time::Duration::from_secs(30);
+
+/// Why timed drops still queued are cancelled when the run ends (its frames ran out, every
+/// dispenser is empty) and they are still not due after [`MAX_FINISH_WAIT`], or the disk is
+/// full. Drops counted before a dispenser ran out are real devices: the end waits for them.
+pub const CANCEL_ENDED: &str = "the run ended before its time";
+/// Why a resumed run cancels the timed drops its log says were never sent.
+pub const CANCEL_RESUMED: &str =
+    "the run was cut before its time; a resumed run never sends an old trigger";
+
 impl Actuator {
-    /// The plan's dispensers, restored from the records already in a resumed log.
-    pub fn new(plan: &RunPlan, earlier: &[DecisionRecord], sink: Sink) -> Actuator {
-        Actuator {
+    /// The plan's dispensers, restored from the records already in a resumed log, sending
+    /// to `sink`; on the timer thread `hooks.hold` may hold a timed drop at its moment and
+    /// `hooks.on_fired` runs after each (the run writes its trigger line there). Fails only
+    /// when the timer thread cannot start.
+    pub fn new(
+        plan: &RunPlan,
+        earlier: &[DecisionRecord],
+        sink: Sink,
+        hooks: Hooks,
+    ) -> std::io::Result<Actuator> {
+        Ok(Actuator {
             dispensers: dispensers(plan, earlier),
-            sink,
+            scheduler: Scheduler::start(sink, hooks)?,
+            scheduled: BTreeMap::new(),
+            timing: Timing::of(plan),
             on_late: plan.profile.vessel.on_late,
             when_empty: plan.profile.dispenser.when_empty,
             depth_range: plan.profile.vessel.depth_m,
             started: Instant::now(),
-        }
+        })
     }
 
     /// Every dispenser considers the record's decision (at the record's position and time;
     /// time since the start when the frames had none); fills `actuation` and its latency,
     /// and counts late sets in `summary`. With `paused` (the crew's pause from the console),
-    /// no trigger is sent.
+    /// no trigger is sent. An archive re-decided: timed drops are sent at once.
     pub fn apply(&mut self, rec: &mut DecisionRecord, summary: &mut RunSummary, paused: bool) {
-        self.apply_held(rec, summary, paused.then_some(rgs_log::PAUSED_OUTCOME));
+        self.apply_held(
+            rec,
+            summary,
+            paused.then_some(rgs_log::PAUSED_OUTCOME),
+            None,
+        );
     }
 
     /// As [`Actuator::apply`], with the drops held for the reason `held` names (its outcome:
-    /// `paused` by the crew, `stopping` after a stop signal). Otherwise a set whose depth is
-    /// outside the profile's `vessel.depth_m`, or unknown with a range set, drops nothing
-    /// (outcome `depth`).
+    /// `paused` by the crew, `stopping` after a stop signal), and `arrived`, when the runtime
+    /// had the set in a live run (timed drops are queued for their moment). Otherwise a set
+    /// whose depth is outside the profile's `vessel.depth_m`, or unknown with a range set,
+    /// drops nothing (outcome `depth`).
     pub fn apply_held(
         &mut self,
         rec: &mut DecisionRecord,
         summary: &mut RunSummary,
         held: Option<&'static str>,
+        arrived: Option<Instant>,
     ) {
         let ta = Instant::now();
         let at = TrackPoint {
@@ -231,22 +297,99 @@ impl Actuator {
         });
         rec.actuation = actuate(
             rec,
-            at,
-            late,
-            self.on_late,
-            held,
+            Moment {
+                at,
+                late,
+                on_late: self.on_late,
+                held,
+                timing: self.timing,
+                arrived,
+            },
             &mut self.dispensers,
-            &mut self.sink,
+            &self.scheduler,
+            &mut self.scheduled,
         );
         rec.latency_ms.actuate = ms_since(ta);
         if late {
             summary.late += 1;
-            let skipped = rec.actuation.iter().any(|a| a.outcome == LATE_OUTCOME);
-            summary.late_not_actuated += u64::from(skipped);
         }
+        let skipped = rec.actuation.iter().any(|a| a.outcome == LATE_OUTCOME);
+        summary.late_not_actuated += u64::from(skipped);
         if held == Some(rgs_log::PAUSED_OUTCOME) {
             summary.paused_sets += 1;
         }
+    }
+
+    /// Takes in what the timer thread did with timed drops since the last call: a sent one
+    /// counts as a drop in `summary`, a refused one gives its device back. Returns them.
+    pub fn settle(&mut self, summary: &mut RunSummary) -> Vec<Fired> {
+        let fired = self.scheduler.drain();
+        for f in &fired {
+            let p = f.pending();
+            let key = (p.trigger.seq, p.trigger.dispenser.clone());
+            let point = self.scheduled.remove(&key);
+            match f {
+                Fired::Sent { .. } => summary.drops += 1,
+                Fired::Failed { .. } | Fired::Held { .. } => {
+                    match f {
+                        Fired::Failed { error, .. } => {
+                            tracing::error!(seq = key.0, dispenser = %key.1, error = %error, "timed trigger not delivered: the drop is not counted")
+                        }
+                        _ => {
+                            tracing::warn!(seq = key.0, dispenser = %key.1, "timed drop held at its moment: not sent")
+                        }
+                    }
+                    if let (Some(d), Some(point)) = (self.dispensers.get_mut(&key.1), point) {
+                        d.give_back(point);
+                    }
+                }
+            }
+        }
+        fired
+    }
+
+    /// Cancels every timed drop not yet sent, for `reason`: none of them is sent, each gives
+    /// its device back, and the trigger lines to log are returned (after what the timer
+    /// thread did until now, which `summary` counts).
+    pub fn cancel(&mut self, reason: &str, summary: &mut RunSummary) -> Vec<TriggerRecord> {
+        let cancelled = self.scheduler.cancel_all();
+        self.settle(summary);
+        self.give_back(cancelled, reason)
+    }
+
+    /// At the end of the frames: waits (at most `limit`) for the timed drops still queued to
+    /// go out, then cancels what is left, as [`Actuator::cancel`].
+    pub fn finish(
+        &mut self,
+        limit: std::time::Duration,
+        reason: &str,
+        summary: &mut RunSummary,
+    ) -> Vec<TriggerRecord> {
+        let left = self.scheduler.finish(limit);
+        self.settle(summary);
+        self.give_back(left, reason)
+    }
+
+    fn give_back(&mut self, pending: Vec<Pending>, reason: &str) -> Vec<TriggerRecord> {
+        pending
+            .into_iter()
+            .map(|p| {
+                let (seq, name) = (p.trigger.seq, p.trigger.dispenser.clone());
+                if let (Some(d), Some(point)) = (
+                    self.dispensers.get_mut(&name),
+                    self.scheduled.remove(&(seq, name.clone())),
+                ) {
+                    d.give_back(point);
+                }
+                tracing::warn!(seq, dispenser = %name, due_ms = p.due_ms, "timed drop cancelled: {reason}");
+                crate::timed::cancelled_record(seq, &name, p.due_ms, reason)
+            })
+            .collect()
+    }
+
+    /// Timed drops queued and not yet sent.
+    pub fn waiting(&self) -> usize {
+        self.scheduled.len()
     }
 
     /// Each dispenser's name and the devices it has left.

@@ -1,6 +1,7 @@
 //! From received lines to fixes on the track, counting what was refused and why.
 
 use crate::depth::{DepthReading, MAX_DEPTH_M, SharedDepth};
+use crate::motion::{LastMotion, SharedMotion};
 use crate::gate::{Gate, Refusal, Verdict};
 use crate::sentence::{DAY_MS, Sentence, SentenceError, parse_sentence};
 use crate::track::{Fix, SharedTrack};
@@ -58,6 +59,8 @@ pub struct GpsStatus {
     pub last_foreign: Option<SocketAddr>,
     /// The last fix added.
     pub last_fix: Option<LastFix>,
+    /// The speed and course of the newest `RMC` added that gave a speed.
+    pub last_motion: Option<LastMotion>,
     /// `DPT` and `DBT` sentences that gave a depth (kept for frame sets).
     pub depth_readings: u64,
     /// `DPT` and `DBT` sentences without a depth (no bottom) or with one out of range
@@ -198,6 +201,7 @@ pub struct NmeaFeed {
     gate: Gate,
     track: SharedTrack,
     depth: SharedDepth,
+    motion: SharedMotion,
     status: Arc<Mutex<GpsStatus>>,
 }
 
@@ -215,6 +219,7 @@ impl NmeaFeed {
             gate: Gate::new(max_speed_mps),
             track: SharedTrack::new(max_fix_age_ms),
             depth: SharedDepth::default(),
+            motion: SharedMotion::default(),
             status: Arc::new(Mutex::new(GpsStatus {
                 max_fix_age_ms: u64::from(max_fix_age_ms),
                 max_speed_mps,
@@ -231,6 +236,11 @@ impl NmeaFeed {
     /// The depth readings it keeps (`DPT`, `DBT`).
     pub fn depth(&self) -> &SharedDepth {
         &self.depth
+    }
+
+    /// The speeds and courses it keeps (`RMC`).
+    pub fn motion(&self) -> &SharedMotion {
+        &self.motion
     }
 
     /// A snapshot of its counters.
@@ -309,6 +319,17 @@ impl NmeaFeed {
                             lon: f.lon,
                             received_ms,
                         });
+                        if let Sentence::Rmc(r) = s
+                            && let Some(sog_mps) = r.sog_mps
+                        {
+                            let m = LastMotion {
+                                time_ms: f.time_ms,
+                                sog_mps,
+                                cog_deg: r.cog_deg,
+                            };
+                            st.last_motion = Some(m);
+                            self.motion.push(m);
+                        }
                     }
                     Taken::Refused(r) => {
                         match r {

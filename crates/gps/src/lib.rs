@@ -47,6 +47,7 @@
 //!   [`GpsSource`] is dropped.
 
 mod depth;
+mod motion;
 mod feed;
 mod gate;
 mod sentence;
@@ -54,6 +55,7 @@ mod source;
 mod track;
 
 pub use depth::{DepthAt, DepthReading, DepthTrack, MAX_DEPTH_M, SharedDepth};
+pub use motion::{LastMotion, MotionTrack, SharedMotion};
 pub use feed::{Decoder, GpsStatus, LastFix, NmeaFeed, Taken};
 pub use gate::{
     FUTURE_TOLERANCE_MS, Gate, POSITION_SCATTER_M, REACQUIRE_FIXES, REACQUIRE_MS, Refusal, Verdict,

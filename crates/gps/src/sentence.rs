@@ -56,7 +56,14 @@ pub struct Rmc {
     pub position: Option<(f64, f64)>,
     /// Status `A` (valid); `V` is a warning: no fix.
     pub valid: bool,
+    /// Speed over ground, m/s (the sentence gives knots).
+    pub sog_mps: Option<f64>,
+    /// Course over ground, degrees true.
+    pub cog_deg: Option<f64>,
 }
+
+/// Metres per second in one knot.
+pub const MPS_PER_KNOT: f64 = 1852.0 / 3600.0;
 
 /// What a `DPT` or `DBT` sentence says: the water depth.
 ///
@@ -214,6 +221,15 @@ pub fn parse_sentence(line: &str) -> Result<Sentence, SentenceError> {
                 date_days: r.fix_date.map(days_since_epoch),
                 position: r.lat.zip(r.lon),
                 valid: r.status_of_fix != RmcStatusOfFix::Invalid,
+                sog_mps: r
+                    .speed_over_ground
+                    .map(|k| f64::from(k) * MPS_PER_KNOT)
+                    .filter(|v| v.is_finite() && *v >= 0.0),
+                cog_deg: r
+                    .true_course
+                    .map(f64::from)
+                    .filter(|c| c.is_finite())
+                    .map(|c| c.rem_euclid(360.0)),
             })),
             Ok(_) => Err(fields("not read as RMC".to_string(), "RMC")),
             Err(e) => Err(fields(e.to_string(), "RMC")),

@@ -75,6 +75,7 @@ pub fn now_ms() -> i64 {
 pub struct GpsSource {
     track: SharedTrack,
     depth: crate::SharedDepth,
+    motion: crate::SharedMotion,
     status: Arc<Mutex<GpsStatus>>,
     stop: Arc<AtomicBool>,
     thread: Option<JoinHandle<()>>,
@@ -170,6 +171,7 @@ impl GpsSource {
         let stop = Arc::new(AtomicBool::new(false));
         let track = feed.track().clone();
         let depth = feed.depth().clone();
+        let motion = feed.motion().clone();
         let status = feed.status_handle();
         let thread = {
             let stop = Arc::clone(&stop);
@@ -183,6 +185,7 @@ impl GpsSource {
         Ok(GpsSource {
             track,
             depth,
+            motion,
             status,
             stop,
             thread: Some(thread),
@@ -194,6 +197,11 @@ impl GpsSource {
     /// The track of recent fixes (cheap to clone; never blocks on I/O).
     pub fn track(&self) -> &SharedTrack {
         &self.track
+    }
+
+    /// The recent speeds and courses over ground (`RMC` on this input; cheap to clone).
+    pub fn motion(&self) -> &crate::SharedMotion {
+        &self.motion
     }
 
     /// The echo sounder's recent depths (`DPT`, `DBT` on this input; cheap to clone).

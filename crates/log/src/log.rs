@@ -11,6 +11,7 @@
 
 use crate::control::{ControlRecord, paused_after};
 use crate::record::{DecisionRecord, LOG_FORMAT};
+use crate::trigger::{Reconciler, TriggerRecord, awaits_trigger};
 use std::fs::{File, OpenOptions};
 use std::io::{Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
@@ -101,6 +102,9 @@ pub struct LogContents {
     pub records: Vec<DecisionRecord>,
     /// Every crew control line (pause, resume), in order.
     pub controls: Vec<ControlRecord>,
+    /// Every trigger line (what became of a timed drop), in order; each is also folded into
+    /// its record's actuation.
+    pub triggers: Vec<TriggerRecord>,
     /// Byte length of the complete lines (where a torn tail starts).
     pub complete_len: u64,
     /// Bytes of a torn last line, if the last write was cut.
@@ -114,6 +118,8 @@ pub enum LogLine {
     Decision(Box<DecisionRecord>),
     /// A crew control (pause, resume).
     Control(ControlRecord),
+    /// What became of a timed drop's trigger.
+    Trigger(TriggerRecord),
 }
 
 /// Why a line of the log is not a record or a control line.
@@ -139,14 +145,20 @@ pub fn parse_line(line: &[u8]) -> Result<LogLine, LineError> {
         Ok(rec) => return check_format(rec.format).map(|()| LogLine::Decision(Box::new(rec))),
         Err(e) => e,
     };
-    // Control lines are written `{"format":N,"control":...`: that prefix says which
-    // message is the useful one when neither shape fits.
-    let looks_like_control = line
-        .get(..line.len().min(40))
-        .is_some_and(|head| head.windows(10).any(|w| w == b"\"control\":"));
+    // Control and trigger lines are written `{"format":N,"control":...` and
+    // `{"format":N,"trigger":...`: that prefix says which message is the useful one when no
+    // shape fits.
+    let head = line.get(..line.len().min(40)).unwrap_or_default();
+    let starts = |key: &[u8]| head.windows(key.len()).any(|w| w == key);
+    if starts(b"\"trigger\":") {
+        return match serde_json::from_slice::<TriggerRecord>(line) {
+            Ok(t) => check_format(t.format).map(|()| LogLine::Trigger(t)),
+            Err(e) => Err(LineError::Json(e)),
+        };
+    }
     match serde_json::from_slice::<ControlRecord>(line) {
         Ok(c) => check_format(c.format).map(|()| LogLine::Control(c)),
-        Err(e) if looks_like_control => Err(LineError::Json(e)),
+        Err(e) if starts(b"\"control\":") => Err(LineError::Json(e)),
         Err(_) => Err(LineError::Json(decision_err)),
     }
 }
@@ -208,8 +220,9 @@ fn parse_log(path: &Path, bytes: &[u8]) -> Result<LogContents, LogError> {
         .rposition(|b| *b == b'\n')
         .map(|i| i + 1)
         .unwrap_or(0);
-    let mut records = Vec::new();
+    let mut records: Vec<DecisionRecord> = Vec::new();
     let mut controls = Vec::new();
+    let mut triggers = Vec::new();
     let mut order = SeqOrder::default();
     for (i, line) in bytes[..complete_len].split(|b| *b == b'\n').enumerate() {
         if line.is_empty() {
@@ -225,11 +238,19 @@ fn parse_log(path: &Path, bytes: &[u8]) -> Result<LogContents, LogError> {
                 records.push(*rec)
             }
             LogLine::Control(c) => controls.push(c),
+            LogLine::Trigger(t) => {
+                // Its record is one of the last few (seq only increases).
+                if let Some(rec) = records.iter_mut().rev().find(|r| r.seq == t.seq) {
+                    t.apply_to(rec);
+                }
+                triggers.push(t);
+            }
         }
     }
     Ok(LogContents {
         records,
         controls,
+        triggers,
         complete_len: complete_len as u64,
         torn_tail_bytes: (bytes.len() - complete_len) as u64,
     })
@@ -247,6 +268,12 @@ pub struct LogReader {
     order: SeqOrder,
     /// A line over [`MAX_LINE_BYTES`] was met: the stream ends after its error.
     overlong: bool,
+    /// Records held until their timed drops' trigger lines are read.
+    held: Reconciler,
+    /// The lines ran out: the held records are given out as they are.
+    ended: bool,
+    /// An error met while records were held, given out after them.
+    failed: Option<LogError>,
 }
 
 /// The longest line [`LogReader`] reads (`rgs replay`, `rgs.read_log`; bytes, newline
@@ -295,6 +322,9 @@ impl LogReader {
             buf: Vec::with_capacity(1 << 14),
             order: SeqOrder::default(),
             overlong: false,
+            held: Reconciler::default(),
+            ended: false,
+            failed: None,
         })
     }
 }
@@ -359,16 +389,34 @@ impl LogReader {
     }
 }
 
-/// The frame-set records (crew controls are skipped: [`LogReader::next_line`] gives them).
+/// The frame-set records, each with its timed drops' trigger lines folded in, as
+/// [`read_log`] gives them (crew controls and trigger lines themselves are skipped:
+/// [`LogReader::next_line`] gives them). A record whose trigger is still scheduled waits
+/// for its trigger line, the records after it with it.
 impl Iterator for LogReader {
     type Item = Result<DecisionRecord, LogError>;
 
     fn next(&mut self) -> Option<Self::Item> {
         loop {
-            match self.next_line()? {
-                Ok(LogLine::Decision(rec)) => return Some(Ok(*rec)),
-                Ok(LogLine::Control(_)) => continue,
-                Err(e) => return Some(Err(e)),
+            if let Some(rec) = self.held.ready() {
+                return Some(Ok(rec));
+            }
+            if self.ended || self.failed.is_some() {
+                // The held records first, as they are, then the error (reading goes on
+                // after it, as it did before any record was held).
+                if let Some(rec) = self.held.flush() {
+                    return Some(Ok(rec));
+                }
+                return self.failed.take().map(Err);
+            }
+            match self.next_line() {
+                Some(Ok(LogLine::Decision(rec))) => self.held.record(*rec),
+                Some(Ok(LogLine::Control(_))) => {}
+                Some(Ok(LogLine::Trigger(t))) => {
+                    self.held.trigger(&t);
+                }
+                Some(Err(e)) => self.failed = Some(e),
+                None => self.ended = true,
             }
         }
     }
@@ -393,6 +441,26 @@ pub struct Resumed {
     /// The crew's pause still in force (the log's last control was a pause): a resumed run
     /// keeps holding the drops until the crew resumes.
     pub paused: Option<ControlRecord>,
+    /// Timed drops the log says were scheduled and never sent, refused or cancelled (the
+    /// run was killed before their time): `(seq, dispenser, due_ms)`. A resumed run cancels
+    /// them ([`DecisionLog::append_trigger`]) and never sends them.
+    pub unsent: Vec<(u64, String, i64)>,
+}
+
+fn unsent(records: &[DecisionRecord]) -> Vec<(u64, String, i64)> {
+    records
+        .iter()
+        .filter(|r| awaits_trigger(r))
+        .flat_map(|r| {
+            r.actuation
+                .iter()
+                .filter(|a| a.outcome == crate::trigger::SCHEDULED_OUTCOME)
+                .map(|a| {
+                    let due = a.schedule.as_ref().map_or(0, |s| s.due_ms);
+                    (r.seq, a.dispenser.clone(), due)
+                })
+        })
+        .collect()
 }
 
 impl DecisionLog {
@@ -445,6 +513,7 @@ impl DecisionLog {
             records: contents.records.len() as u64,
             dropped_torn_bytes: contents.torn_tail_bytes,
             paused: paused_after(&contents.controls).cloned(),
+            unsent: unsent(&contents.records),
         });
         Ok((
             DecisionLog {
@@ -491,6 +560,12 @@ impl DecisionLog {
         };
         self.write_line(&rec, self.next_seq)?;
         Ok(rec)
+    }
+
+    /// Appends a trigger line (what became of a timed drop) and makes it durable before
+    /// returning.
+    pub fn append_trigger(&mut self, t: &TriggerRecord) -> Result<(), LogError> {
+        self.write_line(t, t.seq)
     }
 
     /// One line, written and synced (`seq` names it in an error).

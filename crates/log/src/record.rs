@@ -83,6 +83,13 @@ pub struct DecisionRecord {
     /// known, else the profile's fixed one.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub budget_ms: Option<f64>,
+    /// The boat's speed and course over ground at the set's time, from the GPS, when fresh.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub motion: Option<Motion>,
+    /// This machine's clock minus GPS time (ms), from the newest fix: past 1 s the run warns,
+    /// as frame times, GPS placement and timed drops disagree by that much.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gps_clock_offset_ms: Option<f64>,
 }
 
 /// A GPS fix (WGS 84 degrees).
@@ -317,14 +324,17 @@ pub struct SideDecision {
 }
 
 /// What one dispenser did for this frame set.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Actuation {
     /// The dispenser's side (`boat` with unified fusion).
     pub dispenser: String,
     /// True when a drop was triggered and the trigger was sent.
     pub triggered: bool,
-    /// Why (or why not): `deployed`, `no-deploy`, `too-close`, `empty`, `sink-failed`, ...
+    /// Why (or why not): `deployed`, `no-deploy`, `too-close`, `empty`, `late`, `depth`,
+    /// `paused`, `stopping`, `sink-failed`; for a timed drop `scheduled` when written, then
+    /// (folded in from its trigger line by every reader) `deployed`, `sink-failed` or
+    /// `cancelled`.
     pub outcome: String,
     /// Devices left after this set.
     pub inventory_left: u32,
@@ -335,6 +345,75 @@ pub struct Actuation {
     /// The controller sent no `ack` within `ack_timeout_ms` (the trigger was sent).
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub ack_missing: bool,
+    /// A timed drop (`dispenser.offset_m`): when its trigger is due, from what, and where
+    /// the device should land.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub schedule: Option<Schedule>,
+    /// When the trigger was sent, ms since the Unix epoch.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sent_ms: Option<i64>,
+    /// Why a timed drop was cancelled or failed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reason: Option<String>,
+}
+
+/// What a frame set's capture time was taken from, for a schedule.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "kebab-case")]
+pub enum TimeBasis {
+    /// The frames' own times (corrected by `cameras[].clock_offset_ms`), which are on this
+    /// machine's clock.
+    Capture,
+    /// When the runtime had the frame set: the frames carry no time, or one not on this
+    /// machine's clock (an archive, a camera whose clock is not set).
+    Arrival,
+}
+
+/// Where the speed used for a schedule came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "kebab-case")]
+pub enum SpeedSource {
+    /// Speed over ground from the GPS (`RMC`), fresh at the set's time.
+    Gps,
+    /// The profile's `vessel.speed_mps`.
+    Profile,
+}
+
+/// When a dispenser is over the decided spot, and so when its trigger is sent.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Schedule {
+    /// When the trigger is to be sent, ms since the Unix epoch: capture time +
+    /// `offset_m.along` / speed - `lead_ms`.
+    pub due_ms: i64,
+    /// The capture time it counts from, ms since the Unix epoch.
+    pub capture_ms: i64,
+    /// What the capture time was taken from.
+    pub basis: TimeBasis,
+    /// Speed over ground used, m/s.
+    pub speed_mps: f64,
+    /// Where that speed came from.
+    pub speed_source: SpeedSource,
+    /// Where the device should land: the decided spot, moved `offset_m.across` outboard of
+    /// the track when the course is known; absent without a position.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub landing: Option<Gps>,
+    /// ms the decision was ready after `due_ms` (the moment had passed), when it was.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub late_by_ms: Option<f64>,
+}
+
+/// The boat's motion at a frame set's time, from the GPS (`RMC`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Motion {
+    /// Speed over ground, m/s.
+    pub sog_mps: f64,
+    /// Course over ground, degrees true, when the receiver gives one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cog_deg: Option<f64>,
+    /// |set time - the sentence's time|, ms.
+    pub age_ms: u64,
 }
 
 /// Hashes of what produced the record.
@@ -400,28 +479,4 @@ impl StageLatency {
             ("total", self.total),
         ]
     }
-}
-
-/// One line of the log, for its schema: a frame set's record or a crew control.
-#[derive(JsonSchema)]
-#[serde(untagged)]
-#[schemars(title = "RGS decision log line")]
-#[allow(dead_code)]
-enum LogLineSchema {
-    /// A frame set's record.
-    Decision(Box<DecisionRecord>),
-    /// A crew control (pause, resume of actuation).
-    Control(crate::control::ControlRecord),
-}
-
-/// The JSON Schema of one log line (a frame-set record or a crew control).
-pub fn record_schema() -> serde_json::Value {
-    schemars::schema_for!(LogLineSchema).to_value()
-}
-
-/// The schema as the pretty-printed text that is committed in `schemas/`.
-pub fn record_schema_text() -> String {
-    let mut s = serde_json::to_string_pretty(&record_schema()).unwrap_or_default();
-    s.push('\n');
-    s
 }

@@ -19,6 +19,74 @@ pub struct Dispenser {
     /// Where triggers are sent.
     #[serde(default)]
     pub trigger: TriggerSink,
+    /// Where the dispenser sits from its cameras' view centre (m): `along` aft of it, along
+    /// the track, and `across` outboard (away from the centreline; with unified fusion,
+    /// towards starboard). With it a deploy decision is a timed drop: the trigger is sent
+    /// when the dispenser is over the decided spot, at capture time + `along` / speed -
+    /// `lead_ms` (speed over ground from the GPS when fresh, else `vessel.speed_mps`); a
+    /// moment already past is late (`vessel.on_late`). Without it the trigger is sent as
+    /// soon as the decision is made.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub offset_m: Option<DispenserOffset>,
+    /// The actuator's own delay (ms) from receiving a trigger to releasing the device: the
+    /// trigger goes out this much earlier (a timed drop only).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub lead_ms: u32,
+}
+
+fn is_zero(v: &u32) -> bool {
+    *v == 0
+}
+
+/// A dispenser's place relative to its cameras' view centre, metres.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct DispenserOffset {
+    /// Aft of the view centre along the track (>= 0: a dispenser ahead of the camera passes
+    /// a spot before it is seen).
+    pub along: NonNegative,
+    /// Outboard of the view centre across the track (negative: inboard). Moves where the
+    /// device lands, not when.
+    #[serde(default)]
+    pub across: AcrossMetres,
+}
+
+/// A finite distance across the track, metres, either way (at most 100 m).
+#[derive(Debug, Clone, Copy, PartialEq, PartialOrd, Default, Serialize, Deserialize)]
+#[serde(try_from = "f64", into = "f64")]
+pub struct AcrossMetres(f64);
+
+impl AcrossMetres {
+    /// The value.
+    pub fn get(self) -> f64 {
+        self.0
+    }
+}
+
+impl TryFrom<f64> for AcrossMetres {
+    type Error = crate::newtypes::ValueError;
+    fn try_from(v: f64) -> Result<Self, Self::Error> {
+        if v.is_finite() && v.abs() <= 100.0 {
+            Ok(AcrossMetres(v))
+        } else {
+            Err(crate::newtypes::ValueError::AcrossOutOfRange(v))
+        }
+    }
+}
+
+impl From<AcrossMetres> for f64 {
+    fn from(v: AcrossMetres) -> f64 {
+        v.0
+    }
+}
+
+impl JsonSchema for AcrossMetres {
+    fn schema_name() -> std::borrow::Cow<'static, str> {
+        "AcrossMetres".into()
+    }
+    fn json_schema(_: &mut schemars::SchemaGenerator) -> schemars::Schema {
+        schemars::json_schema!({ "type": "number", "minimum": -100, "maximum": 100 })
+    }
 }
 
 /// Behaviour once a dispenser is empty.

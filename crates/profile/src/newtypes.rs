@@ -105,6 +105,9 @@ pub enum ValueError {
     /// A [`FixAgeMs`] outside 1 to [`FixAgeMs::MAX`].
     #[error("must be from 1 to {} ms, got {}", FixAgeMs::MAX, .0)]
     FixAgeOutOfRange(u64),
+    /// A dispenser's `offset_m.across` that is not a finite number within 100 m either way.
+    #[error("must be a distance from -100 to 100 m, got {0}")]
+    AcrossOutOfRange(f64),
 }
 
 macro_rules! schema_impl {

@@ -60,6 +60,9 @@ pub enum RunError {
     /// The trigger sink could not be opened.
     #[error("dispenser.trigger: {0}")]
     Sink(#[from] sink::SinkError),
+    /// The thread that sends timed drops at their moment could not start.
+    #[error("dispenser: the trigger timer could not start: {0}")]
+    Timer(#[source] std::io::Error),
     /// The disk (or the quota) is full: writing `path` failed for lack of space.
     #[error("the disk is full: {what} {path}: {message}")]
     DiskFull {

@@ -68,7 +68,13 @@ pub struct Position {
     depth_known: Option<bool>,
     lost: Option<bool>,
     reported: [Reported; 5],
+    /// The clock offset last warned about (ms), and when.
+    clock_warned: Option<(f64, Instant)>,
 }
+
+/// Past this |system clock - GPS time| (ms) the run warns: frame times, GPS placement and
+/// timed drops disagree by that much.
+pub const CLOCK_OFFSET_WARN_MS: f64 = 1000.0;
 
 impl Position {
     /// Starts the profile's position source (its socket or serial device is opened here, so
@@ -86,6 +92,7 @@ impl Position {
             depth_known: None,
             lost: None,
             reported: [Reported::default(); 5],
+            clock_warned: None,
         })
     }
 
@@ -157,6 +164,48 @@ impl Position {
             self.depth_known = Some(at.is_some());
         }
         at.map(|d| (d.depth_m, d.age_ms))
+    }
+
+    /// The boat's speed and course over ground at `timestamp_ms` (else now), from the `RMC`
+    /// nearest that time, when it is within `max_fix_age_ms` of it.
+    pub fn motion(&self, timestamp_ms: Option<i64>) -> Option<rgs_log::Motion> {
+        let t = timestamp_ms.unwrap_or_else(rgs_gps::now_ms);
+        let (m, age_ms) = self.source.motion().at(t, self.max_age_ms)?;
+        Some(rgs_log::Motion {
+            sog_mps: m.sog_mps,
+            cog_deg: m.cog_deg,
+            age_ms,
+        })
+    }
+
+    /// This machine's clock minus GPS time (ms), from the newest fix (its arrival less its
+    /// time); warned about past [`CLOCK_OFFSET_WARN_MS`], again when it moves by more than
+    /// that or after [`REPORT_EVERY`] x 30.
+    pub fn clock_offset(&mut self, seq: u64) -> Option<f64> {
+        let f = self.source.status().last_fix?;
+        let offset = (f.received_ms - f.time_ms) as f64;
+        if offset.abs() > CLOCK_OFFSET_WARN_MS {
+            let again = self.clock_warned.is_none_or(|(o, at)| {
+                (o - offset).abs() > CLOCK_OFFSET_WARN_MS || at.elapsed() > REPORT_EVERY * 30
+            });
+            if again {
+                tracing::warn!(
+                    seq,
+                    offset_ms = offset,
+                    "this machine's clock is {:.1} s {} GPS time: frame times, GPS placement and timed drops are off by as much (set the clock from the GPS, e.g. chrony with a GPS source)",
+                    offset.abs() / 1000.0,
+                    if offset > 0.0 { "ahead of" } else { "behind" }
+                );
+                self.clock_warned = Some((offset, Instant::now()));
+            }
+        } else if self.clock_warned.take().is_some() {
+            tracing::info!(
+                seq,
+                offset_ms = offset,
+                "this machine's clock agrees with GPS time again"
+            );
+        }
+        Some(offset)
     }
 
     /// Logs what the source refused since the last line of each kind, rate-limited.

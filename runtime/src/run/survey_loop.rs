@@ -7,13 +7,17 @@ use super::products::{write_overlay, write_products};
 use super::service::Notifier;
 use super::sources::Sets;
 use super::{OutputPaths, RunError, RunOptions, Survey};
+use rgs_dispense::schedule::{Fired, Hooks};
 use rgs_dispense::sink::Sink;
 use rgs_engine::actuate::STOPPING_OUTCOME;
 use rgs_engine::analyse::{
     AnalysisFault, CameraFrame, SetFrame, analyse_set, analyse_set_with, camera_sides,
 };
 use rgs_engine::progress::Progress;
-use rgs_engine::record::{Actuator, SetInfo, decide_set};
+use rgs_engine::record::{
+    Actuator, CANCEL_ENDED, CANCEL_PAUSED, CANCEL_RESUMED, CANCEL_STOPPING, MAX_FINISH_WAIT,
+    SetInfo, decide_set,
+};
 use rgs_engine::summary::RunSummary;
 use rgs_frames::{Frame, FrameSet};
 use rgs_infer::{Pipeline, PipelineOptions};
@@ -45,6 +49,39 @@ fn forget_removed(overlays: &mut Vec<(u64, String)>, removed: Vec<std::path::Pat
         .filter_map(|p| p.file_name().map(|n| n.to_string_lossy().to_string()))
         .collect();
     overlays.retain(|(_, n)| !names.contains(n));
+}
+
+/// The timer thread's hooks: a timed drop due while the crew's pause or a stop signal is in
+/// force is held (cancelled, never sent); each one sent, refused or held gets its trigger
+/// line in the log at once.
+fn timer_hooks(crew: &Arc<CrewLog>, stop: &super::service::Stop) -> Hooks {
+    let (c, s) = (crew.clone(), stop.clone());
+    let hold = move || {
+        if s.requested() {
+            return Some(CANCEL_STOPPING.to_string());
+        }
+        c.lock().paused.as_ref().map(|_| CANCEL_PAUSED.to_string())
+    };
+    let c = crew.clone();
+    let on_fired = move |f: &Fired| {
+        let line = rgs_engine::timed::fired_record(f);
+        if let Err(e) = c.lock().log.append_trigger(&line) {
+            tracing::error!(seq = line.seq, dispenser = %line.dispenser, error = %e, "the trigger line could not be written to the decision log");
+        }
+    };
+    Hooks {
+        on_fired: Some(Box::new(on_fired)),
+        hold: Some(Box::new(hold)),
+    }
+}
+
+/// Writes trigger lines (cancelled timed drops) to the log.
+fn append_triggers(crew: &CrewLog, lines: &[TriggerRecord]) -> Result<(), RunError> {
+    let mut g = crew.lock();
+    for t in lines {
+        g.log.append_trigger(t)?;
+    }
+    Ok(())
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -120,7 +157,20 @@ impl Survey {
             .as_ref()
             .map(super::position::Position::start)
             .transpose()?;
-        let mut actuator = Actuator::new(&self.plan, &earlier, sink);
+        let mut actuator = Actuator::new(&self.plan, &earlier, sink, timer_hooks(&crew, stop))
+            .map_err(RunError::Timer)?;
+        if let Some(r) = &resumed {
+            // A trigger scheduled before the cut and never sent stays unsent.
+            let cancelled: Vec<TriggerRecord> = r
+                .unsent
+                .iter()
+                .map(|(seq, d, due)| {
+                    tracing::warn!(seq, dispenser = %d, "a timed drop of the cut run was never sent: cancelled, not sent now");
+                    rgs_engine::timed::cancelled_record(*seq, d, *due, CANCEL_RESUMED)
+                })
+                .collect();
+            append_triggers(&crew, &cancelled)?;
+        }
         let mut summary = RunSummary {
             resumed: earlier.len() as u64,
             provider: self.provider(),
@@ -197,6 +247,7 @@ impl Survey {
             }
             summary.dropped_sets += arrived.dropped_before;
             let t0 = Instant::now();
+            let at_arrival = arrived.at;
             let overlays_before = overlays.len();
             let (mut rec, frames) = self.frame_set(
                 seq,
@@ -221,7 +272,13 @@ impl Survey {
                 } else {
                     crew.paused.as_ref().map(|_| PAUSED_OUTCOME)
                 };
-                actuator.apply_held(&mut rec, &mut summary, held);
+                actuator.settle(&mut summary);
+                if held == Some(PAUSED_OUTCOME) && actuator.waiting() > 0 {
+                    for t in actuator.cancel(CANCEL_PAUSED, &mut summary) {
+                        crew.log.append_trigger(&t)?;
+                    }
+                }
+                actuator.apply_held(&mut rec, &mut summary, held, Some(at_arrival));
                 rec.latency_ms.record = last_record_ms;
                 rec.written_at_ms = rgs_engine::record::now_ms();
                 let tr = Instant::now();
@@ -275,6 +332,18 @@ impl Survey {
         }
         if stop.requested() {
             summary.stopped_by = Some(stop.cause().to_string());
+        }
+        // Timed drops still queued: sent at their moment when the frames ran out, cancelled
+        // (and never sent) when a signal, the crew's pause or a full disk ended the run.
+        let cancelled = if summary.disk_full.is_some() {
+            actuator.cancel(CANCEL_ENDED, &mut summary)
+        } else if stop.requested() {
+            actuator.cancel(CANCEL_STOPPING, &mut summary)
+        } else {
+            actuator.finish(MAX_FINISH_WAIT, CANCEL_ENDED, &mut summary)
+        };
+        if summary.disk_full.is_none() {
+            append_triggers(&crew, &cancelled)?;
         }
         let status = match (&summary.stopped_by, &summary.disk_full) {
             (_, Some(why)) => why.clone(),
@@ -396,8 +465,10 @@ impl Survey {
         }
         let frames = std::mem::take(&mut analysed.frames);
         let provider = self.provider();
-        let mut info = SetInfo::of(seq, set, arrived.dropped_before);
+        let mut info = SetInfo::of(seq, set, arrived.dropped_before).correct_clocks(&self.plan);
         if let Some(p) = position {
+            info.motion = p.motion(info.timestamp_ms);
+            info.gps_clock_offset_ms = p.clock_offset(seq);
             if let Some((gps, fix)) = p.locate(info.seq, info.timestamp_ms, info.gps.is_some()) {
                 info.gps = Some(gps);
                 info.gps_fix = Some(fix);
