@@ -87,6 +87,9 @@ enum Command {
     /// Inspect ONNX models.
     #[command(after_help = "More: docs/models.md (the model contract).")]
     Model(commands::model::ModelArgs),
+    /// Offload a survey folder to object storage (S3) or a folder, verified by sha256.
+    #[command(after_help = "More: docs/operators.md (after the survey).")]
+    Sync(commands::sync::SyncArgs),
     /// Inspect, test and scaffold decision policy plugins.
     #[command(subcommand, after_help = "More: docs/plugins.md.")]
     Plugin(commands::plugin::PluginCmd),
@@ -133,6 +136,7 @@ fn main() -> ExitCode {
         Command::Doctor(a) => commands::doctor::run(a),
         Command::Model(a) => commands::model::run(a, None),
         Command::Plugin(c) => commands::plugin::run(c),
+        Command::Sync(a) => commands::sync::run(a),
     };
     match result {
         Ok(code) => code,

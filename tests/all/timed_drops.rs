@@ -4,7 +4,9 @@
 //! the triggers still queued (logged, never sent); after a kill -9, `--resume` cancels the
 //! one the cut run left queued and never sends it.
 
-use crate::common::fixtures::{LiveRun, Setup, live_frames, make_model, one_camera, run_py, write_profile};
+use crate::common::fixtures::{
+    LiveRun, Setup, live_frames, make_model, one_camera, run_py, write_profile,
+};
 use std::net::UdpSocket;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -101,7 +103,9 @@ fn drop_in(src: &Path, frames: &Path, at_ms: i64) {
 fn wait_records(log: &Path, n: usize) -> Vec<rgs_log::DecisionRecord> {
     let t = Instant::now();
     loop {
-        let recs = rgs_log::read_log(log).map(|c| c.records).unwrap_or_default();
+        let recs = rgs_log::read_log(log)
+            .map(|c| c.records)
+            .unwrap_or_default();
         if recs.len() >= n {
             return recs;
         }
@@ -152,7 +156,10 @@ fn triggers_go_out_when_the_dispenser_is_over_the_spot_and_queued_ones_are_cance
     let first = wait_records(&log, 1);
     let late = &first[0].actuation[0];
     assert_eq!(late.outcome, "late", "{late:?}");
-    let s = late.schedule.as_ref().expect("a late drop keeps its schedule");
+    let s = late
+        .schedule
+        .as_ref()
+        .expect("a late drop keeps its schedule");
     assert!(s.late_by_ms.is_some_and(|l| l > 3_000.0), "{s:?}");
     // Frames 2..=6 captured 900 ms apart from 1.5 s ahead, each dropped in at its time.
     let t0 = now_ms() + 1_500;
@@ -169,9 +176,18 @@ fn triggers_go_out_when_the_dispenser_is_over_the_spot_and_queued_ones_are_cance
     let contents = rgs_log::read_log(&log).expect("log");
     let recs = &contents.records;
     assert_eq!(recs.len(), 6);
-    let expected: Vec<u64> = (2..7).filter(|i| deploys(*i)).map(|i| i as u64 - 1).collect();
-    let seqs: Vec<u64> = got.iter().map(|(_, v)| v["seq"].as_u64().expect("seq")).collect();
-    assert_eq!(seqs, expected, "one trigger per deploying set, none for the late one");
+    let expected: Vec<u64> = (2..7)
+        .filter(|i| deploys(*i))
+        .map(|i| i as u64 - 1)
+        .collect();
+    let seqs: Vec<u64> = got
+        .iter()
+        .map(|(_, v)| v["seq"].as_u64().expect("seq"))
+        .collect();
+    assert_eq!(
+        seqs, expected,
+        "one trigger per deploying set, none for the late one"
+    );
     let mut offsets = Vec::new();
     for (arrived, v) in &got {
         let seq = v["seq"].as_u64().expect("seq") as usize;
@@ -179,19 +195,34 @@ fn triggers_go_out_when_the_dispenser_is_over_the_spot_and_queued_ones_are_cance
         let a = &rec.actuation[0];
         let s = a.schedule.as_ref().expect("schedule");
         let capture = times[seq - 1];
-        assert_eq!(rec.timestamp_ms, Some(capture), "the EXIF time is the set's");
+        assert_eq!(
+            rec.timestamp_ms,
+            Some(capture),
+            "the EXIF time is the set's"
+        );
         assert_eq!(s.capture_ms, capture);
         assert_eq!(s.basis, rgs_log::TimeBasis::Capture, "{s:?}");
         assert_eq!(s.speed_source, rgs_log::SpeedSource::Profile);
         assert_eq!(s.due_ms, capture + DUE_AFTER_MS, "{s:?}");
-        assert_eq!(v["due_ms"].as_i64(), Some(s.due_ms), "the trigger carries its time");
-        assert_eq!(a.outcome, "deployed", "folded in from its trigger line: {a:?}");
+        assert_eq!(
+            v["due_ms"].as_i64(),
+            Some(s.due_ms),
+            "the trigger carries its time"
+        );
+        assert_eq!(
+            a.outcome, "deployed",
+            "folded in from its trigger line: {a:?}"
+        );
         assert!(a.triggered);
         let sent = a.sent_ms.expect("sent_ms");
         assert!(sent >= s.due_ms, "sent at {sent}, due {}", s.due_ms);
         offsets.push(arrived - s.due_ms);
     }
-    let worst = offsets.iter().map(|o| o.abs()).max().expect("some triggers");
+    let worst = offsets
+        .iter()
+        .map(|o| o.abs())
+        .max()
+        .expect("some triggers");
     eprintln!("timed drops: trigger arrival - due time (ms): {offsets:?}");
     assert!(worst < 400, "triggers {offsets:?} ms off their moment");
     assert_eq!(
@@ -223,16 +254,26 @@ fn triggers_go_out_when_the_dispenser_is_over_the_spot_and_queued_ones_are_cance
     stamp(&made[7..8], &[now_ms()]);
     drop_in(&made[7], &frames, 0);
     let recs = wait_records(&log2, 1);
-    assert_eq!(recs[0].actuation[0].outcome, "scheduled", "{:?}", recs[0].actuation);
+    assert_eq!(
+        recs[0].actuation[0].outcome, "scheduled",
+        "{:?}",
+        recs[0].actuation
+    );
     let (status, stderr) = run.signal("TERM");
-    assert!(status.success(), "a stop signal ends the run cleanly: {stderr}");
+    assert!(
+        status.success(),
+        "a stop signal ends the run cleanly: {stderr}"
+    );
     let got = receiver.stop(Duration::from_millis(4_500));
     assert!(got.is_empty(), "a cancelled trigger is never sent: {got:?}");
     let c = rgs_log::read_log(&log2).expect("log");
     assert_eq!(c.records[0].actuation[0].outcome, "cancelled");
     let t = &c.triggers[0];
     assert_eq!(t.trigger, rgs_log::TriggerEvent::Cancelled);
-    assert!(t.reason.as_deref().is_some_and(|r| r.contains("stopped")), "{t:?}");
+    assert!(
+        t.reason.as_deref().is_some_and(|r| r.contains("stopped")),
+        "{t:?}"
+    );
     assert!(stderr.contains("timed drop cancelled"), "{stderr}");
 
     // 3. kill -9 with a trigger queued, then --resume: the old trigger is cancelled, not sent.
@@ -269,9 +310,16 @@ fn triggers_go_out_when_the_dispenser_is_over_the_spot_and_queued_ones_are_cance
     let stderr = String::from_utf8_lossy(&resumed.stderr);
     assert!(resumed.status.success(), "{stderr}");
     let got = receiver.stop(Duration::from_millis(4_500));
-    assert!(got.is_empty(), "--resume never sends an old trigger: {got:?}");
+    assert!(
+        got.is_empty(),
+        "--resume never sends an old trigger: {got:?}"
+    );
     let c = rgs_log::read_log(&log3).expect("log");
-    assert_eq!(c.records[0].actuation[0].outcome, "cancelled", "{:?}", c.records[0]);
+    assert_eq!(
+        c.records[0].actuation[0].outcome, "cancelled",
+        "{:?}",
+        c.records[0]
+    );
     assert!(
         c.triggers[0]
             .reason

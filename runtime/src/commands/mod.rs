@@ -6,9 +6,11 @@ pub mod doctor;
 pub mod eval;
 pub mod model;
 pub mod plugin;
+pub mod plugin_registry;
 pub mod replay;
 pub mod run;
 pub mod schema;
+pub mod sync;
 pub mod validate;
 
 use anyhow::Result;
