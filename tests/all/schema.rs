@@ -85,21 +85,39 @@ fn check_jsonschema(files: &[PathBuf]) -> Vec<(PathBuf, bool, String)> {
         "check-jsonschema is not installed in the project venv ({}): run `cargo xtask setup`",
         exe.display()
     );
+    // One process for every file (a Python start per file cost a minute of CI): its JSON
+    // report names the file of each error.
+    let out = Command::new(&exe)
+        .arg("--schemafile")
+        .arg(&schema)
+        .args(["-o", "JSON"])
+        .args(files)
+        .output()
+        .expect("check-jsonschema runs");
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
+        panic!(
+            "check-jsonschema's JSON report: {e}\n{}{}",
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        )
+    });
+    let of = |key: &str, f: &Path| -> Vec<String> {
+        report[key]
+            .as_array()
+            .map(|v| {
+                v.iter()
+                    .filter(|e| e["filename"].as_str().is_some_and(|n| Path::new(n) == f))
+                    .map(|e| e.to_string())
+                    .collect()
+            })
+            .unwrap_or_default()
+    };
     files
         .iter()
         .map(|f| {
-            let out = Command::new(&exe)
-                .arg("--schemafile")
-                .arg(&schema)
-                .arg(f)
-                .output()
-                .expect("check-jsonschema runs");
-            let text = format!(
-                "{}{}",
-                String::from_utf8_lossy(&out.stdout),
-                String::from_utf8_lossy(&out.stderr)
-            );
-            (f.clone(), out.status.success(), text)
+            let mut found = of("errors", f);
+            found.extend(of("parse_errors", f));
+            (f.clone(), found.is_empty(), found.join("\n"))
         })
         .collect()
 }
