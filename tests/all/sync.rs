@@ -255,6 +255,30 @@ fn a_survey_goes_up_once_verified_resumes_after_a_kill_and_prunes_what_was_verif
         String::from_utf8_lossy(&out.stderr)
     );
 
+    // The synced log is read straight from its URI, and decides as the local one.
+    let mut cmd = rgs();
+    cmd.args([
+        "replay",
+        "--check",
+        "--json",
+        "--progress",
+        "never",
+        "--profile",
+        &profile_arg,
+    ])
+    .arg(format!("{to}/survey-0612/decisions.jsonl"))
+    .env("RGS_SYNC_CACHE", tmp.path().join("cache"))
+    .current_dir(repo_root());
+    s3_env(&mut cmd, &moto);
+    let out = cmd.output().expect("rgs replay");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let rep: serde_json::Value = serde_json::from_slice(&out.stdout).expect("replay JSON");
+    assert_eq!(rep["records"], 6, "{rep}");
+
     // 4. An object altered remotely is found.
     let altered = entries
         .iter()

@@ -8,13 +8,17 @@
 //! journal of what was sent and the remote listing); a large file goes up in parts. `verify`
 //! re-reads every remote object and checks its sha256; `prune` deletes local copies of
 //! exactly what was verified, never the decision log of a survey still open ([`verify`]).
+//! A synced decision log is read straight from its URI through a verified local copy
+//! ([`fetch`]).
 
 pub mod dest;
+pub mod fetch;
 pub mod manifest;
 pub mod upload;
 pub mod verify;
 
 pub use dest::{Destination, DestinationError};
+pub use fetch::{cache_dir, fetch, is_uri};
 pub use manifest::{Asset, Entry, Manifest};
 pub use upload::{AssetBytes, SyncOptions, SyncReport, sync};
 pub use verify::{PruneReport, VerifyReport, prune, verify};

@@ -69,7 +69,8 @@ pub enum EvalCmd {
         /// optional `top,left,height,width` columns: a window of the photo is the frame);
         /// with `--log`, the CSV of labels for the logged frames.
         input: PathBuf,
-        /// Take the analyses from this decision log instead of running the model.
+        /// Take the analyses from this decision log instead of running the model (a path,
+        /// or a synced survey's `s3://.../decisions.jsonl`).
         #[arg(long)]
         log: Option<PathBuf>,
         /// Folder the CSV's image names are relative to (default: the CSV's folder).
@@ -310,7 +311,7 @@ pub fn run(cmd: &EvalCmd) -> Result<ExitCode> {
             let plan = super::plan_profile(profile)?;
             let prof = &plan.profile;
             let frames = match log {
-                Some(l) => eval::labelled_from_log(l, input)?,
+                Some(l) => eval::labelled_from_log(&super::local_log(l)?, input)?,
                 None => {
                     let sel = eval::CsvSelection {
                         images: images.as_deref(),

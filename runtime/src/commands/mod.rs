@@ -102,6 +102,20 @@ pub fn admitted_profile(path: &Path) -> Result<RunPlan> {
     Ok(plan)
 }
 
+/// A decision log given as a path or as the URI of a synced survey's log (`s3://...`,
+/// `file://...`): the latter is fetched once into the sync cache and checked against its
+/// survey's manifest.
+pub fn local_log(arg: &Path) -> Result<std::path::PathBuf> {
+    let text = arg.to_string_lossy();
+    if !rgs_sync::is_uri(&text) {
+        return Ok(arg.to_path_buf());
+    }
+    let local = rgs_sync::fetch(&text, &rgs_sync::cache_dir())
+        .map_err(|e| anyhow::anyhow!("{text}: {e}"))?;
+    tracing::info!(uri = %text, local = %local.display(), "decision log fetched");
+    Ok(local)
+}
+
 /// The inference configuration of a profile, for commands that take `--profile`.
 pub fn inference_from_profile(path: Option<&Path>) -> Result<Option<rgs_infer::InferenceConfig>> {
     let Some(path) = path else { return Ok(None) };

@@ -8,7 +8,8 @@ use std::process::ExitCode;
 /// Arguments of `rgs replay`.
 #[derive(Debug, clap::Args)]
 pub struct ReplayArgs {
-    /// The recorded decision log.
+    /// The recorded decision log: a path, or a synced survey's (`s3://BUCKET/PREFIX/SURVEY/decisions.jsonl`,
+    /// fetched once and checked against the survey's manifest).
     pub log: PathBuf,
     /// The profile whose policy re-decides.
     #[arg(long, short)]
@@ -32,7 +33,8 @@ pub struct ReplayArgs {
 pub fn run(args: &ReplayArgs) -> Result<ExitCode> {
     let plan = super::plan_profile(&args.profile)?;
     let progress = rgs_engine::progress::Progress::new(args.progress, None, "frame sets");
-    let rep = rgs_engine::replay::replay_with(&args.log, &plan, args.out.as_deref(), &progress)?;
+    let log = super::local_log(&args.log)?;
+    let rep = rgs_engine::replay::replay_with(&log, &plan, args.out.as_deref(), &progress)?;
     progress.finish();
     if args.json {
         println!("{}", serde_json::to_string_pretty(&rep)?);
