@@ -13,6 +13,7 @@ mod eval;
 mod frames;
 mod gps;
 mod layout;
+mod model_pin;
 mod one_door;
 mod plugin_build;
 mod plugin_limits;

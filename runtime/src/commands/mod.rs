@@ -5,6 +5,7 @@ pub mod bench;
 pub mod doctor;
 pub mod eval;
 pub mod model;
+pub mod model_pin;
 pub mod plugin;
 pub mod plugin_registry;
 pub mod replay;

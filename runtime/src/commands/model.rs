@@ -19,6 +19,9 @@ pub struct ModelArgs {
 pub enum ModelCommand {
     /// Prints the model's inputs, outputs, metadata and the providers available.
     Inspect(InspectArgs),
+    /// Writes a new profile that runs this model instead of the profile's own (path and
+    /// sha256 pinned; the new profile must pass `rgs validate`).
+    Pin(super::model_pin::PinArgs),
 }
 
 /// Arguments of `rgs model inspect`.
@@ -36,7 +39,10 @@ pub struct InspectArgs {
 
 /// Runs `rgs model ...`.
 pub fn run(args: &ModelArgs, cfg_from_profile: Option<InferenceConfig>) -> Result<ExitCode> {
-    let ModelCommand::Inspect(a) = &args.command;
+    let a = match &args.command {
+        ModelCommand::Inspect(a) => a,
+        ModelCommand::Pin(p) => return super::model_pin::run(p),
+    };
     let dylib = a
         .onnxruntime
         .clone()
