@@ -17,16 +17,43 @@ $("client").value = localStorage.getItem("rgs-client") || "";
 function text(id, v) { $(id).textContent = v; }
 function fmt(v, digits) { return v === null || v === undefined ? "–" : Number(v).toFixed(digits); }
 
+// One panel per dispenser's side: its own decision and what became of its drop, both in
+// the big type (the colours of the overlay bands: style.css, `.state-*`).
+function sidePanel(root, s, failSafe) {
+  let el = document.getElementById("side-" + s.dispenser);
+  if (!el) {
+    el = document.createElement("div");
+    el.id = "side-" + s.dispenser;
+    for (const k of ["side-name", "side-decision", "side-outcome", "side-why", "side-detail"]) {
+      const d = document.createElement("div");
+      d.className = k;
+      el.append(d);
+    }
+    root.append(el);
+  }
+  el.className = "side " + (failSafe && !s.deploy ? "fail-safe" : s.deploy ? "deploy" : "no-deploy");
+  const [name, decision, outcome, why, detail] = el.children;
+  name.textContent = s.dispenser.toUpperCase();
+  decision.textContent = failSafe && !s.deploy ? "FAIL-SAFE: NO DEPLOY" : s.deploy ? "DEPLOY" : "NO DEPLOY";
+  outcome.className = "side-outcome state-" + (s.state_key || "unknown");
+  outcome.textContent = s.state_word ? s.state_word.toUpperCase() : "…";
+  outcome.title = s.outcome ? `outcome: ${s.outcome}` : "";
+  why.textContent = s.state_why ? `by ${s.state_why}` : "";
+  const patches = s.deploy_patches === null || s.deploy_patches === undefined ? "" : ` · ${s.deploy_patches} of ${s.patches} deploy patches`;
+  detail.textContent = `score ${fmt(s.score, 2)}${patches}`;
+}
+
 function renderDecision(v) {
   const d = v.decision;
   const box = $("decision-box");
   box.className = "card decision";
-  if (!d) { text("decision", "waiting for the first frame set"); box.classList.add("unknown"); return; }
-  box.classList.add(d.fail_safe ? "fail-safe" : d.deploy ? "deploy" : "no-deploy");
+  if (!d) { text("waiting", "waiting for the first frame set"); box.classList.add("unknown"); return; }
+  text("waiting", "");
   if (d.paused || v.paused) box.classList.add("held");
-  let words = d.fail_safe ? "FAIL-SAFE: NO DEPLOY" : d.deploy ? "DEPLOY" : "NO DEPLOY";
-  if (d.deploy && d.paused) words += " (HELD)";
-  text("decision", words);
+  const root = $("sides");
+  const names = new Set(d.sides.map((s) => "side-" + s.dispenser));
+  for (const el of [...root.children]) if (!names.has(el.id)) el.remove();
+  for (const s of d.sides) sidePanel(root, s, d.fail_safe);
   text("score", fmt(d.score, 2));
   text("alpha", v.alpha === null ? "–" : fmt(v.alpha, 2));
   text("seq", d.seq);
@@ -114,7 +141,7 @@ function rows(tbody, data) {
 }
 
 function renderTables(v) {
-  rows($("dispensers").tBodies[0], v.dispensers.map((d) => [d.name, d.inventory_left, d.drops]));
+  rows($("dispensers").tBodies[0], v.dispensers.map((d) => [d.name, d.inventory_left, d.decided, d.drops, d.late, d.held, d.spacing, d.other]));
   const c = v.counters;
   rows($("counters").tBodies[0], [
     ["frame sets", c.frame_sets], ["deploy decisions", c.deploy_decisions], ["devices dropped", c.drops],
@@ -134,11 +161,16 @@ function renderTables(v) {
   }));
 }
 
+// What was dropped, not only what was decided (the colours of style.css's `.state-*`).
+const STATE_COLOURS = {
+  dropped: "#146e28", scheduled: "#00c8e6", late: "#ffb000", held: "#0d2b8f", spacing: "#ffffff",
+  empty: "#000000", failed: "#e600c8", cancelled: "#505050", other: "#505050", "no-drop": "#8c1414",
+};
 function pointColour(p) {
   if (p.fail_safe) return "#777";
-  if (p.dropped) return "#0a7d2c";
-  if (p.deploy) return "#7fd18b";
-  return "#b00020";
+  if (p.state && STATE_COLOURS[p.state]) return STATE_COLOURS[p.state];
+  if (p.dropped) return STATE_COLOURS.dropped;
+  return p.deploy ? "#7fd18b" : STATE_COLOURS["no-drop"];
 }
 
 function drawTrack() {
@@ -158,8 +190,8 @@ function drawTrack() {
   pts.forEach((p, i) => (i ? ctx.lineTo : ctx.moveTo).call(ctx, X(xs[i]), Y(ys[i])));
   ctx.stroke();
   pts.forEach((p, i) => {
-    ctx.fillStyle = pointColour(p); ctx.beginPath();
-    ctx.arc(X(xs[i]), Y(ys[i]), p.dropped ? 8 : 5, 0, 2 * Math.PI); ctx.fill();
+    ctx.fillStyle = pointColour(p); ctx.strokeStyle = "#000"; ctx.lineWidth = 1.5; ctx.beginPath();
+    ctx.arc(X(xs[i]), Y(ys[i]), p.dropped ? 8 : 5, 0, 2 * Math.PI); ctx.fill(); ctx.stroke();
   });
   const metres = span * 111320;
   ctx.fillStyle = "#000"; ctx.fillText(`${metres.toFixed(0)} m across`, 16, 24);

@@ -25,15 +25,15 @@ pub struct LiveFrame {
     pub cells: Vec<[u32; 4]>,
     /// Argmax class of each patch, row-major.
     pub argmax: Vec<usize>,
-    /// The text written on the frame (decision, score, reason), as on the overlay files.
-    pub banner: String,
+    /// The band written on the frame (its side's decision, what became of its drop, its own
+    /// deploy patches), as on the overlay files.
+    pub banner: overlay::Banner,
 }
 
 /// A camera's latest frame and, once a page asked, its JPEG.
 #[derive(Debug)]
 pub(crate) struct Entry {
     pub(crate) seq: u64,
-    deploy: bool,
     frame: LiveFrame,
     classes: Vec<String>,
     jpeg: OnceLock<Result<Arc<Vec<u8>>, Arc<JpegError>>>,
@@ -61,7 +61,6 @@ impl Entry {
                     cells: &f.cells,
                     patch_classes: &f.argmax,
                     classes: &self.classes,
-                    deploy: self.deploy,
                     banner: &f.banner,
                 };
                 let img = overlay::render(&f.rgb, f.width, f.height, &spec, PAGE_WIDTH)
@@ -95,7 +94,6 @@ impl Latest {
                 frame.camera.clone(),
                 Arc::new(Entry {
                     seq: rec.seq,
-                    deploy: rec.decision.deploy,
                     frame,
                     classes: classes.clone(),
                     jpeg: OnceLock::new(),

@@ -4,6 +4,7 @@
 
 use crate::ConsoleConfig;
 use rgs_log::{ControlRecord, DecisionRecord, StageLatency};
+use rgs_overlay::{DropState, sides};
 use serde::Serialize;
 use std::collections::{BTreeMap, VecDeque};
 use std::sync::Arc;
@@ -25,6 +26,10 @@ pub struct TrackPoint {
     pub deploy: bool,
     /// A device was dropped.
     pub dropped: bool,
+    /// What became of the set's drops, the most telling of its dispensers'
+    /// ([`rgs_overlay::sides::track_state`]): `dropped`, `late`, `held`, `spacing`, ...,
+    /// `no-drop`.
+    pub state: Option<&'static str>,
     /// The fail-safe decision was taken.
     pub fail_safe: bool,
     /// Fraction of patches classified coral.
@@ -69,6 +74,66 @@ struct Decision {
     written_at_ms: u64,
     /// What the actuating policy logged on this set (WIT 1.1), `LEVEL: message`.
     log: Vec<String>,
+    /// Each dispenser's side: its own decision and what became of its drop (one, `boat`,
+    /// with unified fusion).
+    sides: Vec<SideOut>,
+}
+
+/// One dispenser's side on the latest frame set.
+#[derive(Debug, Clone, Serialize)]
+struct SideOut {
+    dispenser: String,
+    deploy: bool,
+    score: f32,
+    /// The operator's word and why, `held (crew pause)`; absent while not known.
+    state: Option<String>,
+    /// The word alone, `held` (the page writes it as large as the decision).
+    state_word: Option<String>,
+    /// Why it was held: `crew pause`, `stop signal`, `depth`, `boat stationary`.
+    state_why: Option<&'static str>,
+    /// Its CSS class: `dropped`, `late`, `held`, `spacing`, ..., `no-drop`, `other`.
+    state_key: Option<&'static str>,
+    /// The outcome as the record writes it.
+    outcome: Option<String>,
+    /// Deploy patches of the side's cameras (all cameras for the boat), when known.
+    deploy_patches: Option<usize>,
+    /// Patches of the side's cameras.
+    patches: usize,
+}
+
+fn side_outs(rec: &DecisionRecord) -> Vec<SideOut> {
+    let cams: Vec<sides::CameraView> = rec
+        .analysis
+        .iter()
+        .flat_map(|a| a.cameras.iter())
+        .map(|c| sides::camera(rec, &c.id))
+        .collect();
+    sides::sides(rec)
+        .into_iter()
+        .map(|v| {
+            let own: Vec<_> = cams
+                .iter()
+                .filter(|c| c.view.dispenser == v.dispenser)
+                .collect();
+            let state = v.state_or_decided();
+            SideOut {
+                deploy_patches: own
+                    .iter()
+                    .map(|c| c.deploy_patches)
+                    .sum::<Option<usize>>()
+                    .filter(|_| !own.is_empty()),
+                patches: own.iter().map(|c| c.patches).sum(),
+                state: state.as_ref().map(DropState::label),
+                state_word: state.as_ref().map(|s| s.word().to_string()),
+                state_why: state.as_ref().and_then(DropState::why),
+                state_key: state.as_ref().map(DropState::key),
+                outcome: v.outcome,
+                dispenser: v.dispenser,
+                deploy: v.deploy,
+                score: v.score,
+            }
+        })
+        .collect()
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -83,7 +148,16 @@ struct Camera {
 struct Dispenser {
     name: String,
     inventory_left: u32,
+    /// Frame sets its side decided to deploy on.
+    decided: u64,
     drops: u64,
+    late: u64,
+    /// Held by the crew's pause, a stop signal, the depth or a boat making no way.
+    held: u64,
+    /// Kept back for `min_spacing_m`.
+    spacing: u64,
+    /// Empty, refused by the sink, cancelled, or an outcome this build does not know.
+    other: u64,
 }
 
 #[derive(Debug, Clone, Serialize, Default)]
@@ -214,6 +288,7 @@ impl Live {
                     (d.log_dropped > 0).then(|| format!("({} more lines dropped)", d.log_dropped)),
                 )
                 .collect(),
+            sides: side_outs(rec),
         });
         for cam in &mut self.cameras {
             if rec.frames.iter().any(|f| f.camera == cam.id)
@@ -235,6 +310,14 @@ impl Live {
                 });
             e.inventory_left = a.inventory_left;
             e.drops += u64::from(a.triggered);
+            e.decided += u64::from(sides::side(rec, &a.dispenser).deploy);
+            match DropState::from_outcome(&a.outcome) {
+                DropState::Dropped | DropState::Scheduled | DropState::NoDrop => {}
+                DropState::Late => e.late += 1,
+                DropState::Held(_) => e.held += 1,
+                DropState::Spacing => e.spacing += 1,
+                _ => e.other += 1,
+            }
         }
         for (name, left) in inventories {
             let e = self
@@ -256,6 +339,7 @@ impl Live {
             lon: rec.gps.map(|g| g.lon),
             deploy: d.deploy,
             dropped,
+            state: sides::track_state(rec).as_ref().map(DropState::key),
             fail_safe,
             coverage: rec.coverage,
         };
@@ -365,5 +449,34 @@ fn policy_log_level(l: rgs_log::PolicyLogLevel) -> &'static str {
         rgs_log::PolicyLogLevel::Info => "info",
         rgs_log::PolicyLogLevel::Warn => "warn",
         rgs_log::PolicyLogLevel::Error => "error",
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use rgs_overlay::{DropState, hex};
+
+    /// The page draws each drop state in the colours of the overlay bands.
+    #[test]
+    fn the_page_uses_the_overlay_colours_of_every_drop_state() {
+        let css = include_str!("../assets/style.css");
+        let js = include_str!("../assets/app.js");
+        for s in DropState::legend() {
+            let p = s.palette();
+            let (key, bg, fg) = (s.key(), hex(p.bg), hex(p.fg));
+            let rule = css
+                .lines()
+                .find(|l| l.starts_with(&format!(".state-{key} ")))
+                .unwrap_or_else(|| panic!("style.css has no .state-{key}"));
+            assert!(rule.contains(&format!("background: {bg}")), "{rule}");
+            let fg_short = if fg == "#ffffff" { "#fff" } else { "#000" };
+            assert!(rule.contains(&format!("color: {fg_short}")), "{rule}");
+            let quoted = if key.contains('-') {
+                format!("\"{key}\": \"{bg}\"")
+            } else {
+                format!("{key}: \"{bg}\"")
+            };
+            assert!(js.contains(&quoted), "app.js colours {key} {bg}");
+        }
     }
 }

@@ -1,5 +1,17 @@
 //! Operator feedback (the paper's Fig. 1): the frame rebuilt from its patches, each tinted
-//! by its predicted class, the grid drawn, and the decision and its reason written on it.
+//! by its predicted class, the grid drawn, and a band across the top with the camera's
+//! side's decision, what became of that side's drop and the camera's own deploy patches.
+//!
+//! The words and colours of a drop's fate ([`DropState`]) and the reading of a record side
+//! by side ([`sides`]) live here too: the live console, the report and the tracks use them,
+//! so every view says the same thing in the same colour.
+
+mod banner;
+pub mod sides;
+mod state;
+
+pub use banner::{Banner, band_height};
+pub use state::{DEPLOY_BG, DropState, NO_DEPLOY_BG, Palette, hex};
 
 use image::{Rgb, RgbImage};
 
@@ -28,7 +40,8 @@ pub enum OverlayError {
     },
 }
 
-/// The tint of a class: red for no_deploy, yellow for coral, green for deploy, grey else.
+/// The tint of a class: red for no_deploy, yellow for coral, green for deploy, grey else
+/// (mixed 2 to 3 into the frame's pixels).
 pub fn class_colour(name: &str) -> [u8; 3] {
     match name {
         "no_deploy" => [220, 40, 40],
@@ -48,10 +61,8 @@ pub struct OverlaySpec<'a> {
     pub patch_classes: &'a [usize],
     /// Class names.
     pub classes: &'a [String],
-    /// Deploy or not (banner colour).
-    pub deploy: bool,
-    /// The banner text (decision, score, reason).
-    pub banner: &'a str,
+    /// The band across the top.
+    pub banner: &'a Banner,
 }
 
 /// Draws the overlay on a copy of the frame, scaled so that its width is at most `max_width`.
@@ -109,52 +120,12 @@ pub fn render(
             }
         }
     }
-    banner(&mut img, spec.banner, spec.deploy);
+    banner::draw(&mut img, spec.banner);
     Ok(img)
 }
 
 /// The banner's font: DejaVu Sans Bold, bundled (`assets/fonts`, Bitstream Vera licence).
 pub const FONT: &[u8] = include_bytes!("../assets/fonts/DejaVuSans-Bold.ttf");
-
-/// The decision written across the top of the overlay, white on green (deploy) or red, in a
-/// size readable on the overlay's width (24 px text on a 960 px overlay); text that does not
-/// fit is cut with an ellipsis.
-fn banner(img: &mut RgbImage, text: &str, deploy: bool) {
-    use ab_glyph::{FontRef, PxScale};
-    use imageproc::drawing::{draw_text_mut, text_size};
-    let (w, h) = img.dimensions();
-    let px = (w as f32 / 40.0).clamp(12.0, 64.0);
-    let band = ((px * 1.5) as u32).min(h);
-    let bg = if deploy { [20, 110, 40] } else { [140, 20, 20] };
-    for y in 0..band {
-        for x in 0..w {
-            img.put_pixel(x, y, Rgb(bg));
-        }
-    }
-    let Ok(font) = FontRef::try_from_slice(FONT) else {
-        return;
-    };
-    let scale = PxScale::from(px);
-    let margin = (px / 4.0) as u32;
-    let room = w.saturating_sub(2 * margin);
-    let mut shown: String = text.chars().filter(|c| !c.is_control()).collect();
-    if text_size(scale, &font, &shown).0 > room {
-        while !shown.is_empty() && text_size(scale, &font, &format!("{shown}…")).0 > room {
-            shown.pop();
-        }
-        shown.push('…');
-    }
-    let y = ((band as f32 - px) / 2.0).max(0.0) as i32;
-    draw_text_mut(
-        img,
-        Rgb([255, 255, 255]),
-        margin as i32,
-        y,
-        scale,
-        &font,
-        &shown,
-    );
-}
 
 /// Writes the overlay as JPEG (quality 85) or PNG, by the path's extension.
 pub fn save(img: &RgbImage, path: &std::path::Path) -> Result<(), OverlayError> {
@@ -180,41 +151,22 @@ pub fn save(img: &RgbImage, path: &std::path::Path) -> Result<(), OverlayError> 
     }
 }
 
+/// Draws the band of an overlay file again (the rest of the image as it is) and saves it in
+/// its format.
+pub fn redraw_banner(path: &std::path::Path, banner: &Banner) -> Result<(), OverlayError> {
+    let mut img = image::open(path)
+        .map_err(|e| OverlayError::Write {
+            path: path.display().to_string(),
+            message: e.to_string(),
+        })?
+        .to_rgb8();
+    banner::draw(&mut img, banner);
+    save(&img, path)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    /// White text pixels in the banner's band, by column: what was drawn and how far.
-    fn text_columns(img: &RgbImage, band: u32) -> Vec<u32> {
-        (0..img.width())
-            .filter(|&x| (0..band).any(|y| img.get_pixel(x, y).0.iter().all(|&v| v > 200)))
-            .collect()
-    }
-
-    #[test]
-    fn the_banner_is_readable_on_a_960_px_overlay_and_long_text_is_cut() {
-        let mut img = RgbImage::new(960, 540);
-        banner(&mut img, "#12 port: DEPLOY 0.71", true);
-        // 24 px text in a 36 px band: a green band with white glyphs in it.
-        assert_eq!(img.get_pixel(959, 35).0, [20, 110, 40]);
-        let cols = text_columns(&img, 36);
-        assert!(cols.len() > 150, "{} text columns", cols.len());
-        assert!(*cols.last().unwrap() < 480, "short text stays short");
-        // Glyphs are taller than the 8 px bitmap font's: rows with white pixels.
-        let rows = (0..36)
-            .filter(|&y| (0..960).any(|x| img.get_pixel(x, y).0.iter().all(|&v| v > 200)))
-            .count();
-        assert!(rows >= 16, "{rows} rows of text");
-        let mut long = RgbImage::new(960, 540);
-        banner(
-            &mut long,
-            &"no deploy, the reason goes on ".repeat(20),
-            false,
-        );
-        let cols = text_columns(&long, 36);
-        assert!(*cols.last().unwrap() < 960 - 4, "cut inside the overlay");
-        assert!(*cols.last().unwrap() > 800, "but it uses the width");
-    }
 
     #[test]
     fn tints_each_cell_by_its_class() {
@@ -231,8 +183,13 @@ mod tests {
             cells: &cells,
             patch_classes: &pc,
             classes: &classes,
-            deploy: true,
-            banner: "DEPLOY",
+            banner: &Banner {
+                decision: "DEPLOY".into(),
+                short: "DEPLOY".into(),
+                deploy: true,
+                state: Some(DropState::Dropped),
+                detail: String::new(),
+            },
         };
         let img = render(&rgb, w, h, &spec, 1000).expect("renders");
         // Cell (3, 6) is patch 27 -> class 0 (no_deploy, red): red dominates there.

@@ -1,9 +1,12 @@
 //! KML of the survey track (OGC KML 2.2), for Google Earth and the GIS tools a programme's
 //! staff already use beside QGIS: one Placemark per frame set with a position, styled by
-//! what happened (dropped, deploy decided but not dropped, no deploy), its decision,
-//! reason, depth and drops as ExtendedData, and the track as a LineString.
+//! what was dropped (the most telling of its dispensers' drop states: dropped, scheduled,
+//! failed, late, held, spacing, empty, cancelled, no drop, in the colours of the overlay
+//! bands), its decision, each dispenser's outcome, reason, depth and drops as ExtendedData,
+//! and the track as a LineString.
 
 use rgs_log::DecisionRecord;
+use rgs_overlay::{DropState, sides};
 use std::fmt::Write as _;
 
 /// Text escaped for XML character data and attribute values.
@@ -24,15 +27,24 @@ fn esc(s: &str) -> String {
     out
 }
 
-/// The style a set's placemark takes: what happened to its drop.
-fn style(r: &DecisionRecord) -> &'static str {
-    if r.actuation.iter().any(|a| a.triggered) {
-        "dropped"
-    } else if r.decision.deploy {
-        "held"
-    } else {
-        "no-deploy"
+/// The style id of a drop state: its [`DropState::key`], but `no-deploy` for `no drop` (the
+/// id KML tracks had before the other states had theirs).
+fn style_id(s: &DropState) -> &'static str {
+    match s {
+        DropState::NoDrop => "no-deploy",
+        s => s.key(),
     }
+}
+
+/// The style a set's placemark takes: what became of its drops (`decided` for a deploy
+/// decision whose outcome the record does not give).
+fn style(r: &DecisionRecord) -> &'static str {
+    sides::track_state(r).as_ref().map_or("decided", style_id)
+}
+
+/// KML's `aabbggrr` of an RGB colour, opaque.
+fn kml_colour(c: [u8; 3]) -> String {
+    format!("ff{:02x}{:02x}{:02x}", c[2], c[1], c[0])
 }
 
 /// The track as a KML document named `name`.
@@ -41,17 +53,27 @@ pub fn track_kml(records: &[DecisionRecord], name: &str) -> String {
     k.push_str("<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n");
     k.push_str("<kml xmlns=\"http://www.opengis.net/kml/2.2\">\n<Document>\n");
     let _ = writeln!(k, "<name>{}</name>", esc(name));
-    // aabbggrr: dropped green, held amber, no deploy grey; the track blue.
-    for (id, colour) in [
-        ("dropped", "ff1fa83a"),
-        ("held", "ff00a5ff"),
-        ("no-deploy", "ff9e9e9e"),
-    ] {
+    // One style per drop state, in the overlay bands' colours (aabbggrr); drops larger.
+    for s in DropState::legend()
+        .into_iter()
+        .chain([DropState::Other(String::new())])
+    {
+        let scale = if s == DropState::Dropped {
+            "0.9"
+        } else {
+            "0.6"
+        };
         let _ = writeln!(
             k,
-            "<Style id=\"{id}\"><IconStyle><color>{colour}</color><scale>0.6</scale></IconStyle></Style>"
+            "<Style id=\"{}\"><IconStyle><color>{}</color><scale>{scale}</scale></IconStyle></Style>",
+            style_id(&s),
+            kml_colour(s.palette().bg)
         );
     }
+    let _ = writeln!(
+        k,
+        "<Style id=\"decided\"><IconStyle><color>ff8bd17f</color><scale>0.6</scale></IconStyle></Style>"
+    );
     k.push_str("<Style id=\"track\"><LineStyle><color>ffd17a1f</color><width>2</width></LineStyle></Style>\n");
     let mut line = Vec::new();
     for r in records {
@@ -79,6 +101,11 @@ pub fn track_kml(records: &[DecisionRecord], name: &str) -> String {
             ("fail_safe", r.decision.fail_safe.to_string()),
             ("dropped", dropped.join(",")),
         ];
+        for v in sides::sides(r) {
+            if let Some(s) = v.state_or_decided() {
+                data.push(("outcome", format!("{}: {}", v.dispenser, s.label())));
+            }
+        }
         if let Some(c) = r.coverage {
             data.push(("coverage", format!("{c:.3}")));
         }
@@ -147,7 +174,7 @@ mod tests {
             "frames": [],
             "decision": { "policy": "primary", "deploy": deploy, "score": 0.5, "reason": reason },
             "actuation": [{ "dispenser": "boat", "triggered": dropped,
-                            "outcome": if dropped { "deployed" } else { "no-deploy" },
+                            "outcome": if dropped { "deployed" } else if deploy { "paused" } else { "no-deploy" },
                             "inventory_left": 3 }],
             "hashes": { "profile": "", "model": "", "plugin": "" },
             "latency_ms": { "read": 0.0, "decode": 0.0, "preprocess": 0.0, "inference": 0.0,
@@ -161,6 +188,11 @@ mod tests {
         let recs = [
             record(0, true, true, "ok"),
             record(1, true, false, "</value><script>x</script> & \u{1b}[31m"),
+            {
+                let mut r = record(3, true, false, "late");
+                r.actuation[0].outcome = "late".into();
+                r
+            },
             record(2, false, false, "no"),
         ];
         let text = track_kml(&recs, "reef <survey>");
@@ -174,13 +206,23 @@ mod tests {
             .descendants()
             .filter(|n| n.has_tag_name("Placemark"))
             .collect();
-        assert_eq!(marks.len(), 4, "three sets and the track");
+        assert_eq!(marks.len(), 5, "four sets and the track");
         let styles: Vec<&str> = marks
             .iter()
             .filter_map(|m| m.descendants().find(|n| n.has_tag_name("styleUrl")))
             .filter_map(|n| n.text())
             .collect();
-        assert_eq!(styles, ["#dropped", "#held", "#no-deploy", "#track"]);
+        assert_eq!(
+            styles,
+            ["#dropped", "#held", "#late", "#no-deploy", "#track"],
+            "coloured by what was dropped"
+        );
+        let late_style = doc
+            .descendants()
+            .find(|n| n.has_tag_name("Style") && n.attribute("id") == Some("late"))
+            .and_then(|n| n.descendants().find(|c| c.has_tag_name("color")))
+            .and_then(|n| n.text());
+        assert_eq!(late_style, Some("ff00b0ff"), "amber, aabbggrr");
         let reason = marks[1]
             .descendants()
             .filter(|n| n.has_tag_name("Data"))
@@ -201,7 +243,7 @@ mod tests {
             .and_then(|n| n.descendants().find(|c| c.has_tag_name("coordinates")))
             .and_then(|n| n.text())
             .expect("track");
-        assert_eq!(line.split(' ').count(), 3);
+        assert_eq!(line.split(' ').count(), 4);
         assert!(line.starts_with("-149.8300000,-17.4800000"), "{line}");
     }
 

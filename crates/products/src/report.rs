@@ -1,11 +1,14 @@
 //! The offline HTML report of a survey: one self-contained page (no network: the vessel has
-//! none) with the summary, deploy rate, coral coverage along the track, a track plot with
-//! deploy / no-deploy colours (the paper's Fig. 5) and thumbnails of the overlays.
+//! none) with the summary, each dispenser's side (deploy decisions and what became of them:
+//! dropped, late, held, spacing, ...), coral coverage along the track, a track plot coloured
+//! by what was dropped (the paper's Fig. 5), the legend of the overlay colours, thumbnails of
+//! the overlays, and a row per frame set with each side's decision and outcome.
 //!
 //! The page is a `maud` template (which escapes every value put in it); the plots are
 //! drawn by `plotters` ([`plot`]) and inlined as SVG.
 
 pub mod plot;
+mod tables;
 
 use maud::{DOCTYPE, Markup, PreEscaped, html};
 use rgs_log::DecisionRecord;
@@ -35,7 +38,14 @@ const STYLE: &str = "body{font-family:system-ui,sans-serif;margin:1.5rem;color:#
 h1{font-size:1.4rem} table{border-collapse:collapse} td,th{border:1px solid #ccd;padding:.2rem .5rem;text-align:left}\
 .kpi td:first-child{font-weight:600} .deploy{color:#16803c} .nodeploy{color:#b42318}\
 .thumbs img{width:180px;margin:.2rem;border:1px solid #ccd} svg{background:#f4f8fb;border:1px solid #ccd}\
-.plot-error{color:#b42318}";
+.plot-error{color:#b42318}\
+.swatch{display:inline-block;min-width:6rem;padding:.1rem .4rem;margin:.1rem 0;font-weight:700;text-align:center}\
+#legend ul{list-style:none;padding-left:1rem} td.state{font-weight:700}\
+td.state-dropped{background:#146e28;color:#fff} td.state-scheduled{background:#00c8e6;color:#000}\
+td.state-late{background:#ffb000;color:#000} td.state-held{background:#0d2b8f;color:#fff}\
+td.state-spacing{background:#fff;color:#000;outline:3px solid #000;outline-offset:-3px}\
+td.state-empty{background:#000;color:#fff} td.state-failed{background:#e600c8;color:#000}\
+td.state-cancelled{background:#505050;color:#fff} td.state-other{background:#505050;color:#fff} td.state-no-drop{background:#8c1414;color:#fff}";
 
 /// Fills the per-frame-set table from the embedded data (sortable by column).
 const SCRIPT: &str = r#"
@@ -49,7 +59,9 @@ const SCRIPT: &str = r#"
       r.forEach(function(v, i){
         var td = document.createElement('td');
         if (i === 1) { td.className = v ? 'deploy' : 'nodeploy'; v = v ? 'yes' : 'no'; }
+        else if (v !== null && typeof v === 'object') { td.className = v.c; v = v.t; }
         if ((i === 2 || i === 3) && typeof v === 'number') { v = v.toFixed(3); }
+        if (i === 4 && typeof v === 'number') { v = v.toFixed(0); }
         td.textContent = v === null ? '-' : String(v);
         tr.appendChild(td);
       });
@@ -59,7 +71,8 @@ const SCRIPT: &str = r#"
   document.querySelectorAll('#records th').forEach(function(th, i){
     th.style.cursor = 'pointer';
     th.addEventListener('click', function(){
-      rows.sort(function(a, b){ return a[i] < b[i] ? -1 : a[i] > b[i] ? 1 : 0; });
+      function key(r){ var v = r[i]; return v !== null && typeof v === 'object' ? v.t : v; }
+      rows.sort(function(a, b){ return key(a) < key(b) ? -1 : key(a) > key(b) ? 1 : 0; });
       draw();
     });
   });
@@ -82,28 +95,10 @@ fn plot(id: &str, label: &str, svg: Result<String, plot::PlotError>) -> Markup {
     }
 }
 
-/// The records as the JSON the script reads, safe inside a `<script>` element: every `<`
+/// The rows as the JSON the script reads, safe inside a `<script>` element: every `<`
 /// (only ever inside a string) written as `\u003c`.
-fn records_json(records: &[DecisionRecord]) -> String {
-    let rows: Vec<serde_json::Value> = records
-        .iter()
-        .map(|r| {
-            serde_json::json!([
-                r.seq,
-                r.decision.deploy,
-                r.decision.score,
-                r.coverage,
-                r.actuation
-                    .iter()
-                    .filter(|a| a.triggered)
-                    .map(|a| a.dispenser.clone())
-                    .collect::<Vec<_>>()
-                    .join(","),
-                r.decision.reason,
-            ])
-        })
-        .collect();
-    serde_json::to_string(&rows)
+fn records_json(rows: &[serde_json::Value]) -> String {
+    serde_json::to_string(rows)
         .unwrap_or_else(|_| "[]".into())
         .replace('<', "\\u003c")
 }
@@ -168,6 +163,8 @@ pub fn render(records: &[DecisionRecord], info: &ReportInfo) -> String {
         ),
     ];
 
+    let names = tables::dispensers(records);
+    let rows = tables::rows(records, &names);
     let page = html! {
         (DOCTYPE)
         html lang="en" {
@@ -186,14 +183,14 @@ pub fn render(records: &[DecisionRecord], info: &ReportInfo) -> String {
                         tr { td { (what) } td { (value) } }
                     }
                 }
+                h2 { "Dispensers" }
+                (tables::dispensers_table(records))
                 // GPS when every record has it, else along-track order.
                 h2 { "Track" }
                 (plot("track", "survey track", plot::track_svg(records)))
-                p {
-                    span.deploy { "\u{25cf} deploy" }
-                    " \u{a0} "
-                    span.nodeploy { "\u{25cf} no deploy" }
-                }
+                p { "Coloured by what was dropped (the drop states of the legend below); larger points: a device dropped." }
+                h2 { "Colours" }
+                (tables::legend(records))
                 h2 { "Coral coverage along the track" }
                 (plot("coverage", "coverage", plot::coverage_svg(records)))
                 @if records.iter().any(|r| r.depth.is_some()) {
@@ -214,12 +211,16 @@ pub fn render(records: &[DecisionRecord], info: &ReportInfo) -> String {
                     thead {
                         tr {
                             th { "seq" } th { "deploy" } th { "score" }
-                            th { "coverage" } th { "dropped" } th { "reason" }
+                            th { "coverage" } th { "late by (ms)" }
+                            @for d in &names {
+                                th { (d) } th { (d) " outcome" }
+                            }
+                            th { "reason" }
                         }
                     }
                     tbody {}
                 }
-                script id="rgs-data" type="application/json" { (PreEscaped(records_json(records))) }
+                script id="rgs-data" type="application/json" { (PreEscaped(records_json(&rows))) }
                 script { (PreEscaped(SCRIPT)) }
             }
         }
@@ -298,7 +299,8 @@ mod tests {
             .and_then(|s| s.split("</script>").next())
             .expect("the data element");
         let rows: serde_json::Value = serde_json::from_str(data).expect("the data is JSON");
-        assert_eq!(rows[0][5], "</script><script>alert(1)</script>");
+        // seq, deploy, score, coverage, late, boat, boat outcome, reason.
+        assert_eq!(rows[0][7], "</script><script>alert(1)</script>");
         assert_eq!(html.matches("<script").count(), 2);
     }
 
@@ -309,7 +311,15 @@ mod tests {
             .collect();
         let html = render(&recs, &ReportInfo::default());
         assert!(html.starts_with("<!DOCTYPE html><html lang=\"en\">"));
-        for id in ["summary", "track", "coverage", "records", "rgs-data"] {
+        for id in [
+            "summary",
+            "dispensers",
+            "track",
+            "legend",
+            "coverage",
+            "records",
+            "rgs-data",
+        ] {
             assert!(html.contains(&format!("id=\"{id}\"")), "id {id}");
         }
         assert_eq!(html.matches("<tr><td>").count(), 8, "eight summary rows");
@@ -339,6 +349,7 @@ mod tests {
                     inventory_left: 10,
                     ack_ms: None,
                     ack_missing: false,
+                    ..Default::default()
                 }];
                 r
             })
@@ -378,10 +389,13 @@ mod tests {
                 .descendants()
                 .filter(|n| n.tag_name().name() == "circle")
                 .filter_map(|n| n.attribute("fill"))
+                .filter(|f| *f != "none")
                 .collect();
+            // No actuation in these records: deploy is its decision's green, no deploy
+            // the `no drop` red.
             assert_eq!(
                 fills,
-                ["#16803C", "#16803C", "#B42318", "#B42318", "#B42318"],
+                ["#16803C", "#16803C", "#8C1414", "#8C1414", "#8C1414"],
                 "gps {gps}"
             );
         }
@@ -399,5 +413,153 @@ mod tests {
         // No records: still a page, with empty plots.
         let html = render(&[], &ReportInfo::default());
         assert!(html.contains("id=\"track\"") && !html.contains("plot-error\">"));
+    }
+
+    /// A per-side survey: port dropped, held, late; starboard spacing and no deploy.
+    fn per_side() -> Vec<DecisionRecord> {
+        let sets = [
+            (true, "deployed", false, "no-deploy", None),
+            (true, "paused", true, "too-close", None),
+            (true, "late", false, "no-deploy", Some(12.0)),
+            (false, "no-deploy", false, "no-deploy", None),
+        ];
+        sets.iter()
+            .enumerate()
+            .map(|(i, (pd, po, sd, so, late))| {
+                let mut r = record(i as u64, *pd || *sd, Some(0.1), true, "17 of 56 patches");
+                r.decision.per_side = vec![
+                    rgs_log::SideDecision {
+                        side: "port".into(),
+                        deploy: *pd,
+                        score: 0.6,
+                    },
+                    rgs_log::SideDecision {
+                        side: "starboard".into(),
+                        deploy: *sd,
+                        score: 0.2,
+                    },
+                ];
+                r.late_by_ms = *late;
+                r.actuation = [("port", po), ("starboard", so)]
+                    .iter()
+                    .map(|(d, o)| rgs_log::Actuation {
+                        dispenser: d.to_string(),
+                        triggered: **o == "deployed",
+                        outcome: o.to_string(),
+                        inventory_left: 10,
+                        ..Default::default()
+                    })
+                    .collect();
+                r
+            })
+            .collect()
+    }
+
+    #[test]
+    fn each_side_has_its_columns_its_outcomes_and_the_late_ones() {
+        let recs = per_side();
+        let html = render(&recs, &ReportInfo::default());
+        let table = &html[html.find("id=\"dispensers\"").expect("dispensers table")..];
+        let table = &table[..table.find("</table>").expect("end")];
+        // port: 3 decided, 1 dropped, 0 scheduled, 1 late, 1 held; starboard: 1 spacing.
+        assert!(
+            table.contains("<tr><th scope=\"row\">port</th><td>3</td><td>1</td><td>0</td><td>1</td><td>1</td><td>0</td>"),
+            "{table}"
+        );
+        assert!(
+            table.contains("<tr><th scope=\"row\">starboard</th><td>1</td><td>0</td><td>0</td><td>0</td><td>0</td><td>1</td>"),
+            "{table}"
+        );
+        assert!(
+            table.contains("<th scope=\"row\">late frame sets</th><td colspan=\"10\">1 decided"),
+            "{table}"
+        );
+        for th in [
+            "<th>port</th><th>port outcome</th>",
+            "<th>starboard</th><th>starboard outcome</th>",
+            "<th>late by (ms)</th>",
+        ] {
+            assert!(html.contains(th), "{th}");
+        }
+        let data = html
+            .split("<script id=\"rgs-data\" type=\"application/json\">")
+            .nth(1)
+            .and_then(|s| s.split("</script>").next())
+            .expect("the data element");
+        let rows: serde_json::Value = serde_json::from_str(data).expect("JSON");
+        assert_eq!(
+            rows[1][6],
+            serde_json::json!({ "t": "held (crew pause)", "c": "state state-held" })
+        );
+        assert_eq!(
+            rows[1][8],
+            serde_json::json!({ "t": "spacing", "c": "state state-spacing" })
+        );
+        assert_eq!(rows[2][4], 12.0);
+        assert_eq!(rows[2][6]["t"], "late");
+        assert_eq!(
+            rows[0][7],
+            serde_json::json!({ "t": "no 0.20", "c": "nodeploy" })
+        );
+        // The summary keeps its eight rows.
+        assert_eq!(html.matches("<tr><td>").count(), 8);
+    }
+
+    #[test]
+    fn the_legend_names_every_overlay_colour() {
+        let html = render(&per_side(), &ReportInfo::default());
+        let legend = &html[html.find("id=\"legend\"").expect("legend")..];
+        let legend = &legend[..legend.find("</div>").expect("end")];
+        for class in ["no_deploy", "coral", "deploy"] {
+            let tint = rgs_overlay::hex(rgs_overlay::class_colour(class));
+            assert!(
+                legend.contains(&format!(
+                    "background:{tint};color:#000000;border:1px solid #000\">{class}</span>"
+                )),
+                "{class} {tint}: {legend}"
+            );
+        }
+        assert!(legend.contains(">DEPLOY</span>") && legend.contains(">NO DEPLOY</span>"));
+        for s in rgs_overlay::DropState::legend() {
+            let p = s.palette();
+            let swatch = format!(
+                "background:{};color:{};",
+                rgs_overlay::hex(p.bg),
+                rgs_overlay::hex(p.fg)
+            );
+            assert!(
+                legend.contains(&swatch)
+                    && legend.contains(&format!(">{}</span>", s.word().to_uppercase())),
+                "{s:?}"
+            );
+            assert!(
+                html.contains(&format!(
+                    "td.state-{}{{background:{}",
+                    s.key(),
+                    short(&rgs_overlay::hex(p.bg))
+                )),
+                "the table's cell colours for {s:?}"
+            );
+        }
+        // The track is coloured by what was dropped: dropped green, held blue, late amber, no
+        // drop red.
+        let track = plot::track_svg(&per_side()).expect("track");
+        let doc = roxmltree::Document::parse(&track).expect("XML");
+        let fills: Vec<_> = doc
+            .descendants()
+            .filter(|n| n.tag_name().name() == "circle")
+            .filter_map(|n| n.attribute("fill"))
+            .filter(|f| *f != "none")
+            .collect();
+        assert_eq!(fills, ["#146E28", "#0D2B8F", "#FFB000", "#8C1414"]);
+    }
+
+    /// `#ffffff` as the style sheet writes it (`#fff`).
+    fn short(hex: &str) -> String {
+        match hex {
+            "#ffffff" => "#fff".into(),
+            "#000000" => "#000".into(),
+            h => h.into(),
+        }
     }
 }

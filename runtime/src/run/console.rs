@@ -118,6 +118,7 @@ pub fn live_frames(frames: Vec<CameraFrame>, rec: &DecisionRecord) -> Vec<LiveFr
     frames
         .into_iter()
         .map(|cam| LiveFrame {
+            // The record as written, its dispensers' outcomes in: each camera's side's own.
             banner: super::products::overlay_banner(rec, &cam.camera),
             camera: cam.camera,
             width: cam.frame.width,

@@ -11,20 +11,10 @@ use std::path::{Path, PathBuf};
 /// Widest overlay written, in pixels.
 pub const OVERLAY_WIDTH: u32 = 960;
 
-/// The text written on a camera's overlay: set, camera, decision, score, lateness, reason.
-pub fn overlay_banner(rec: &DecisionRecord, camera: &str) -> String {
-    let d = &rec.decision;
-    let late = rec
-        .late_by_ms
-        .map(|ms| format!(" (late by {ms:.0} ms)"))
-        .unwrap_or_default();
-    format!(
-        "#{} {camera}: {} {:.2}{late} - {}",
-        rec.seq,
-        if d.deploy { "DEPLOY" } else { "NO DEPLOY" },
-        d.score,
-        d.reason
-    )
+/// The band written on a camera's overlay: its side's decision and score (the boat's with
+/// unified fusion), what became of that side's drop, and the camera's own deploy patches.
+pub fn overlay_banner(rec: &DecisionRecord, camera: &str) -> overlay::Banner {
+    overlay::Banner::for_camera(rec, camera)
 }
 
 /// Draws and saves the overlay of one camera's frame; returns its file name.
@@ -35,13 +25,11 @@ pub fn write_overlay(
     rec: &DecisionRecord,
     classes: &[String],
 ) -> Result<String, overlay::OverlayError> {
-    let d = &rec.decision;
     let banner = overlay_banner(rec, &cam.camera);
     let spec = overlay::OverlaySpec {
         cells: &cam.cells,
         patch_classes: &cam.argmax,
         classes,
-        deploy: d.deploy,
         banner: &banner,
     };
     let f = &cam.frame;
@@ -51,12 +39,56 @@ pub fn write_overlay(
     Ok(name)
 }
 
+/// The camera of an overlay file name (`000012-port.png`: `port`).
+fn overlay_camera(name: &str) -> Option<&str> {
+    let (_, rest) = name.split_once('-')?;
+    Some(rest.rsplit_once('.').map_or(rest, |(c, _)| c))
+}
+
+/// Draws again the band of the overlays of timed drops, from the records as the log holds
+/// them at the end of the run. An overlay is drawn once its set is recorded, when a timed
+/// drop is still `scheduled`; its trigger line (sent, failed, cancelled) comes later. Every
+/// other band already says what happened. A run killed before the end leaves those bands
+/// saying `scheduled`. Returns how many were drawn again.
+pub fn finish_overlays(
+    dir: &Path,
+    overlays: &[(u64, String)],
+    records: &[DecisionRecord],
+) -> usize {
+    let by_seq: std::collections::HashMap<u64, &DecisionRecord> =
+        records.iter().map(|r| (r.seq, r)).collect();
+    let mut redrawn = 0;
+    for (seq, name) in overlays {
+        let (Some(rec), Some(camera)) = (by_seq.get(seq), overlay_camera(name)) else {
+            continue;
+        };
+        if !rec.actuation.iter().any(|a| a.schedule.is_some()) {
+            continue;
+        }
+        let banner = overlay_banner(rec, camera);
+        let path = dir.join(name);
+        if !path.exists() {
+            // Removed by `outputs.retention`.
+            continue;
+        }
+        match overlay::redraw_banner(&path, &banner) {
+            Ok(()) => redrawn += 1,
+            Err(e) => tracing::warn!(seq, error = %e, "overlay band not drawn again"),
+        }
+    }
+    redrawn
+}
+
 /// Writes the GeoJSON and KML tracks and the report from the whole decision log.
 pub fn write_products(out: &super::OutputPaths, info: report::ReportInfo) -> Result<(), RunError> {
-    if out.geojson.is_none() && out.kml.is_none() && out.report.is_none() {
+    let overlays = out.overlays.as_ref().filter(|_| !info.overlays.is_empty());
+    if out.geojson.is_none() && out.kml.is_none() && out.report.is_none() && overlays.is_none() {
         return Ok(());
     }
     let records = read_log(&out.decision_log)?.records;
+    if let Some(dir) = overlays {
+        finish_overlays(dir, &info.overlays, &records);
+    }
     if let Some(g) = &out.geojson {
         write_file(
             g,
@@ -134,4 +166,17 @@ fn relative(from: &Path, to: &Path) -> String {
     }
     p.push(name);
     p.display().to_string()
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn an_overlay_s_camera_is_in_its_name() {
+        assert_eq!(super::overlay_camera("000012-port.png"), Some("port"));
+        assert_eq!(
+            super::overlay_camera("1234567-cam-2.b.jpg"),
+            Some("cam-2.b")
+        );
+        assert_eq!(super::overlay_camera("report.html"), None);
+    }
 }

@@ -253,7 +253,6 @@ impl Survey {
                 seq,
                 &arrived,
                 out,
-                &mut overlays,
                 Inputs {
                     pipeline: pipeline.as_mut(),
                     position: position.as_mut(),
@@ -297,6 +296,25 @@ impl Survey {
                 }
                 last_record_ms = ms_since(tr);
             }
+            // The overlays after the drop and its record: their bands say what the
+            // dispensers did (a timed drop's final word is drawn at the end of the run), and
+            // drawing them never delays a trigger.
+            if let Some(dir) = &out.overlays {
+                let classes = self.plan.profile.classifier.classes.names();
+                for cam in &frames {
+                    match write_overlay(dir, out.overlay_ext, cam, &rec, classes) {
+                        Ok(name) => overlays.push((seq, name)),
+                        Err(e) => {
+                            tracing::warn!(seq, camera = %cam.camera, error = %e, "overlay not written")
+                        }
+                    }
+                }
+            }
+            let frames = if console.is_some() {
+                frames
+            } else {
+                Vec::new()
+            };
             if let Some(c) = &console {
                 c.publish(
                     &rec,
@@ -415,16 +433,15 @@ impl Survey {
         Ok(summary)
     }
 
-    /// Analyses and decides one frame set (never fails: faults become fail-safe decisions),
-    /// and writes its overlays. With a pipeline, the set's frames come from its decode
-    /// workers (in order), and the set's latency counts from when the first of them began
-    /// to be read. Returns the record and, with `keep`, the decoded frames (for the console).
+    /// Analyses and decides one frame set (never fails: faults become fail-safe decisions).
+    /// With a pipeline, the set's frames come from its decode workers (in order), and the
+    /// set's latency counts from when the first of them began to be read. Returns the record
+    /// and, with overlays on or `keep` (the console), the decoded frames.
     fn frame_set(
         &mut self,
         seq: u64,
         arrived: &super::sources::Arrived,
         out: &OutputPaths,
-        overlays: &mut Vec<(u64, String)>,
         inputs: Inputs<'_>,
         keep: bool,
     ) -> (DecisionRecord, Vec<CameraFrame>) {
@@ -483,17 +500,7 @@ impl Survey {
             analysed,
             Some(at),
         );
-        if let Some(dir) = &out.overlays {
-            for cam in &frames {
-                match write_overlay(dir, out.overlay_ext, cam, &rec, &classes) {
-                    Ok(name) => overlays.push((seq, name)),
-                    Err(e) => {
-                        tracing::warn!(seq, camera = %cam.camera, error = %e, "overlay not written")
-                    }
-                }
-            }
-        }
-        (rec, if keep { frames } else { Vec::new() })
+        (rec, if keep_frames { frames } else { Vec::new() })
     }
 }
 

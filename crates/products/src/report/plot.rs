@@ -236,11 +236,39 @@ fn along_track(n: usize) -> std::ops::Range<f64> {
     -0.5..(n.max(1) as f64 - 0.5)
 }
 
+/// A set's colour on the track: what was dropped (the overlay bands' colour of its drop
+/// state: dropped, late, held, spacing, ...), or for a record without actuation its
+/// decision's.
 fn colour(r: &DecisionRecord) -> RGBColor {
-    if r.decision.deploy { DEPLOY } else { NO_DEPLOY }
+    match rgs_overlay::sides::track_state(r) {
+        Some(s) => {
+            let [red, g, b] = s.palette().bg;
+            RGBColor(red, g, b)
+        }
+        None if r.decision.deploy => DEPLOY,
+        None => NO_DEPLOY,
+    }
 }
 
-/// The track plot (the paper's Fig. 5), deploy green and no deploy red: on longitude and
+/// A set's point: filled in its colour, ringed in black (a white `spacing` point shows on
+/// the paper), larger when a device was dropped.
+fn point<C>(at: C, r: &DecisionRecord) -> impl Iterator<Item = Circle<C, i32>>
+where
+    C: Copy,
+{
+    let size = if r.actuation.iter().any(|a| a.triggered) {
+        7
+    } else {
+        5
+    };
+    [
+        Circle::new(at, size, colour(r).filled()),
+        Circle::new(at, size, BLACK.stroke_width(1)),
+    ]
+    .into_iter()
+}
+
+/// The track plot (the paper's Fig. 5), coloured by what was dropped: on longitude and
 /// latitude (equirectangular, metres equal both ways) when every record has GPS, else the
 /// frame sets in along-track order.
 pub fn track_svg(records: &[DecisionRecord]) -> Result<String, PlotError> {
@@ -286,10 +314,7 @@ pub fn track_svg(records: &[DecisionRecord]) -> Result<String, PlotError> {
                 .max_light_lines(2)
                 .light_line_style(WHITE)
                 .draw()?;
-            chart.draw_series(
-                gps.iter()
-                    .map(|(r, g)| Circle::new((g.lon, g.lat), 5, colour(r).filled())),
-            )?;
+            chart.draw_series(gps.iter().flat_map(|(r, g)| point((g.lon, g.lat), r)))?;
         } else {
             let mut chart = ChartBuilder::on(&root)
                 .margin(MARGIN)
@@ -311,7 +336,7 @@ pub fn track_svg(records: &[DecisionRecord]) -> Result<String, PlotError> {
                 records
                     .iter()
                     .enumerate()
-                    .map(|(i, r)| Circle::new((i as f64, 0.0), 5, colour(r).filled())),
+                    .flat_map(|(i, r)| point((i as f64, 0.0), r)),
             )?;
         }
         root.present()?;
