@@ -145,7 +145,10 @@ fn frame_sets_get_the_boats_fix_nearest_their_time_and_survive_a_dropout() {
             assert_eq!(m.cog_deg, Some(90.0));
         }
         let offset = r.gps_clock_offset_ms.expect("the clock check");
-        assert!(offset > 86_400_000.0, "GPS time is weeks behind this clock: {offset}");
+        assert!(
+            offset > 86_400_000.0,
+            "GPS time is weeks behind this clock: {offset}"
+        );
     }
     assert!(recs.iter().any(|r| {
         r.gps_fix

@@ -322,7 +322,8 @@ mod tests {
     fn triggers_go_out_at_their_time_in_order_and_cancelled_ones_never() {
         let dir = tempfile::tempdir().expect("tmp");
         let path = dir.path().join("t.jsonl");
-        let s = Scheduler::start(Sink::file(&path).expect("file"), Hooks::default()).expect("starts");
+        let s =
+            Scheduler::start(Sink::file(&path).expect("file"), Hooks::default()).expect("starts");
         let t0 = Instant::now();
         s.schedule(pending(2, 150));
         s.schedule(pending(1, 60));

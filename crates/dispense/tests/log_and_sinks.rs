@@ -385,17 +385,18 @@ fn trigger_lines_fold_into_their_records_for_every_reader_and_unsent_ones_are_fo
     assert_eq!(c.triggers.len(), 2);
     let outcomes = |recs: &[DecisionRecord]| -> Vec<String> {
         recs.iter()
-            .map(|r| r.actuation.first().map_or("-".into(), |a| a.outcome.clone()))
+            .map(|r| {
+                r.actuation
+                    .first()
+                    .map_or("-".into(), |a| a.outcome.clone())
+            })
             .collect()
     };
     let expected = ["deployed", "-", "cancelled", "scheduled", "scheduled"];
     assert_eq!(outcomes(&c.records), expected);
     assert!(c.records[0].actuation[0].triggered);
     assert_eq!(c.records[0].actuation[0].sent_ms, Some(5_001));
-    assert_eq!(
-        c.records[2].actuation[0].reason.as_deref(),
-        Some("stopped")
-    );
+    assert_eq!(c.records[2].actuation[0].reason.as_deref(), Some("stopped"));
     // The streaming reader gives the same records in the same order.
     let streamed: Vec<DecisionRecord> = LogReader::open(&path)
         .expect("open")
@@ -407,6 +408,9 @@ fn trigger_lines_fold_into_their_records_for_every_reader_and_unsent_ones_are_fo
     let unsent = resumed.expect("resumed").unsent;
     assert_eq!(
         unsent,
-        vec![(3, "boat".to_string(), 7_000), (4, "boat".to_string(), 8_000)]
+        vec![
+            (3, "boat".to_string(), 7_000),
+            (4, "boat".to_string(), 8_000)
+        ]
     );
 }

@@ -248,10 +248,14 @@ mod tests {
     fn frame_times_off_this_clock_count_from_arrival() {
         let arrived = Instant::now();
         let now = T + 120_000;
-        let s = TIMING.schedule(&rec(None), now, Some(arrived)).expect("moving");
+        let s = TIMING
+            .schedule(&rec(None), now, Some(arrived))
+            .expect("moving");
         assert_eq!(s.basis, TimeBasis::Arrival);
         assert!((s.capture_ms - now).abs() < 50, "{s:?}");
-        let s = TIMING.schedule(&rec(None), T + 300, Some(arrived)).expect("moving");
+        let s = TIMING
+            .schedule(&rec(None), T + 300, Some(arrived))
+            .expect("moving");
         assert_eq!((s.basis, s.capture_ms), (TimeBasis::Capture, T));
     }
 

@@ -1,8 +1,8 @@
 //! From received lines to fixes on the track, counting what was refused and why.
 
 use crate::depth::{DepthReading, MAX_DEPTH_M, SharedDepth};
-use crate::motion::{LastMotion, SharedMotion};
 use crate::gate::{Gate, Refusal, Verdict};
+use crate::motion::{LastMotion, SharedMotion};
 use crate::sentence::{DAY_MS, Sentence, SentenceError, parse_sentence};
 use crate::track::{Fix, SharedTrack};
 use std::net::SocketAddr;

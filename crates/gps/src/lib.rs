@@ -47,20 +47,20 @@
 //!   [`GpsSource`] is dropped.
 
 mod depth;
-mod motion;
 mod feed;
 mod gate;
+mod motion;
 mod sentence;
 mod source;
 mod track;
 
 pub use depth::{DepthAt, DepthReading, DepthTrack, MAX_DEPTH_M, SharedDepth};
-pub use motion::{LastMotion, MotionTrack, SharedMotion};
 pub use feed::{Decoder, GpsStatus, LastFix, NmeaFeed, Taken};
 pub use gate::{
     FUTURE_TOLERANCE_MS, Gate, POSITION_SCATTER_M, REACQUIRE_FIXES, REACQUIRE_MS, Refusal, Verdict,
     distance_m, reach_m,
 };
+pub use motion::{LastMotion, MotionTrack, SharedMotion};
 pub use sentence::{
     Depth, Gga, MAX_SENTENCE_LEN, Rmc, Sentence, SentenceError, checksum, parse_sentence,
 };

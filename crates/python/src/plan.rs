@@ -607,10 +607,10 @@ pub fn to_py<T: serde::Serialize>(py: Python<'_>, v: &T) -> PyResult<Py<PyAny>> 
 
 /// `Plan.analyze_many` (see its docstring above) on [`crate::many`]'s pipeline run.
 mod many_py {
-    use crate::many::{BatchError, Job, Outcome, run};
+    use super::Plan;
     use crate::errors::{FrameError, rgs_err};
     use crate::image::{frame_of, image_arg};
-    use super::Plan;
+    use crate::many::{BatchError, Job, Outcome, run};
     use pyo3::prelude::*;
     use pyo3::types::PyList;
     use std::time::{Duration, Instant};

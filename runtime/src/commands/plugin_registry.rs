@@ -35,8 +35,11 @@ fn parse(reference: &str) -> Result<Reference> {
     Ok(Reference::parse(reference)?)
 }
 
+/// OCI annotations: key to value.
+type Annotations = BTreeMap<String, String>;
+
 /// The annotations a pushed plugin carries: its metadata, as `rgs plugin inspect` prints it.
-fn annotations(plugin: &Path, bytes: &[u8]) -> Result<BTreeMap<String, String>> {
+fn annotations(plugin: &Path, bytes: &[u8]) -> Result<Annotations> {
     let host = PolicyHost::new(HostOptions::default())?;
     let sha = rgs_policy_host::sha256_hex(bytes);
     let mut cfg = rgs_policy_host::cases::roomy(PluginConfig::new(plugin, sha.clone()));
