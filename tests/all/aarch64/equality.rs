@@ -37,6 +37,9 @@ pub const MACHINE_DEPENDENT: &[&str] = &[
     "latency_ms",
     // lateness against the latency budget (none in these profiles; a timing all the same)
     "late_by_ms",
+    // when a trigger went out, and this machine's clock against GPS time (wall clocks)
+    "actuation[].sent_ms",
+    "gps_clock_offset_ms",
     // the policy calls' own time
     "decision.latency_us",
     "shadow[].latency_us",
