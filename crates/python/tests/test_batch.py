@@ -30,6 +30,11 @@ def decisions_equal(run_log: Path, batch_log: Path):
     for x, y in zip(a, b):
         assert x.get("late_by_ms") is None, "the rgs run reference was late: actuation would differ"
         for k in SAME:
+            if k == "actuation":
+                # when each trigger went out is a wall-clock time (docs/decision-log.md)
+                strip = lambda acts: [{f: v for f, v in a.items() if f != "sent_ms"} for a in acts or []]
+                assert strip(x.get(k)) == strip(y.get(k)), (batch_log, x["seq"], k)
+                continue
             assert x.get(k) == y.get(k), (batch_log, x["seq"], k)
         dx, dy = dict(x["decision"]), dict(y["decision"])
         dx.pop("latency_us"), dy.pop("latency_us")
