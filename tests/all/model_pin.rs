@@ -31,18 +31,7 @@ fn a_model_is_pinned_into_a_new_profile_that_validates_and_a_misfit_writes_nothi
     let profile = root_copy.join("profiles/patch-threshold.yaml");
     let model = root_copy.join("models/mnv2-human-patch.int8.onnx");
     let out = tmp.path().join("profiles/patch-threshold-int8.yaml");
-    let o = run_in(
-        &root,
-        &[
-            "model",
-            "pin",
-            model.to_str().expect("utf-8"),
-            "--profile",
-            profile.to_str().expect("utf-8"),
-            "--out",
-            out.to_str().expect("utf-8"),
-        ],
-    );
+    let o = pin(&root, &model, &profile, &out);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let old = std::fs::read_to_string(&profile).expect("profile");
     let new = std::fs::read_to_string(&out).expect("new profile");
@@ -64,18 +53,7 @@ fn a_model_is_pinned_into_a_new_profile_that_validates_and_a_misfit_writes_nothi
     // An image-level model does not fit a patch profile: refused, nothing written.
     let misfit = root_copy.join("models/mnv2-human-image.onnx");
     let out2 = tmp.path().join("profiles/misfit.yaml");
-    let o = run_in(
-        &root,
-        &[
-            "model",
-            "pin",
-            misfit.to_str().expect("utf-8"),
-            "--profile",
-            profile.to_str().expect("utf-8"),
-            "--out",
-            out2.to_str().expect("utf-8"),
-        ],
-    );
+    let o = pin(&root, &misfit, &profile, &out2);
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{stderr}");
     assert!(stderr.contains("no profile written"), "{stderr}");
@@ -90,34 +68,33 @@ fn a_model_is_pinned_into_a_new_profile_that_validates_and_a_misfit_writes_nothi
         "the profile and the first pinned one: {left:?}"
     );
     // A new profile in another folder would leave its other paths dangling: refused.
-    let o = run_in(
-        &root,
-        &[
-            "model",
-            "pin",
-            model.to_str().expect("utf-8"),
-            "--profile",
-            profile.to_str().expect("utf-8"),
-            "--out",
-            tmp.path().join("elsewhere.yaml").to_str().expect("utf-8"),
-        ],
-    );
+    let o = pin(&root, &model, &profile, &tmp.path().join("elsewhere.yaml"));
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("goes beside it"));
     // And an existing profile is not overwritten.
-    let o = run_in(
-        &root,
-        &[
-            "model",
-            "pin",
-            model.to_str().expect("utf-8"),
-            "--profile",
-            profile.to_str().expect("utf-8"),
-            "--out",
-            out.to_str().expect("utf-8"),
-        ],
-    );
+    let o = pin(&root, &model, &profile, &out);
     assert_eq!(o.status.code(), Some(2));
+}
+
+/// `rgs model pin MODEL --profile PROFILE --out OUT`.
+fn pin(
+    root: &std::path::Path,
+    model: &std::path::Path,
+    profile: &std::path::Path,
+    out: &std::path::Path,
+) -> std::process::Output {
+    let s = |p: &std::path::Path| p.to_str().expect("utf-8").to_string();
+    let args = [
+        "model".to_string(),
+        "pin".to_string(),
+        s(model),
+        "--profile".to_string(),
+        s(profile),
+        "--out".to_string(),
+        s(out),
+    ];
+    let refs: Vec<&str> = args.iter().map(String::as_str).collect();
+    run_in(root, &refs)
 }
 
 /// `to` relative to the folder `from`, as the profile writes it.

@@ -5,7 +5,7 @@
 use crate::SyncError;
 use crate::dest::Destination;
 use crate::manifest::{MANIFEST_NAME, Manifest};
-use crate::upload::{local_err, remote_err, runtime};
+use crate::upload::{get_bytes, local_err, runtime};
 use object_store::ObjectStoreExt;
 use sha2::{Digest, Sha256};
 use std::path::{Path, PathBuf};
@@ -41,14 +41,7 @@ pub fn fetch(uri: &str, cache: &Path) -> Result<PathBuf, SyncError> {
     runtime()?.block_on(async {
         let at = dest.object(name);
         let url = dest.url(&at);
-        let bytes = dest
-            .store
-            .get(&at)
-            .await
-            .map_err(remote_err(url.clone()))?
-            .bytes()
-            .await
-            .map_err(remote_err(url.clone()))?;
+        let bytes = get_bytes(&dest, &at).await?;
         let sha = hex::encode(Sha256::digest(&bytes));
         let manifest_at = dest.object(MANIFEST_NAME);
         if let Ok(r) = dest.store.get(&manifest_at).await

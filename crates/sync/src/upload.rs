@@ -314,6 +314,21 @@ pub(crate) async fn listing(
     Ok(out)
 }
 
+/// The bytes of the object `at`.
+pub(crate) async fn get_bytes(
+    dest: &Destination,
+    at: &ObjectPath,
+) -> Result<bytes::Bytes, SyncError> {
+    let url = dest.url(at);
+    dest.store
+        .get(at)
+        .await
+        .map_err(remote_err(url.clone()))?
+        .bytes()
+        .await
+        .map_err(remote_err(url))
+}
+
 pub(crate) fn runtime() -> Result<tokio::runtime::Runtime, SyncError> {
     tokio::runtime::Builder::new_current_thread()
         .enable_all()

@@ -5,7 +5,7 @@
 use crate::dest::Destination;
 use crate::manifest::{MANIFEST_FORMAT, MANIFEST_NAME, Manifest};
 use crate::upload::{
-    JOURNAL_DIR, digest_file, local_err, log_ended, remote_err, runtime, survey_name,
+    JOURNAL_DIR, digest_file, get_bytes, local_err, log_ended, remote_err, runtime, survey_name,
 };
 use crate::{DECISION_LOG, SyncError};
 use object_store::ObjectStoreExt;
@@ -60,14 +60,7 @@ pub struct PruneReport {
 async fn read_manifest(dest: &Destination, name: &str) -> Result<Manifest, SyncError> {
     let at = dest.object(&format!("{name}/{MANIFEST_NAME}"));
     let url = dest.url(&at);
-    let bytes = dest
-        .store
-        .get(&at)
-        .await
-        .map_err(remote_err(url.clone()))?
-        .bytes()
-        .await
-        .map_err(remote_err(url.clone()))?;
+    let bytes = get_bytes(dest, &at).await?;
     let m: Manifest = serde_json::from_slice(&bytes).map_err(|e| SyncError::Manifest {
         url: url.clone(),
         why: e.to_string(),

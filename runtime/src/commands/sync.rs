@@ -90,6 +90,20 @@ fn assets(profile: &std::path::Path) -> Result<Vec<AssetBytes>> {
     Ok(out)
 }
 
+/// One stderr line per object that does not match the manifest.
+fn say_mismatches(v: &rgs_sync::VerifyReport, then: &str) {
+    for m in &v.mismatches {
+        eprintln!(
+            "rgs sync: {}: {} but the manifest says sha256 {}: {then}",
+            m.url,
+            m.found
+                .as_ref()
+                .map_or("missing".to_string(), |f| format!("sha256 {f}")),
+            m.expected
+        );
+    }
+}
+
 /// Runs `rgs sync`.
 pub fn run(a: &SyncArgs) -> Result<ExitCode> {
     let dest = Destination::open(&a.to)?;
@@ -118,16 +132,7 @@ pub fn run(a: &SyncArgs) -> Result<ExitCode> {
     }
     if a.prune_verified {
         let p = rgs_sync::prune(&dest, &a.survey)?;
-        for m in &p.verify.mismatches {
-            eprintln!(
-                "rgs sync: {}: {} (manifest sha256 {}): not pruned",
-                m.url,
-                m.found
-                    .as_ref()
-                    .map_or("missing".to_string(), |f| format!("sha256 {f}")),
-                m.expected
-            );
-        }
+        say_mismatches(&p.verify, "not pruned");
         eprintln!(
             "rgs sync: {} verified; {} local files deleted, {} kept{}",
             p.verify.verified.len(),
@@ -148,16 +153,7 @@ pub fn run(a: &SyncArgs) -> Result<ExitCode> {
     }
     if a.verify || a.no_send {
         let v = rgs_sync::verify(&dest, &a.survey)?;
-        for m in &v.mismatches {
-            eprintln!(
-                "rgs sync: {}: {} but the manifest says sha256 {}",
-                m.url,
-                m.found
-                    .as_ref()
-                    .map_or("missing".to_string(), |f| format!("sha256 {f}")),
-                m.expected
-            );
-        }
+        say_mismatches(&v, "sent again by the next sync");
         eprintln!(
             "rgs sync: {}: {} files and {} assets verified, {} mismatches",
             v.survey,
