@@ -234,6 +234,18 @@ pub fn render(records: &[DecisionRecord], info: &ReportInfo) -> String {
 mod tests {
     use super::*;
 
+    /// The fill of each point of the track plot.
+    fn track_fills(recs: &[DecisionRecord]) -> Vec<String> {
+        let track = plot::track_svg(recs).expect("track");
+        let doc = roxmltree::Document::parse(&track).expect("the track SVG is XML");
+        doc.descendants()
+            .filter(|n| n.tag_name().name() == "circle")
+            .filter_map(|n| n.attribute("fill"))
+            .filter(|f| *f != "none")
+            .map(str::to_string)
+            .collect()
+    }
+
     fn record(
         seq: u64,
         deploy: bool,
@@ -383,14 +395,7 @@ mod tests {
                     r
                 })
                 .collect();
-            let track = plot::track_svg(&recs).expect("track");
-            let doc = roxmltree::Document::parse(&track).expect("the track SVG is XML");
-            let fills: Vec<_> = doc
-                .descendants()
-                .filter(|n| n.tag_name().name() == "circle")
-                .filter_map(|n| n.attribute("fill"))
-                .filter(|f| *f != "none")
-                .collect();
+            let fills = track_fills(&recs);
             // No actuation in these records: deploy is its decision's green, no deploy
             // the `no drop` red.
             assert_eq!(
@@ -543,14 +548,7 @@ mod tests {
         }
         // The track is coloured by what was dropped: dropped green, held blue, late amber, no
         // drop red.
-        let track = plot::track_svg(&per_side()).expect("track");
-        let doc = roxmltree::Document::parse(&track).expect("XML");
-        let fills: Vec<_> = doc
-            .descendants()
-            .filter(|n| n.tag_name().name() == "circle")
-            .filter_map(|n| n.attribute("fill"))
-            .filter(|f| *f != "none")
-            .collect();
+        let fills = track_fills(&per_side());
         assert_eq!(fills, ["#146E28", "#0D2B8F", "#FFB000", "#8C1414"]);
     }
 
