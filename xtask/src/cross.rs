@@ -4,7 +4,8 @@
 //! - the Rust standard library for `aarch64-unknown-linux-gnu` (`rustup target add`);
 //! - Debian's `qemu-user` (`qemu-aarch64`), the aarch64 C and C++ runtimes
 //!   (`libc6-arm64-cross`, `libstdc++6-arm64-cross`, under `/usr/aarch64-linux-gnu`) and
-//!   `systemd` (`systemd-analyze verify` of the unit), with apt-get when root;
+//!   `systemd` (`systemd-analyze verify` of the unit), and `nasm` (OpenH264's x86_64
+//!   assembly), with apt-get when root;
 //! - the aarch64 ONNX Runtime library of the pinned `onnxruntime` wheel for
 //!   `manylinux_2_28_aarch64` (the same version as on x86_64), unpacked to
 //!   `.tools/onnxruntime-aarch64/lib/`.
@@ -36,6 +37,10 @@ const DEBIAN_PACKAGES: &[(&str, &str)] = &[
         "/usr/aarch64-linux-gnu/lib/libstdc++.so.6",
     ),
     ("systemd", "/usr/bin/systemd-analyze"),
+    // OpenH264's x86_64 assembly (the camera streams' decoder): its build uses nasm when it
+    // finds it and builds without the assembly otherwise, so every machine installs it and
+    // every x86_64 build is the same (aarch64's NEON assembly needs no tool beyond zig)
+    ("nasm", "/usr/bin/nasm"),
 ];
 
 /// `<root>/.tools/onnxruntime-aarch64/lib/libonnxruntime.so`.

@@ -63,6 +63,23 @@ function renderDecision(v) {
   text("cause", [d.cause || "", late].filter(Boolean).join(" · "));
 }
 
+// One pill per RTSP camera: playing (with its frame age and time basis), or lost.
+function renderStreams(streams) {
+  const box = $("streams");
+  box.replaceChildren(...streams.map((st) => {
+    const p = document.createElement("div");
+    p.className = "pill stream " + (st.state === "playing" ? "live" : "lost");
+    p.dataset.camera = st.camera;
+    p.dataset.state = st.state;
+    const age = st.state === "playing" ? ` ${fmt(st.last_frame_age_ms, 0)} ms` : "";
+    const basis = st.state === "playing" && st.capture_basis ? ` · ${st.capture_basis}` : "";
+    const again = st.reconnects ? ` · ${st.reconnects} reconnects` : "";
+    p.textContent = `${st.camera} ${st.state.toUpperCase()}${age}${basis}${again}`;
+    p.title = [st.url, st.last_error || ""].filter(Boolean).join(": ");
+    return p;
+  }));
+}
+
 function renderStatus(v) {
   const s = $("status");
   s.className = "pill";
@@ -81,6 +98,7 @@ function renderStatus(v) {
     if (refused) g.classList.add("warn");
     g.title = v.gps.last_refusal || "";
   }
+  renderStreams(v.streams || []);
   if (v.paused) {
     text("control-state", `Drops paused from frame set ${v.paused.from_seq} by ${v.paused.client}: decisions are still made and logged.`);
   } else {

@@ -1,6 +1,7 @@
 //! `/metrics`: the run in the Prometheus text format (the official Rust client's registry and
 //! encoder): frame sets, decisions, drops, fail-safe decisions by cause, late decisions,
-//! paused sets, per-stage latency histograms, the GPS and the console's own clients.
+//! paused sets, per-stage latency histograms, the GPS, the cameras' streams and the
+//! console's own clients.
 
 use crate::GpsView;
 use prometheus_client::encoding::EncodeLabelSet;
@@ -30,6 +31,11 @@ struct CauseLabels {
 #[derive(Clone, Debug, Hash, PartialEq, Eq, EncodeLabelSet)]
 struct ReasonLabels {
     reason: &'static str,
+}
+
+#[derive(Clone, Debug, Hash, PartialEq, Eq, EncodeLabelSet)]
+struct CameraLabels {
+    camera: String,
 }
 
 #[derive(Clone, Debug, Hash, PartialEq, Eq, EncodeLabelSet)]
@@ -80,6 +86,9 @@ pub struct Metrics {
     gps_fix_age: Gauge<f64, AtomicU64>,
     gps_refused: Family<ReasonLabels, Counter>,
     gps_restarts: Counter,
+    stream_up: Family<CameraLabels, Gauge>,
+    stream_reconnects: Family<CameraLabels, Counter>,
+    stream_frame_age: Family<CameraLabels, Gauge<f64, AtomicU64>>,
     /// Pages connected to the event stream.
     pub(crate) clients: Gauge,
     /// Clients dropped for falling behind or stalling.
@@ -119,6 +128,9 @@ impl Metrics {
             gps_fix_age: Gauge::default(),
             gps_refused: Family::default(),
             gps_restarts: Counter::default(),
+            stream_up: Family::default(),
+            stream_reconnects: Family::default(),
+            stream_frame_age: Family::default(),
             clients: Gauge::default(),
             clients_dropped: Counter::default(),
             controls_refused: Counter::default(),
@@ -180,6 +192,21 @@ impl Metrics {
             "gps_track_restarts",
             "Times the GPS track started again from refused fixes that agreed with each other",
             m.gps_restarts.clone(),
+        );
+        registry.register(
+            "camera_stream_up",
+            "1 while a camera's RTSP stream plays, by camera",
+            m.stream_up.clone(),
+        );
+        registry.register(
+            "camera_stream_reconnects",
+            "Times a camera's RTSP stream was lost or could not connect and was tried again, by camera",
+            m.stream_reconnects.clone(),
+        );
+        registry.register(
+            "camera_stream_frame_age_seconds",
+            "Age of a camera's newest stream frame, by camera",
+            m.stream_frame_age.clone(),
         );
         registry.register(
             "console_clients",
@@ -272,6 +299,23 @@ impl Metrics {
         }
         self.gps_restarts
             .inc_by(g.restarts.saturating_sub(self.gps_restarts.get()));
+    }
+
+    /// The cameras' streams.
+    pub fn set_streams(&self, streams: &[crate::StreamView]) {
+        for s in streams {
+            let camera = CameraLabels {
+                camera: s.camera.clone(),
+            };
+            self.stream_up
+                .get_or_create(&camera)
+                .set(i64::from(s.state == "playing"));
+            let c = self.stream_reconnects.get_or_create(&camera);
+            c.inc_by(s.reconnects.saturating_sub(c.get()));
+            self.stream_frame_age
+                .get_or_create(&camera)
+                .set(s.last_frame_age_ms.map_or(f64::NAN, |ms| ms / 1e3));
+        }
     }
 
     /// The text format.

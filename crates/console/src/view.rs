@@ -61,6 +61,29 @@ pub struct GpsView {
     pub last_refusal: Option<String>,
 }
 
+/// A camera's RTSP stream as the page shows it.
+#[derive(Debug, Clone, Serialize, PartialEq, Default)]
+pub struct StreamView {
+    /// The camera.
+    pub camera: String,
+    /// The URL, without credentials.
+    pub url: String,
+    /// `connecting`, `playing`, `reconnecting` or `ended`.
+    pub state: &'static str,
+    /// Sessions started.
+    pub sessions: u64,
+    /// Times it was lost, or could not connect, and was tried again.
+    pub reconnects: u64,
+    /// Frames decoded.
+    pub frames: u64,
+    /// Age of its newest frame (ms).
+    pub last_frame_age_ms: Option<f64>,
+    /// Its newest frame's time basis: `rtcp` or `arrival`.
+    pub capture_basis: Option<&'static str>,
+    /// Why it was last lost, or could not connect.
+    pub last_error: Option<String>,
+}
+
 #[derive(Debug, Clone, Serialize, Default)]
 struct Decision {
     seq: u64,
@@ -188,6 +211,7 @@ pub(crate) struct Live {
     track_len: usize,
     pub(crate) paused: Option<ControlRecord>,
     pub(crate) gps: Option<GpsView>,
+    pub(crate) streams: Vec<StreamView>,
     pub(crate) ended: Option<String>,
 }
 
@@ -205,6 +229,7 @@ struct ViewOut<'a> {
     stage_median_ms: Option<BTreeMap<&'static str, f64>>,
     paused: &'a Option<ControlRecord>,
     gps: &'a Option<GpsView>,
+    streams: &'a [StreamView],
     ended: &'a Option<String>,
 }
 
@@ -239,6 +264,7 @@ impl Live {
             track_len: cfg.track_points.max(1),
             paused: None,
             gps: None,
+            streams: Vec::new(),
             ended: None,
         }
     }
@@ -388,6 +414,7 @@ impl Live {
             stage_median_ms: self.stage_medians(),
             paused: &self.paused,
             gps: &self.gps,
+            streams: &self.streams,
             ended: &self.ended,
         }
     }
@@ -405,6 +432,7 @@ impl Live {
             "ms_since_last_record": self.decision.as_ref().map(|d| now.saturating_sub(d.written_at_ms)),
             "paused": self.paused.is_some(),
             "gps_lost": self.gps.as_ref().map(|g| g.lost),
+            "streams": self.streams.iter().map(|s| (s.camera.clone(), s.state)).collect::<BTreeMap<_, _>>(),
             "ended": self.ended,
         })
     }

@@ -44,6 +44,7 @@ fn record(seq: u64, reason: &str) -> DecisionRecord {
             camera: "down".into(),
             source: format!("f{seq}.jpg"),
             timestamp_ms: None,
+            capture_basis: None,
         }],
         missing_cameras: vec![],
         dropped_before: 0,

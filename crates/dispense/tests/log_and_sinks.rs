@@ -20,6 +20,7 @@ fn record(seq: u64) -> DecisionRecord {
             camera: "down".into(),
             source: format!("frames/{seq:04}.jpg"),
             timestamp_ms: None,
+            capture_basis: None,
         }],
         missing_cameras: vec![],
         dropped_before: 0,

@@ -85,7 +85,14 @@ impl SetInfo {
         let frames = set
             .frames
             .iter()
-            .map(|f| frame_ref(&f.camera, &f.source, f.timestamp_ms))
+            .map(|f| {
+                let mut r = frame_ref(&f.camera, &f.source, f.timestamp_ms);
+                r.capture_basis = f.capture_basis.map(|b| match b {
+                    rgs_frames::CaptureBasis::Rtcp => rgs_log::CaptureBasis::Rtcp,
+                    rgs_frames::CaptureBasis::Arrival => rgs_log::CaptureBasis::Arrival,
+                });
+                r
+            })
             .collect();
         SetInfo::new(seq, frames, set.gps().map(Into::into), dropped_before)
     }
@@ -97,6 +104,7 @@ pub fn frame_ref(camera: &str, source: &str, timestamp_ms: Option<i64>) -> Frame
         camera: camera.to_string(),
         source: source.to_string(),
         timestamp_ms,
+        capture_basis: None,
     }
 }
 

@@ -77,6 +77,8 @@ pub struct OutputPaths {
     pub kml: Option<PathBuf>,
     /// HTML report.
     pub report: Option<PathBuf>,
+    /// The copies of the cameras' frames (`outputs.frames`).
+    pub frames: Option<PathBuf>,
 }
 
 impl OutputPaths {
@@ -96,6 +98,7 @@ impl OutputPaths {
                 geojson: Some(d.join("track.geojson")),
                 kml: o.kml.as_ref().map(|_| d.join("track.kml")),
                 report: Some(d.join("report.html")),
+                frames: o.frames.as_ref().map(|_| d.join("frames")),
             },
             None => OutputPaths {
                 decision_log: o.decision_log.resolve(base),
@@ -109,6 +112,7 @@ impl OutputPaths {
                 geojson: o.geojson.as_ref().map(|g| g.resolve(base)),
                 kml: o.kml.as_ref().map(|k| k.resolve(base)),
                 report: o.report.as_ref().map(|r| r.resolve(base)),
+                frames: o.frames.as_ref().map(|f| f.dir.resolve(base)),
             },
         }
     }
@@ -123,6 +127,7 @@ impl OutputPaths {
             geojson: Some(d.join("track.geojson")),
             kml: self.kml.as_ref().map(|_| d.join("track.kml")),
             report: Some(d.join("report.html")),
+            frames: self.frames.as_ref().map(|_| d.join("frames")),
         }
     }
 }

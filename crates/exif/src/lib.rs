@@ -15,6 +15,9 @@
 
 mod container;
 mod time;
+mod write;
+
+pub use write::capture_time;
 
 use exif::{In, Tag, Value};
 use serde::Serialize;

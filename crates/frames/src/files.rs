@@ -290,6 +290,7 @@ pub fn file_frame(camera: &str, path: PathBuf, folder: &Path, opts: &FolderOptio
             source: path.display().to_string(),
             timestamp_ms: exif.timestamp_ms,
             gps: exif.gps,
+            capture_basis: None,
             payload: Payload::File(target),
         },
         Err(reason) => Frame::refused(camera, &path, reason),

@@ -151,8 +151,29 @@ pub struct Frame {
     pub timestamp_ms: Option<i64>,
     /// GPS fix from EXIF.
     pub gps: Option<rgs_exif::Gps>,
+    /// Where a stream frame's capture time comes from (`None`: a file's or a bag's own).
+    pub capture_basis: Option<CaptureBasis>,
     /// The pixels.
     pub payload: Payload,
+}
+
+/// Where a stream frame's capture time comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CaptureBasis {
+    /// The stream's RTCP sender reports (the camera's clock, mapped from its RTP time).
+    Rtcp,
+    /// This machine's clock when the frame arrived (no sender report yet).
+    Arrival,
+}
+
+impl CaptureBasis {
+    /// The log's spelling.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            CaptureBasis::Rtcp => "rtcp",
+            CaptureBasis::Arrival => "arrival",
+        }
+    }
 }
 
 impl Frame {
@@ -163,6 +184,7 @@ impl Frame {
             source: path.display().to_string(),
             timestamp_ms: None,
             gps: None,
+            capture_basis: None,
             payload: Payload::Refused { reason },
         }
     }
@@ -301,6 +323,7 @@ mod tests {
             source: format!("{cam}-{t}"),
             timestamp_ms: Some(t),
             gps: None,
+            capture_basis: None,
             payload: Payload::File(PathBuf::from("x.jpg")),
         }
     }

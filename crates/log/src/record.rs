@@ -142,11 +142,28 @@ pub enum FixSource {
 pub struct FrameRef {
     /// Camera id.
     pub camera: String,
-    /// Where the frame came from (a file path, or `bag.mcap#topic@index`).
+    /// Where the frame came from (a file path, `bag.mcap#topic@index`, or a stream's
+    /// `rtsp://HOST/PATH#session=N&t=SECONDS`: its session since the run started and its RTP
+    /// time in that session).
     pub source: String,
     /// Frame time (ms since the Unix epoch), when known.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub timestamp_ms: Option<i64>,
+    /// A stream frame's time basis: `rtcp` (the camera's clock, from its RTCP sender
+    /// reports) or `arrival` (this machine's clock when the frame arrived, before any sender
+    /// report). Absent for files and bags.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub capture_basis: Option<CaptureBasis>,
+}
+
+/// Where a stream frame's capture time comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "kebab-case")]
+pub enum CaptureBasis {
+    /// The stream's RTCP sender reports: the camera's clock, mapped from its RTP time.
+    Rtcp,
+    /// This machine's clock when the frame arrived (no sender report yet).
+    Arrival,
 }
 
 /// The classifier's output for a frame set: what a policy decides on, and what

@@ -19,6 +19,7 @@ pub mod reference;
 pub mod retention;
 pub mod schema;
 pub mod semantic;
+pub mod stream;
 pub mod vessel;
 pub mod yaml;
 
@@ -39,4 +40,5 @@ pub use newtypes::{
 pub use plugins::{OciRef, OciRefError, PluginRef, Plugins, Trust};
 pub use retention::{ByteSize, ByteSizeError, Retention};
 pub use semantic::{MAX_PINNED_BYTES, Pinned, SemanticOptions, SemanticReport, check, sha256_file};
+pub use stream::{FrameCopies, JpegQuality, RtspSource, RtspTransport, RtspUrl, RtspUrlError};
 pub use vessel::*;

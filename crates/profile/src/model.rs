@@ -517,6 +517,10 @@ pub enum Source {
     List(RelPath),
     /// A recorded ROS 2 bag (MCAP), one image topic.
     Mcap(McapSource),
+    /// An RTSP stream (H.264), decoded in-process, reconnected with backoff when it stops:
+    /// `rtsp: {url: "rtsp://10.0.0.5:8554/port", transport: tcp}`. A survey with one is
+    /// live (the newest frame wins); every camera of it must be a stream.
+    Rtsp(crate::stream::RtspSource),
 }
 
 /// A watched folder.
@@ -684,7 +688,14 @@ pub struct Outputs {
     /// Offline HTML report.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub report: Option<RelPath>,
-    /// The outputs' byte budget (overlays removed oldest first; the log never).
+    /// A copy of what the cameras saw, `frames: {dir, every_n, quality}`: JPEG files
+    /// `DIR/CAMERA/CAMERA-SEQ.jpg` with their capture time in their EXIF, which `rgs run
+    /// --frames CAMERA=DIR/CAMERA` and `rgs-batch` read back like any folder survey (under
+    /// `retention`, removed oldest first with the overlays).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub frames: Option<crate::stream::FrameCopies>,
+    /// The outputs' byte budget (overlays and frame copies removed oldest first; the log
+    /// never).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub retention: Option<crate::retention::Retention>,
 }

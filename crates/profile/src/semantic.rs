@@ -414,6 +414,15 @@ impl Checker<'_> {
                 "overlays are enabled but `outputs.overlays.dir` is not set".to_string(),
             );
         }
+        if let (Some(f), Some(d)) = (&o.frames, &o.overlays.dir)
+            && f.dir.resolve(self.base_dir) == d.resolve(self.base_dir)
+        {
+            self.error(
+                "output-collision",
+                "outputs.frames.dir",
+                "`outputs.frames.dir` is the overlays' folder: give the frame copies a folder of their own".to_string(),
+            );
+        }
         let mut targets: Vec<(&str, String)> = vec![(
             "outputs.decision_log",
             o.decision_log.resolve(self.base_dir).display().to_string(),
@@ -462,8 +471,29 @@ impl Checker<'_> {
     /// (the run would decide every frame set fail-safe for want of that camera). A watched
     /// folder may start empty (the camera writes into it), but must exist.
     fn sources(&mut self, p: &Profile) {
+        let streams = p
+            .cameras
+            .iter()
+            .filter(|c| matches!(c.source, Source::Rtsp(_)))
+            .count();
         for (i, cam) in p.cameras.iter().enumerate() {
+            if streams > 0 && !matches!(cam.source, Source::Rtsp(_)) {
+                // A stream survey is live: its frame sets are each camera's newest frame.
+                self.error(
+                    "mixed-sources",
+                    &format!("cameras[{i}].source"),
+                    format!(
+                        "camera `{}` is not an `rtsp` stream, but {} of the profile's cameras {}: a survey on streams takes every camera from a stream (replace them all with --frames to analyse copies)",
+                        cam.id,
+                        streams,
+                        if streams == 1 { "is" } else { "are" }
+                    ),
+                );
+                continue;
+            }
             let (key, rel, kind) = match &cam.source {
+                // Reached when the run starts (and by `rgs doctor`), not when it is checked.
+                Source::Rtsp(_) => continue,
                 Source::Folder(d) => (format!("cameras[{i}].source.folder"), d, SourceKind::Folder),
                 Source::Watch(w) => (
                     format!("cameras[{i}].source.watch.dir"),

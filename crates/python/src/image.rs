@@ -107,6 +107,7 @@ pub fn frame_of(
         source,
         timestamp_ms: None,
         gps: None,
+        capture_basis: None,
         payload,
     }
 }

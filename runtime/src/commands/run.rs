@@ -90,12 +90,14 @@ pub fn run(args: &RunArgs) -> Result<ExitCode> {
     }
     if args.live
         && frames_override.is_empty()
-        && !profile
-            .cameras
-            .iter()
-            .all(|c| matches!(c.source, rgs_profile::Source::Watch(_)))
+        && !profile.cameras.iter().all(|c| {
+            matches!(
+                c.source,
+                rgs_profile::Source::Watch(_) | rgs_profile::Source::Rtsp(_)
+            )
+        })
     {
-        bail!("--live needs --frames DIR or `watch` sources for every camera");
+        bail!("--live needs --frames DIR, or `watch` or `rtsp` sources for every camera");
     }
     let out = OutputPaths::from_plan(&plan, args.out.as_deref());
     let serve = match args.serve {

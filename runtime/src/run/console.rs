@@ -137,3 +137,31 @@ pub fn random_token() -> std::io::Result<String> {
     std::fs::File::open("/dev/urandom")?.read_exact(&mut b)?;
     Ok(b.iter().map(|x| format!("{x:02x}")).collect())
 }
+
+/// The cameras' streams' states into the console (the page's stream pills, `/metrics`).
+pub fn publish_streams(
+    console: &rgs_console::Console,
+    streams: &[rgs_sources::rtsp::StatusHandle],
+) {
+    if streams.is_empty() {
+        return;
+    }
+    let views = streams
+        .iter()
+        .map(|h| {
+            let s = h.status();
+            rgs_console::StreamView {
+                camera: s.camera,
+                url: s.url,
+                state: s.state.as_str(),
+                sessions: s.sessions,
+                reconnects: s.reconnects,
+                frames: s.frames,
+                last_frame_age_ms: s.last_frame_age.map(|d| d.as_secs_f64() * 1e3),
+                capture_basis: s.capture_basis.map(rgs_frames::CaptureBasis::as_str),
+                last_error: s.last_error,
+            }
+        })
+        .collect();
+    console.set_streams(views);
+}

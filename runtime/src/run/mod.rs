@@ -10,11 +10,13 @@
 //! log).
 
 pub mod console;
+pub mod copies;
 pub mod outputs;
 pub mod position;
 pub mod products;
 pub mod service;
 pub mod sources;
+pub mod streams;
 pub mod survey_loop;
 pub mod version;
 

@@ -6,8 +6,8 @@
 //!   `run-2/`, `run-3/`, ... beside the log) is resumed when its run did not end (a signal,
 //!   a crash, kill -9, a full disk); a log whose run ended on its own ([`RunEnd`]) is left
 //!   as it is and the run starts the next folder of the chain.
-//! - `outputs.retention`: overlays are removed oldest first to keep the run's files under
-//!   the budget; the decision log is never removed.
+//! - `outputs.retention`: overlays and frame copies (`outputs.frames`) are removed oldest
+//!   first to keep the run's files under the budget; the decision log is never removed.
 
 use super::{OutputPaths, RunError};
 use rgs_log::{LogLock, RunEnd, read_log};
@@ -118,19 +118,27 @@ impl Retention {
     /// folder (a resumed run's) counted oldest first (their names start with the seq).
     pub fn new(out: &OutputPaths, budget: Option<rgs_profile::Retention>) -> Option<Retention> {
         let max_bytes = budget?.max_bytes.get();
-        let mut overlays: Vec<(PathBuf, u64)> = out
-            .overlays
+        let mut overlays = files_in(out.overlays.as_deref());
+        overlays.sort();
+        // The frame copies (one folder per camera), oldest first by their time.
+        let camera_dirs = out
+            .frames
             .as_ref()
             .and_then(|d| std::fs::read_dir(d).ok())
             .into_iter()
             .flatten()
             .filter_map(Result::ok)
-            .filter_map(|e| {
-                let md = e.metadata().ok()?;
-                md.is_file().then(|| (e.path(), md.len()))
+            .map(|e| e.path())
+            .filter(|p| p.is_dir());
+        let mut copies: Vec<(std::time::SystemTime, PathBuf, u64)> = camera_dirs
+            .flat_map(|d| files_in(Some(&d)))
+            .map(|(p, b)| {
+                let t = std::fs::metadata(&p).and_then(|m| m.modified());
+                (t.unwrap_or(std::time::UNIX_EPOCH), p, b)
             })
             .collect();
-        overlays.sort();
+        copies.sort();
+        overlays.extend(copies.into_iter().map(|(_, p, b)| (p, b)));
         let overlay_bytes = overlays.iter().map(|(_, b)| b).sum();
         Some(Retention {
             max_bytes,
@@ -146,7 +154,7 @@ impl Retention {
         })
     }
 
-    /// Counts an overlay the run wrote.
+    /// Counts an overlay or a frame copy the run wrote.
     pub fn wrote(&mut self, path: PathBuf) {
         let bytes = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
         self.overlay_bytes += bytes;
@@ -196,6 +204,19 @@ impl Retention {
     pub fn removed(&self) -> u64 {
         self.removed
     }
+}
+
+/// The files of folder `d` (none when it is not there) and their sizes.
+fn files_in(d: Option<&Path>) -> Vec<(PathBuf, u64)> {
+    d.and_then(|d| std::fs::read_dir(d).ok())
+        .into_iter()
+        .flatten()
+        .filter_map(Result::ok)
+        .filter_map(|e| {
+            let md = e.metadata().ok()?;
+            md.is_file().then(|| (e.path(), md.len()))
+        })
+        .collect()
 }
 
 /// True when an I/O error says the disk (or the user's quota) is full.

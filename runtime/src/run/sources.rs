@@ -34,6 +34,8 @@ pub enum Sets {
         thread: Option<std::thread::JoinHandle<()>>,
         /// Live frame sets to skip (already decided before a resume).
         skip: u64,
+        /// The cameras' streams' states (a survey on RTSP streams).
+        streams: Vec<rgs_sources::rtsp::StatusHandle>,
     },
 }
 
@@ -56,12 +58,33 @@ impl Sets {
             return Ok(Sets::Batch(it));
         }
         let mailbox = Arc::new(Mailbox::default());
-        let thread = start_live(plan, mailbox.clone(), opts)?;
+        let overridden = plan
+            .profile
+            .cameras
+            .iter()
+            .any(|c| opts.frames_override.contains_key(c.id.as_str()));
+        let (thread, streams, skip) = if super::streams::is_stream_survey(plan) && !overridden {
+            // A resumed stream survey goes on with the frames the cameras send now: none of
+            // them was decided before.
+            let (thread, streams) = super::streams::start(plan, mailbox.clone())?;
+            (thread, streams, 0)
+        } else {
+            (start_live(plan, mailbox.clone(), opts)?, Vec::new(), skip)
+        };
         Ok(Sets::Live {
             mailbox,
             thread: Some(thread),
             skip,
+            streams,
         })
+    }
+
+    /// The cameras' streams' states (empty unless the survey is on RTSP streams).
+    pub fn streams(&self) -> Vec<rgs_sources::rtsp::StatusHandle> {
+        match self {
+            Sets::Live { streams, .. } => streams.clone(),
+            Sets::Batch(_) => Vec::new(),
+        }
     }
 
     /// Frame sets left to decide, when known up front.
@@ -112,6 +135,7 @@ impl Sets {
                 mailbox,
                 skip,
                 thread,
+                ..
             } => loop {
                 let a = match mailbox.take_within(WAIT_TICK) {
                     Taken::Set(a) => a,
@@ -139,7 +163,7 @@ impl Sets {
             mailbox, thread, ..
         } = self
         {
-            mailbox.close();
+            mailbox.close_slot();
             if let Some(t) = thread.take() {
                 let _ = t.join();
             }
@@ -183,7 +207,7 @@ fn batch_sources(plan: &RunPlan, opts: &RunOptions) -> Result<Option<Vec<FrameSe
                     let bag = m.path.resolve(&plan.base);
                     rgs_sources::mcap(&id, &bag, m.topic.as_str(), &limits).map_err(err)?
                 }
-                Source::Watch(_) => return Ok(None),
+                Source::Watch(_) | Source::Rtsp(_) => return Ok(None),
             }
         };
         per_camera.push(frames);
@@ -221,7 +245,7 @@ struct MailboxSlot {
 }
 
 impl Mailbox {
-    fn put(&self, set: FrameSet) {
+    fn put_set(&self, set: FrameSet) {
         let mut g = self.slot.lock().unwrap_or_else(|e| e.into_inner());
         if g.set.replace((set, Instant::now())).is_some() {
             g.replaced += 1;
@@ -229,7 +253,7 @@ impl Mailbox {
         self.cv.notify_one();
     }
 
-    fn close(&self) {
+    fn close_slot(&self) {
         let mut g = self.slot.lock().unwrap_or_else(|e| e.into_inner());
         g.closed = true;
         self.cv.notify_one();
@@ -282,8 +306,20 @@ impl Mailbox {
         }
     }
 
-    fn is_closed(&self) -> bool {
+    fn closed(&self) -> bool {
         self.slot.lock().map(|g| g.closed).unwrap_or(true)
+    }
+}
+
+impl super::streams::SetSink for Mailbox {
+    fn put(&self, set: FrameSet) {
+        self.put_set(set);
+    }
+    fn close(&self) {
+        self.close_slot();
+    }
+    fn is_closed(&self) -> bool {
+        self.closed()
     }
 }
 
@@ -330,7 +366,7 @@ fn start_live(
     let thread = std::thread::Builder::new()
         .name("rgs-live-frames".into())
         .spawn(move || {
-            while !mailbox.is_closed() {
+            while !mailbox.closed() {
                 let mut set = FrameSet {
                     frames: Vec::new(),
                     missing: Vec::new(),
@@ -353,9 +389,9 @@ fn start_live(
                 if ended == watches.len() {
                     break;
                 }
-                mailbox.put(set);
+                mailbox.put_set(set);
             }
-            mailbox.close();
+            mailbox.close_slot();
         })
         .map_err(|e| RunError::Output {
             what: "live frame thread",

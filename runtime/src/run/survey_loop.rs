@@ -181,6 +181,11 @@ impl Survey {
         let mut sets = Sets::open(&self.plan, opts, skip)?;
         let total_sets = sets.remaining().map(|r| r + skip);
         let keep_frames = out.overlays.is_some() || console.is_some();
+        let streams = sets.streams();
+        let copies = out
+            .frames
+            .clone()
+            .zip(self.plan.profile.outputs.frames.clone());
         let max_bytes = self.engine.config().max_bytes;
         let jobs = sets
             .pipeline_jobs(max_bytes)
@@ -229,6 +234,9 @@ impl Survey {
             let arrived = sets.next_set_waiting(&mut |healthy| {
                 if healthy {
                     notify.alive(|| format!("{}; waiting for frames", status(&summary)));
+                }
+                if let Some(c) = &console {
+                    super::console::publish_streams(c, &streams);
                 }
                 !stop.requested()
             });
@@ -310,12 +318,19 @@ impl Survey {
                     }
                 }
             }
+            let mut copied = Vec::new();
+            if let Some((dir, c)) = &copies
+                && seq.is_multiple_of(u64::from(c.every_n.get()))
+            {
+                copied = super::copies::write_copies(dir, &arrived.set, seq, c.quality.get());
+            }
             let frames = if console.is_some() {
                 frames
             } else {
                 Vec::new()
             };
             if let Some(c) = &console {
+                super::console::publish_streams(c, &streams);
                 c.publish(
                     &rec,
                     rgs_console::Published {
@@ -331,9 +346,16 @@ impl Survey {
             summary.count(&rec);
             progress.inc(1);
             seq += 1;
-            if let (Some(r), Some(dir)) = (retention.as_mut(), &out.overlays) {
-                for (_, name) in &overlays[overlays_before..] {
-                    r.wrote(dir.join(name));
+            if let Some(r) = retention.as_mut()
+                && (out.overlays.is_some() || copies.is_some())
+            {
+                if let Some(dir) = &out.overlays {
+                    for (_, name) in &overlays[overlays_before..] {
+                        r.wrote(dir.join(name));
+                    }
+                }
+                for p in copied {
+                    r.wrote(p);
                 }
                 forget_removed(&mut overlays, r.enforce());
             }

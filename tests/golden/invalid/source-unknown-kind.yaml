@@ -27,7 +27,7 @@ classifier:
 cameras:
   - id: port
     side: port
-    source: { rtsp: "rtsp://cam" }
+    source: { usb: /dev/video0 }
   - id: starboard
     side: starboard
     source: { folder: frames/starboard }

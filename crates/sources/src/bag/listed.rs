@@ -77,6 +77,7 @@ impl<R: ReadAt> Lister<'_, R> {
                 source,
                 timestamp_ms,
                 gps: None,
+                capture_basis: None,
                 payload,
             });
         }

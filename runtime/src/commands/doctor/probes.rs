@@ -202,7 +202,7 @@ pub fn writable(dir: &Path) -> Result<(), NotWritable> {
 pub struct Reach {
     /// What it is: `camera port`, `gps`, `trigger`.
     pub what: String,
-    /// Its kind: `folder`, `watch`, `list`, `mcap`, `nmea_udp`, `nmea_serial`, `stdout`,
+    /// Its kind: `folder`, `watch`, `list`, `mcap`, `rtsp`, `nmea_udp`, `nmea_serial`, `stdout`,
     /// `file`, `udp`, `tcp`.
     pub kind: &'static str,
     /// The path or address.
@@ -230,6 +230,7 @@ pub fn camera(id: &str, source: &rgs_profile::Source, base: &Path) -> Reach {
         Source::Watch(w) => ("watch", w.dir.resolve(base)),
         Source::List(p) => ("list", p.resolve(base)),
         Source::Mcap(m) => ("mcap", m.path.resolve(base)),
+        Source::Rtsp(r) => return stream(what, r),
     };
     let target = path.display().to_string();
     let (status, detail) = match kind {
@@ -279,6 +280,46 @@ pub fn camera(id: &str, source: &rgs_profile::Source, base: &Path) -> Reach {
     Reach {
         what,
         kind,
+        target,
+        status,
+        detail,
+    }
+}
+
+/// A camera's stream: its host's RTSP port answers a TCP connection within 3 s (the stream
+/// itself is played by the run, which reconnects while it cannot).
+fn stream(what: String, r: &rgs_profile::RtspSource) -> Reach {
+    let target = r.url.redacted();
+    let host_port = r.url.host_port();
+    let addrs: Vec<_> = match host_port.to_socket_addrs() {
+        Ok(a) => a.collect(),
+        Err(e) => {
+            return Reach {
+                what,
+                kind: "rtsp",
+                target,
+                status: Status::Fail,
+                detail: format!("cannot resolve {host_port}: {e}"),
+            };
+        }
+    };
+    let reached = addrs.iter().find_map(|a| {
+        TcpStream::connect_timeout(a, Duration::from_secs(3))
+            .ok()
+            .map(|_| *a)
+    });
+    let (status, detail) = match reached {
+        Some(a) => (Status::Ok, format!("{a} accepts connections")),
+        None => (
+            Status::Fail,
+            format!(
+                "nothing accepts a connection on {host_port} (the run would keep reconnecting)"
+            ),
+        ),
+    };
+    Reach {
+        what,
+        kind: "rtsp",
         target,
         status,
         detail,
