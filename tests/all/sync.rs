@@ -5,7 +5,7 @@
 //! only what the first did not; an object altered remotely is found by `--verify`; and
 //! `--prune-verified` deletes exactly what was verified, keeping an open survey's log.
 
-use crate::common::fixtures::{Setup, make_frames, make_model, one_camera, write_profile};
+use crate::common::fixtures::recorded_survey;
 use crate::common::skip::skip;
 use crate::common::{python, repo_root, rgs};
 use std::net::{TcpListener, TcpStream};
@@ -127,25 +127,7 @@ fn a_survey_goes_up_once_verified_resumes_after_a_kill_and_prunes_what_was_verif
     let Some(moto) = start_moto() else { return };
     boto(&moto, "s3.create_bucket(Bucket=B)", &[]);
     let tmp = tempfile::tempdir().expect("tempdir");
-    let frames = tmp.path().join("frames");
-    make_frames(&frames, 6);
-    let model = make_model(tmp.path(), "tiny");
-    let survey = tmp.path().join("survey-0612");
-    let profile = write_profile(
-        tmp.path(),
-        &Setup::new(model, one_camera(&frames), survey.clone()),
-    );
-    let ran = rgs()
-        .args(["run", "--progress", "never", "--profile"])
-        .arg(&profile)
-        .current_dir(repo_root())
-        .output()
-        .expect("rgs run");
-    assert!(
-        ran.status.success(),
-        "{}",
-        String::from_utf8_lossy(&ran.stderr)
-    );
+    let (_, profile, survey) = recorded_survey(tmp.path(), "survey-0612", 6);
     let to = format!("s3://{BUCKET}/surveys");
     let survey_arg = survey.display().to_string();
     let profile_arg = profile.display().to_string();

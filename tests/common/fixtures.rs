@@ -172,6 +172,29 @@ outputs:
     p
 }
 
+/// A survey recorded by `rgs run` (`dir/NAME`): `count` frames of [`make_frames`] in
+/// `dir/frames`, one camera, the tiny model. Returns the frames folder, the profile and the
+/// survey folder.
+pub fn recorded_survey(dir: &Path, name: &str, count: usize) -> (PathBuf, PathBuf, PathBuf) {
+    let frames = dir.join("frames");
+    make_frames(&frames, count);
+    let model = make_model(dir, "tiny");
+    let survey = dir.join(name);
+    let profile = write_profile(dir, &Setup::new(model, one_camera(&frames), survey.clone()));
+    let ran = super::rgs()
+        .args(["run", "--progress", "never", "--profile"])
+        .arg(&profile)
+        .current_dir(repo_root())
+        .output()
+        .expect("rgs run");
+    assert!(
+        ran.status.success(),
+        "{}",
+        String::from_utf8_lossy(&ran.stderr)
+    );
+    (frames, profile, survey)
+}
+
 /// A port and a starboard camera, each on its own folder.
 pub fn two_cameras(port: &Path, starboard: &Path) -> String {
     format!(

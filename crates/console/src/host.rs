@@ -12,7 +12,7 @@
 //! compared without case and without a trailing dot. An HTTP/1.1 request without a Host (or
 //! with two) is refused too; an HTTP/1.0 request without one is not a browser's.
 
-use crate::{ConsoleError, Shared};
+use crate::ConsoleError;
 use axum::extract::{Request, State};
 use axum::http::{StatusCode, Version, header};
 use axum::middleware::Next;
@@ -21,17 +21,26 @@ use std::net::{IpAddr, SocketAddr};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
-/// The names the console answers to.
+/// The names a server answers to (the console's, and `rgs review`'s page, which shares it):
+/// its [`check`] middleware refuses every other Host with 421.
 #[derive(Debug)]
-pub(crate) struct AllowedHosts {
+pub struct AllowedHosts {
     names: Vec<String>,
     any_ip: bool,
     warned: AtomicBool,
+    refused: prometheus_client::metrics::counter::Counter,
+    /// How the user adds a name, for the refusal's message: `rgs run --serve-host NAME`.
+    hint: &'static str,
 }
 
 impl AllowedHosts {
-    /// The allow-list of a console bound to `bound`, with the extra names given.
-    pub(crate) fn new(bound: SocketAddr, extra: &[String]) -> Result<AllowedHosts, ConsoleError> {
+    /// The allow-list of a server bound to `bound`, with the extra names given; `hint` says
+    /// how to add a name (`rgs run --serve-host NAME`).
+    pub fn new(
+        bound: SocketAddr,
+        extra: &[String],
+        hint: &'static str,
+    ) -> Result<AllowedHosts, ConsoleError> {
         let mut names = vec![
             "localhost".to_string(),
             "127.0.0.1".to_string(),
@@ -47,11 +56,19 @@ impl AllowedHosts {
             names,
             any_ip: bound.ip().is_unspecified(),
             warned: AtomicBool::new(false),
+            refused: Default::default(),
+            hint,
         })
     }
 
+    /// Counts each refusal in `counter` (the console's `rgs_console_hosts_refused_total`).
+    pub(crate) fn counted(mut self, counter: prometheus_client::metrics::counter::Counter) -> Self {
+        self.refused = counter;
+        self
+    }
+
     /// Whether a request whose Host (or absolute-form authority) is `host` is answered.
-    pub(crate) fn allows(&self, host: &str) -> bool {
+    pub fn allows(&self, host: &str) -> bool {
         match split_host(host) {
             Some(name) => {
                 (self.any_ip && name.parse::<IpAddr>().is_ok()) || self.names.contains(&name)
@@ -110,8 +127,7 @@ fn split_host(s: &str) -> Option<String> {
 }
 
 /// The middleware: 421 for a Host not on the list, before any route runs.
-pub(crate) async fn check(State(s): State<Arc<Shared>>, req: Request, next: Next) -> Response {
-    let hosts = &s.hosts;
+pub async fn check(State(hosts): State<Arc<AllowedHosts>>, req: Request, next: Next) -> Response {
     let mut given = req.headers().get_all(header::HOST).iter();
     let (first, second) = (given.next(), given.next());
     let host = match (req.uri().authority(), first, second) {
@@ -126,18 +142,20 @@ pub(crate) async fn check(State(s): State<Arc<Shared>>, req: Request, next: Next
     if allowed {
         return next.run(req).await;
     }
-    s.metrics.hosts_refused.inc();
+    hosts.refused.inc();
     if !hosts.warned.swap(true, Ordering::Relaxed) {
         tracing::warn!(
             host = host.as_deref().unwrap_or("(none)"),
-            "console: a request for a host name it does not answer to was refused (421); give the names the crew uses with --serve-host (counted in rgs_console_hosts_refused_total, logged once)"
+            hint = hosts.hint,
+            "a request for a host name this server does not answer to was refused (421); give the names its users type (counted in rgs_console_hosts_refused_total on the console, logged once)"
         );
     }
     crate::reply::error(
         StatusCode::MISDIRECTED_REQUEST,
         &format!(
-            "this console does not answer to the host `{}`: open it by its address, localhost, or a name given with `rgs run --serve-host NAME`",
-            host.as_deref().unwrap_or("").escape_debug()
+            "this server does not answer to the host `{}`: open it by its address, localhost, or a name given with `{}`",
+            host.as_deref().unwrap_or("").escape_debug(),
+            hosts.hint
         ),
     )
 }
@@ -151,6 +169,7 @@ mod tests {
         let h = AllowedHosts::new(
             "127.0.0.1:8080".parse().expect("addr"),
             &["Boat.Local".to_string(), "[fd00::20]:9".to_string()],
+            "rgs run --serve-host NAME",
         )
         .expect("names");
         for ok in [
@@ -182,7 +201,7 @@ mod tests {
         ] {
             assert!(!h.allows(bad), "{bad}");
         }
-        let any = AllowedHosts::new("0.0.0.0:8080".parse().expect("addr"), &[]).expect("names");
+        let any = AllowedHosts::new("0.0.0.0:8080".parse().expect("addr"), &[], "").expect("names");
         assert!(any.allows("192.168.1.20:8080") && any.allows("[fd00::20]:8080"));
         assert!(!any.allows("evil.example:8080"));
         assert!(host_name("boat_local").is_err() && host_name("boat.local:x").is_err());

@@ -25,10 +25,11 @@ mod reply;
 mod server;
 mod stall;
 mod view;
+pub mod web;
 
 pub use frames::LiveFrame;
-pub use host::host_name;
-pub use view::{GpsView, TrackPoint};
+pub use host::{AllowedHosts, host_name};
+pub use view::{GpsView, StreamView, TrackPoint};
 
 use rgs_log::{ControlAction, ControlRecord, DecisionRecord, LogError};
 use std::net::SocketAddr;
@@ -139,7 +140,7 @@ pub struct Published {
 /// State shared by the loop and the server.
 struct Shared {
     cfg: ConsoleConfig,
-    hosts: host::AllowedHosts,
+    hosts: Arc<AllowedHosts>,
     view: Mutex<view::Live>,
     frames: Mutex<frames::Latest>,
     metrics: metrics::Metrics,
@@ -184,15 +185,17 @@ impl Console {
         listener
             .set_nonblocking(true)
             .map_err(|e| ConsoleError::Start(e.to_string()))?;
-        let hosts = host::AllowedHosts::new(addr, &cfg.hosts)?;
+        let metrics = metrics::Metrics::new();
+        let hosts = AllowedHosts::new(addr, &cfg.hosts, "rgs run --serve-host NAME")?
+            .counted(metrics.hosts_refused.clone());
         let (events, _) = tokio::sync::broadcast::channel(CHANNEL_DEPTH);
         let shared = Arc::new(Shared {
             view: Mutex::new(view::Live::new(&cfg)),
             frames: Mutex::new(frames::Latest::default()),
-            metrics: metrics::Metrics::new(),
+            metrics,
             events,
             controls,
-            hosts,
+            hosts: Arc::new(hosts),
             cfg,
         });
         let (stop, stopped) = tokio::sync::oneshot::channel();
@@ -259,6 +262,25 @@ impl Console {
     /// publishes those it applies).
     pub fn publish_control(&self, paused: Option<ControlRecord>) {
         server::publish_control(&self.shared, paused);
+    }
+
+    /// The cameras' streams as they are now: `/metrics` at once, and the pages when a
+    /// stream's state or reconnect count changed (a stream that is down yields no record).
+    pub fn set_streams(&self, streams: Vec<StreamView>) {
+        self.shared.metrics.set_streams(&streams);
+        let msg = {
+            let mut v = lock(&self.shared.view);
+            let changed = v.streams.len() != streams.len()
+                || v.streams
+                    .iter()
+                    .zip(&streams)
+                    .any(|(a, b)| a.state != b.state || a.reconnects != b.reconnects);
+            v.streams = streams;
+            changed.then(|| v.update_message(None))
+        };
+        if let Some(msg) = msg {
+            let _ = self.shared.events.send(msg);
+        }
     }
 
     /// Publishes the end of the run (the page says the survey has ended, and why).

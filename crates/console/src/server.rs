@@ -1,7 +1,7 @@
 //! The console's HTTP server: the embedded page, the event stream, frames, the crew
 //! controls, `/metrics` and `/healthz`.
 
-use crate::reply::{error, json};
+use crate::reply::{asset, error, json};
 use crate::stall::{Peer, StallListener};
 use crate::{ControlOutcome, Shared, lock};
 use axum::Router;
@@ -26,7 +26,7 @@ use tokio_stream::wrappers::errors::BroadcastStreamRecvError;
 
 const INDEX_HTML: &str = include_str!("../assets/index.html");
 const APP_JS: &str = include_str!("../assets/app.js");
-const STYLE_CSS: &str = include_str!("../assets/style.css");
+use crate::web::STYLE_CSS;
 
 /// Serves until `stopped` fires (or its sender is dropped).
 pub(crate) async fn serve(
@@ -80,26 +80,10 @@ fn router(shared: Arc<Shared>) -> Router {
         .layer(DefaultBodyLimit::max(4096))
         // Outermost: no route (nor the 404 of no route) answers a foreign Host.
         .layer(axum::middleware::from_fn_with_state(
-            shared.clone(),
+            shared.hosts.clone(),
             crate::host::check,
         ))
         .with_state(shared)
-}
-
-fn asset(body: &'static str, mime: &'static str) -> Response {
-    (
-        [
-            (header::CONTENT_TYPE, mime),
-            (header::CACHE_CONTROL, "no-cache"),
-            // The page loads nothing from anywhere but this server.
-            (
-                header::CONTENT_SECURITY_POLICY,
-                "default-src 'self'; img-src 'self' blob:; style-src 'self'; script-src 'self'; connect-src 'self'",
-            ),
-        ],
-        body,
-    )
-        .into_response()
 }
 
 async fn state(State(s): State<Arc<Shared>>) -> Response {
