@@ -154,25 +154,46 @@ def _pct(x):
 
 
 def write_onnx_head_card(path: Path, run: dict) -> None:
-    """The card of a `patch --backbone-onnx` run (numpy head on a frozen ONNX backbone)."""
+    """The card of a `patch --backbone-onnx` run (numpy head on a frozen ONNX backbone) or of a
+    `patch --finetune` run (`run["parent"]`: the parent model's name, path, sha256 and head)."""
     d = run["data"]
     name = run["name"]
+    par = run.get("parent")
+    if par:
+        what = (f"fine-tuned from the parent model `{par['name']}` (`{par['path']}`, sha256 `{par['sha256']}`): "
+                f"its trunk up to `{par['feature']}` ({run['features']} features per patch) frozen, its own head "
+                f"({', '.join(f'`{n}`' for n in par['head_nodes'])}) trained further in numpy on the labels below, "
+                "written by `training/` (`rgs-train patch --finetune`).")
+        start = ("starting from the parent's weights (epoch 0 of the history is the parent's head, a candidate "
+                 "like every epoch)")
+    else:
+        what = (f"the frozen ONNX backbone `{run['backbone']}` (`{run['backbone_onnx']}`, sha256 "
+                f"`{run['backbone_onnx_sha256']}`, {run['features']} features per patch) with the paper's head "
+                "trained in numpy, written by `training/` (`rgs-train patch --backbone-onnx`).")
+        start = "from PyTorch's default initialisation"
+    files = [f"- `{name}.onnx`: fp32, the {'trunk' if par else 'backbone'} and the head in one graph (no int8 "
+             f"variant on this path); ONNX Runtime on the spliced graph gives the numpy head's logits within "
+             f"{run['max_abs_diff_graph_vs_numpy']:.1e}.", f"- `{name}.json`: every figure of this card."]
+    if run.get("test_split_csv"):
+        files.append(f"- `{name}.test-split.csv`: the held-out test cells, `image,row,col,label` (the labels "
+                     "trained from), for `rgs eval patches`.")
+    replay = (f" The training split also has {par['replay_cells']} Moorea expert grid cells of the photos the "
+              "parent trained on (`--finetune-replay`, source `replay`), so that it does not forget them."
+              if par and par.get("replay_cells") else "")
+    best = (f" Kept: epoch {run['best_epoch']}" + (" (the parent's head: no epoch beat it on the validation photos)"
+                                                   if par and run["best_epoch"] == 0 else "") + "."
+            if "best_epoch" in run else "")
     lines = [
         f"# Model card: `{name}`", "",
-        f"Patch-level classifier (`rgs.level=patch`, `rgs.labeling_scheme={run['labeling_scheme']}`): the frozen "
-        f"ONNX backbone `{run['backbone']}` (`{run['backbone_onnx']}`, sha256 `{run['backbone_onnx_sha256']}`, "
-        f"{run['features']} features per patch) with the paper's head trained in numpy, written by `training/` "
-        "(`rgs-train patch --backbone-onnx`).", "",
-        "## Files",
-        f"- `{name}.onnx`: fp32, the backbone and the head in one graph (no int8 variant on this path); ONNX "
-        f"Runtime on the spliced graph gives the numpy head's logits within {run['max_abs_diff_graph_vs_numpy']:.1e}.",
-        f"- `{name}.json`: every figure of this card.", "",
+        f"Patch-level classifier (`rgs.level=patch`, `rgs.labeling_scheme={run['labeling_scheme']}`): {what}", "",
+        "## Files", *files, "",
         "## Training",
         f"- Head Linear({run['features']}, 512) - ReLU - Dropout(0.15) - Linear(512, 3) on the standardised "
-        "features (the standardisation folded into the first layer), multi-class focal loss w_k = 1 - |C_k|/N, "
-        f"gamma = 2, weighted oversampling, AdamW with a cosine schedule, lr {run['lr']}, weight decay "
-        f"{run['weight_decay']}, {run['epochs']} epochs x {run['epoch_size']} drawn samples, batch "
-        f"{run['batch_size']}, seed {run['seed']}; the epoch with the best validation macro F1 is kept.",
+        f"features (the standardisation folded into the first layer), {start}, multi-class focal loss w_k = "
+        f"1 - |C_k|/N, gamma = 2, weighted oversampling, AdamW with a cosine schedule, lr {run['lr']}, weight "
+        f"decay {run['weight_decay']}, {run['epochs']} epochs x {run['epoch_size']} drawn samples, batch "
+        f"{run['batch_size']}, seed {run['seed']}; the epoch with the best validation macro F1 is kept.{best}"
+        f"{replay}",
         f"- Time: {run['seconds']:.0f} s, features included.", "",
         "## Data", "",
         data_section(run, "", "", point_crops=False), "",

@@ -50,10 +50,10 @@ def run(a) -> int:
         return 0
     if a.cmd == "label":
         return run_label(a, log=lambda m: print(m, flush=True))
-    if a.cmd == "patch" and a.backbone_onnx:
+    if a.cmd == "patch" and (a.backbone_onnx or a.finetune):
         return run_patch_onnx(a, log=lambda m: print(m, flush=True))
     if a.cmd == "patch" and not a.backbone:
-        parser().error("patch: one of --backbone or --backbone-onnx is required")
+        parser().error("patch: one of --backbone, --backbone-onnx or --finetune is required")
     if a.cmd == "patch":
         from .pipeline import run_patch
 

@@ -11,7 +11,8 @@ SCHEMES = ("human-patch", "clip-pseudo", "vlm-unsupervised")
 
 
 def add_onnx_patch_args(p: argparse.ArgumentParser) -> None:
-    """Options of the torch-free path of `rgs-train patch`; `--backbone` is then not needed."""
+    """Options of the torch-free paths of `rgs-train patch` (`--backbone-onnx`, `--finetune`);
+    `--backbone` is then not needed."""
     for act in p._actions:  # argparse has no public way to relax a required option
         if act.dest == "backbone":
             act.required = False
@@ -21,7 +22,16 @@ def add_onnx_patch_args(p: argparse.ArgumentParser) -> None:
                         "instead of --backbone, no torch needed")
     g.add_argument("--backbone-name", help="rgs.backbone of the written model (default: the ONNX file's stem)")
     g.add_argument("--labeling-scheme", choices=SCHEMES,
-                   help="rgs.labeling_scheme of the written model (default: human-patch)")
+                   help="rgs.labeling_scheme of the written model (default: the parent's with --finetune, "
+                        "else human-patch)")
+    g.add_argument("--finetune", metavar="PARENT.onnx",
+                   help="continue a patch model (e.g. models/mnv2-human-patch.onnx) on these labels: its trunk "
+                        "frozen, its own head Gemm-Relu-Gemm trained further; instead of --backbone, no torch needed")
+    g.add_argument("--finetune-lr", type=float, default=1e-4,
+                   help="peak learning rate with --finetune (default: %(default)s; --lr is a fresh head's)")
+    g.add_argument("--finetune-replay", type=int, default=0, metavar="N",
+                   help="with --finetune: also train on N Moorea expert grid cells of the photos the parent trained "
+                        "on (its <stem>.json), so it does not forget them (default: 0)")
     # the labels it trains on: the options of `sources.add_source_args` (default: the Moorea expert grid cells)
 
 
@@ -80,7 +90,7 @@ def run_label(a, log=print) -> int:
 
 
 def run_patch_onnx(a, log=print) -> int:
-    from .onnx_head import run_patch_onnx as run
+    from .onnx_train import run_patch_onnx as run
 
     run(a, log)
     return 0

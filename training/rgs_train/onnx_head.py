@@ -11,27 +11,18 @@ Flatten-Gemm-Relu-Gemm, so the written model meets the model contract (`onnx_met
 opset >= 17, dynamic batch, 256 x 256 input, `rgs.*` metadata). A backbone with a fixed input
 other than 256 x 256 gets a bilinear Resize in front; one below opset 17 is converted.
 
-Labels: the labelled photos of `sources.py` (`--labels image,row,col,label` from `rgs-train
-label clip|vlm`, `--image-labels`, `--points` with `--map`, or by default the Moorea grid cells
-labelled by the expert points), photos split photo-grouped and seeded like
-`dataset.split_images`. Held-out photos are scored against the labels trained from and, for
-`--labels` / `--image-labels` where the Moorea points cover them, against the expert grid
-cells. The model card `<name>.md` (`card_data.write_onnx_head_card`) is written from the run.
+The run (labels, splits, the card) is `onnx_train.py`; `onnx_parent.py` takes a parent model's
+own head and trunk for `rgs-train patch --finetune`.
 """
 
 from __future__ import annotations
 
-import hashlib
-import json
-import shlex
-import sys
-import time
 from pathlib import Path
 
 import numpy as np
 
 from . import CLASSES, INPUT_SIZE
-from .dataset import Sample, load_patches, normalize, split_images
+from .dataset import normalize
 from .focal import class_weights, focal_loss, softmax
 from .metrics import report
 
@@ -47,12 +38,13 @@ class OnnxHeadError(ValueError):
 # ---------------------------------------------------------------- backbone and features
 
 
-def prepare_backbone(path: Path):
-    """The backbone as an onnx ModelProto taking [N, 3, 256, 256], and its feature output name."""
+def prepare_backbone(path: Path, model=None):
+    """The backbone as an onnx ModelProto taking [N, 3, 256, 256], and its feature output name
+    (`model`: the backbone already loaded, e.g. a parent's trunk; `path` then only names it)."""
     import onnx
     from onnx import helper
 
-    m = onnx.load(str(path))
+    m = onnx.load(str(path)) if model is None else model
     opset = max((o.version for o in m.opset_import if o.domain in ("", "ai.onnx")), default=0)
     if opset < 17:
         from onnx import version_converter
@@ -164,22 +156,40 @@ def head_step(p: dict, x: np.ndarray, y: np.ndarray, w: np.ndarray, rng, dropout
 
 
 def fit_head(xtr, ytr, xva, yva, epochs=30, epoch_size=2048, batch_size=64, lr=1e-3, weight_decay=1e-4,
-             seed=0, log=print) -> tuple[dict, list]:
+             seed=0, log=print, init: dict | None = None) -> tuple[dict, list]:
     """AdamW (cosine schedule) on weighted-oversampled batches; the best validation epoch
-    (macro F1, then lower loss) kept; with no validation set, the last epoch."""
+    (macro F1, then lower loss) kept; with no validation set, the last epoch.
+
+    `init`: the head to start from (a parent's, `onnx_parent.py`) instead of a fresh one; it
+    is then epoch 0 of the history, a candidate like any epoch (so fine-tuning that does not
+    beat the parent on the validation photos keeps the parent's head), and 0 epochs return it."""
     rng = np.random.default_rng(seed)
     counts = np.bincount(ytr, minlength=len(CLASSES))
     w = class_weights(counts)
     present = counts > 0
     sample_w = np.where(present[ytr], 1.0 / np.maximum(counts[ytr], 1), 0.0)
     sample_w /= sample_w.sum()
-    p = init_head(xtr.shape[1], rng)
+    p = init_head(xtr.shape[1], rng) if init is None else {k: np.asarray(v, np.float64).copy() for k, v in init.items()}
     m = {k: np.zeros_like(v) for k, v in p.items()}
     v = {k: np.zeros_like(val) for k, val in p.items()}
     steps = max(1, epoch_size // batch_size)
     total, t = epochs * steps, 0
     best, best_key, hist = None, None, []
     b1, b2, eps = 0.9, 0.999, 1e-8
+
+    def score(ep, rec):
+        if not len(yva):
+            return (ep,)
+        zva = head_logits(p, xva)
+        rec["val_loss"] = focal_loss(zva, yva, w, GAMMA, "mean")
+        rec["val_macro_f1"] = report(yva, zva.argmax(1))["macro_f1"]
+        return (rec["val_macro_f1"], -rec["val_loss"])
+
+    if init is not None:
+        rec = {"epoch": 0, "train_loss": float(focal_loss(head_logits(p, xtr), ytr, w, GAMMA, "mean"))}
+        best_key, best = score(0, rec), {k: val.copy() for k, val in p.items()}
+        hist.append(rec)
+        log("epoch 0 (the parent's head): " + ", ".join(f"{k} {val:.4f}" for k, val in rec.items() if k != "epoch"))
     for ep in range(epochs):
         losses = []
         for _ in range(steps):
@@ -194,18 +204,26 @@ def fit_head(xtr, ytr, xva, yva, epochs=30, epoch_size=2048, batch_size=64, lr=1
                 mh, vh = m[k] / (1 - b1**t), v[k] / (1 - b2**t)
                 p[k] -= lr_t * (mh / (np.sqrt(vh) + eps) + weight_decay * p[k])
         rec = {"epoch": ep + 1, "train_loss": float(np.mean(losses))}
-        if len(yva):
-            zva = head_logits(p, xva)
-            rec["val_loss"] = focal_loss(zva, yva, w, GAMMA, "mean")
-            rec["val_macro_f1"] = report(yva, zva.argmax(1))["macro_f1"]
-            key = (rec["val_macro_f1"], -rec["val_loss"])
-        else:
-            key = (ep,)
+        key = score(ep + 1, rec)
         hist.append(rec)
         if best_key is None or key > best_key:
             best_key, best = key, {k: val.copy() for k, val in p.items()}
         log(f"epoch {ep + 1}/{epochs}: " + ", ".join(f"{k} {val:.4f}" for k, val in rec.items() if k != "epoch"))
     return best, hist
+
+
+def feature_scale(feats: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Mean and std of the training features, with a std of 1 where a feature is (nearly)
+    constant on them.
+
+    A feature constant on the training patches (a ReLU6 channel that never fires on them) has
+    std 0; a floor such as 1e-6 multiplies it by a million wherever it does fire on another
+    photo, which breaks generalisation and, folded into the float32 Gemm of the spliced graph,
+    its equality with the numpy head (hidden values of 1e4 and more, float32 rounding above
+    1e-3). Such a feature is left unscaled instead."""
+    mean = feats.mean(0).astype(np.float64)
+    std = feats.std(0).astype(np.float64)
+    return mean, np.where(std < 1e-3, 1.0, std)
 
 
 # ---------------------------------------------------------------- splicing
@@ -239,108 +257,3 @@ def splice_head(backbone, feat_name: str, head: dict, mean: np.ndarray, std: np.
     return m
 
 
-# ---------------------------------------------------------------- the run
-
-
-def expert_cells(data_root: Path, names: list[str]) -> list[Sample]:
-    """The Moorea grid cells of these photos labelled by the expert points ([] without the data)."""
-    from .dataset import DataError, load_moorea, moorea_samples
-
-    try:
-        images = load_moorea(data_root)
-    except DataError:
-        return []
-    known = {im.name for im in images}
-    return moorea_samples(images, [n for n in names if n in known], kinds=("cell",))
-
-
-def run_patch_onnx(a, log=print) -> dict:
-    import onnx
-
-    from .onnx_meta import check_model, rgs_metadata
-
-    from .dataset import class_counts
-    from .sources import load_source
-
-    t0 = time.time()
-    data_root = Path(a.data)
-    labelled = load_source(a)
-    if labelled.report is not None:
-        log(labelled.report.format())
-    log(labelled.summary())
-    scheme = a.labeling_scheme or "human-patch"
-    samples = labelled.samples(labelled.names, kinds=("cell",))
-    if labelled.kind in ("patch-labels", "image-labels"):
-        samples = [Sample("labels", s.path, s.box, s.label, s.image, s.row, s.col) for s in samples]
-    names = sorted({s.image for s in samples})
-    split = split_images(names, a.val_images, a.test_images, a.seed)
-    by = {k: [s for s in samples if s.image in set(v)] for k, v in split.items()}
-    ytr_names = [s.label for s in by["train"]]
-    if len(set(ytr_names)) < 2:
-        raise OnnxHeadError(f"the training photos give {len(ytr_names)} labels of {len(set(ytr_names))} class(es): "
-                            "a classifier needs at least two")
-    backbone, feat = prepare_backbone(Path(a.backbone_onnx))
-    sess = session(backbone, a.threads)
-    feats, ys = {}, {}
-    for k in ("train", "val", "test"):
-        if by[k]:
-            x, y = load_patches(by[k])
-            feats[k], ys[k] = features(sess, x), y
-        else:
-            feats[k], ys[k] = np.zeros((0, 1), np.float32), np.zeros(0, np.int64)
-        log(f"{k}: {len(split[k])} photos, {len(ys[k])} cells "
-            + str({c: int((ys[k] == i).sum()) for i, c in enumerate(CLASSES)}))
-    nf = feats["train"].shape[1]
-    mean = feats["train"].mean(0).astype(np.float64)
-    std = feats["train"].std(0).astype(np.float64) + 1e-6
-    st = {k: (f - mean) / std if len(f) else np.zeros((0, nf)) for k, f in feats.items()}
-    head, hist = fit_head(st["train"], ys["train"], st["val"], ys["val"], epochs=a.epochs, epoch_size=a.epoch_size,
-                          batch_size=a.batch_size, lr=a.lr, weight_decay=a.weight_decay, seed=a.seed, log=log)
-    bb_sha = hashlib.sha256(Path(a.backbone_onnx).read_bytes()).hexdigest()
-    bb_name = a.backbone_name or Path(a.backbone_onnx).stem
-    md = rgs_metadata(bb_name, level="patch", labeling_scheme=scheme,
-                      extra={"rgs.trained_by": "rgs-train (numpy head on a frozen ONNX backbone)",
-                             "rgs.backbone_onnx_sha256": bb_sha})
-    model = splice_head(backbone, feat, head, mean, std, md)
-    check_model(model)
-    out = Path(a.out)
-    out.mkdir(parents=True, exist_ok=True)
-    path = out / f"{a.name}.onnx"
-    onnx.save(model, str(path))
-    # the spliced graph computes what the numpy head computed
-    full = session(path.read_bytes(), a.threads)
-    probe = by["test"] or by["val"] or by["train"]
-    xp, _ = load_patches(probe[:16])
-    got = full.run(None, {full.get_inputs()[0].name: normalize(xp)})[0]
-    want = head_logits(head, (features(sess, xp) - mean) / std)
-    diff = float(np.abs(got - want).max())
-    if diff > 1e-3:
-        raise OnnxHeadError(f"{path}: the spliced graph differs from the numpy head by {diff:.2e}")
-    results = {}
-    for k in ("val", "test"):
-        if len(ys[k]):
-            results[k] = {"labels": report(ys[k], head_logits(head, st[k]).argmax(1))}
-    expert = expert_cells(data_root, split["test"]) if labelled.kind in ("patch-labels", "image-labels") else []
-    if expert:
-        xe, ye = load_patches(expert)
-        pe = head_logits(head, (features(sess, xe) - mean) / std).argmax(1)
-        results.setdefault("test", {})["expert_cells"] = report(ye, pe)
-    for k, r in results.items():
-        log(f"{k}: " + ", ".join(f"{src} macro F1 {v['macro_f1']:.4f} (n={v['n']})" for src, v in r.items()))
-    run = {"name": a.name, "kind": "patch-onnx-head", "backbone_onnx": str(a.backbone_onnx),
-           "backbone_onnx_sha256": bb_sha, "backbone": bb_name, "features": nf, "labeling_scheme": scheme,
-           "labels": str(a.labels) if a.labels else ("Moorea expert grid cells" if labelled.kind == "moorea" else
-                                                     labelled.record["name"]), "splits": split,
-           "data": dict(labelled.record, coralnet=False, split_photos={k: len(v) for k, v in split.items()},
-                        split_counts={k: class_counts(v) for k, v in by.items()}),
-           "epochs": a.epochs, "epoch_size": a.epoch_size, "batch_size": a.batch_size, "lr": a.lr,
-           "weight_decay": a.weight_decay, "seed": a.seed, "train": hist, "results": results,
-           "max_abs_diff_graph_vs_numpy": diff, "seconds": time.time() - t0,
-           "command": "rgs-train " + " ".join(shlex.quote(x) for x in sys.argv[1:])}
-    (out / f"{a.name}.json").write_text(json.dumps(run, indent=1) + "\n")
-    from .card_data import write_onnx_head_card
-
-    write_onnx_head_card(out / f"{a.name}.md", run)
-    log(f"wrote {path} ({path.stat().st_size / 1e6:.2f} MB, rgs.labeling_scheme={scheme}); "
-        f"max |graph - numpy head| = {diff:.2e}; card {out / (a.name + '.md')}")
-    return run

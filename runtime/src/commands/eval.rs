@@ -52,6 +52,10 @@ pub enum EvalCmd {
         /// annotation CSV (`Name,Row,Column,Label`), to compare with CoralNet's classifier.
         #[arg(long, value_name = "CSV", requires = "points")]
         coralnet_csv: Option<PathBuf>,
+        /// Also measure this profile (e.g. the one `rgs model pin` wrote) on the same
+        /// patches, and print both and the change: old against new on one labelled set.
+        #[arg(long, value_name = "PROFILE", conflicts_with = "points")]
+        compare: Option<PathBuf>,
         /// Output format.
         #[arg(long, value_enum, default_value_t = EvalFormat::Table)]
         format: EvalFormat,
@@ -237,6 +241,53 @@ fn print_points(format: EvalFormat, set: &eval::PointSet<'_>, e: &eval::PointEva
     Ok(())
 }
 
+/// `rgs eval patches --compare`: both profiles' tables on the same patches, and the change.
+fn print_compare(
+    format: EvalFormat,
+    input: &std::path::Path,
+    runs: [(&PathBuf, &rgs_engine::metrics::Confusion); 2],
+) -> Result<()> {
+    let [(p1, c1), (p2, c2)] = runs;
+    match format {
+        EvalFormat::Table => {
+            for (p, c) in runs {
+                println!(
+                    "patch classification, {} patches ({}), profile {}",
+                    c.total(),
+                    input.display(),
+                    p.display()
+                );
+                print!("{}", c.table());
+                println!();
+            }
+            println!(
+                "{} -> {}: accuracy {:.2}% -> {:.2}% ({:+.2} points), macro F1 {:.2}% -> {:.2}% ({:+.2} points), {} patches",
+                p1.display(),
+                p2.display(),
+                c1.accuracy() * 100.0,
+                c2.accuracy() * 100.0,
+                (c2.accuracy() - c1.accuracy()) * 100.0,
+                c1.macro_f1() * 100.0,
+                c2.macro_f1() * 100.0,
+                (c2.macro_f1() - c1.macro_f1()) * 100.0,
+                c1.total()
+            );
+        }
+        EvalFormat::Json => println!(
+            "{}",
+            serde_json::to_string_pretty(&serde_json::json!({
+                "kind": "patches-compare", "input": input,
+                "profiles": [
+                    {"profile": p1, "metrics": c1.json()},
+                    {"profile": p2, "metrics": c2.json()},
+                ],
+                "change": {"accuracy": c2.accuracy() - c1.accuracy(), "macro_f1": c2.macro_f1() - c1.macro_f1()},
+            }))?
+        ),
+    }
+    Ok(())
+}
+
 /// Runs `rgs eval`.
 pub fn run(cmd: &EvalCmd) -> Result<ExitCode> {
     match cmd {
@@ -249,6 +300,7 @@ pub fn run(cmd: &EvalCmd) -> Result<ExitCode> {
             only,
             map,
             coralnet_csv,
+            compare,
             format,
             progress,
         } => {
@@ -276,11 +328,20 @@ pub fn run(cmd: &EvalCmd) -> Result<ExitCode> {
             let Some(input) = input else {
                 bail!("give a folder of patches, a grid-cell CSV or --points");
             };
-            let conf = if input.is_dir() {
-                eval::patches_from_folders(*progress, &plan, input, &map)?
-            } else {
-                eval::patches_from_csv(*progress, &plan, input, images.as_deref(), &map)?
+            let measure = |plan: &rgs_engine::plan::RunPlan| {
+                if input.is_dir() {
+                    eval::patches_from_folders(*progress, plan, input, &map)
+                } else {
+                    eval::patches_from_csv(*progress, plan, input, images.as_deref(), &map)
+                }
             };
+            let conf = measure(&plan)?;
+            if let Some(other) = compare {
+                let plan2 = super::admitted_profile(other)?;
+                let conf2 = measure(&plan2)?;
+                print_compare(*format, input, [(profile, &conf), (other, &conf2)])?;
+                return Ok(ExitCode::SUCCESS);
+            }
             match format {
                 EvalFormat::Table => {
                     println!(

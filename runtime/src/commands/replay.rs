@@ -1,5 +1,6 @@
 //! `rgs replay LOG --profile P`: re-decide a recorded survey with another α, policy or
-//! plugin; prints where decisions differ.
+//! plugin (`--reanalyse`: another model, run again on the logged frames); lists the decisions
+//! that changed and where decisions differ.
 
 use anyhow::Result;
 use std::path::PathBuf;
@@ -23,6 +24,10 @@ pub struct ReplayArgs {
     /// Exit 1 when any re-decided decision is not bit-identical to the recorded one.
     #[arg(long)]
     pub check: bool,
+    /// Run the profile's model again on each record's frames (their logged paths, relative
+    /// ones from the current folder) before deciding: what another model would have decided.
+    #[arg(long)]
+    pub reanalyse: bool,
     /// Progress on stderr (count, rate): auto (when a terminal), always, never.
     #[arg(long, value_enum, default_value_t = rgs_engine::progress::Mode::Auto)]
     pub progress: rgs_engine::progress::Mode,
@@ -34,38 +39,18 @@ pub fn run(args: &ReplayArgs) -> Result<ExitCode> {
     let plan = super::plan_profile(&args.profile)?;
     let progress = rgs_engine::progress::Progress::new(args.progress, None, "frame sets");
     let log = super::local_log(&args.log)?;
-    let rep = rgs_engine::replay::replay_with(&log, &plan, args.out.as_deref(), &progress)?;
+    let rep = rgs_engine::replay::replay_with(
+        &log,
+        &plan,
+        args.out.as_deref(),
+        args.reanalyse,
+        &progress,
+    )?;
     progress.finish();
     if args.json {
         println!("{}", serde_json::to_string_pretty(&rep)?);
     } else {
-        println!(
-            "replayed {} frame sets ({} re-decided, {} without analysis kept as recorded)",
-            rep.records, rep.redecided, rep.without_analysis
-        );
-        println!(
-            "deploy decisions: {} recorded, {} replayed; {} changed deploy, {} not bit-identical",
-            rep.deploys_recorded, rep.deploys_replayed, rep.deploy_changed, rep.not_identical
-        );
-        for d in &rep.differences {
-            println!(
-                "  seq {:>6}: {} {:.4} -> {} {:.4}  ({})",
-                d.seq,
-                if d.recorded.0 {
-                    "deploy   "
-                } else {
-                    "no-deploy"
-                },
-                d.recorded.1,
-                if d.replayed.0 {
-                    "deploy   "
-                } else {
-                    "no-deploy"
-                },
-                d.replayed.1,
-                d.reason
-            );
-        }
+        print_text(&rep, args.reanalyse);
     }
     if args.check && !rep.identical() {
         eprintln!(
@@ -75,4 +60,63 @@ pub fn run(args: &ReplayArgs) -> Result<ExitCode> {
         return Ok(ExitCode::from(1));
     }
     Ok(ExitCode::SUCCESS)
+}
+
+fn print_text(rep: &rgs_engine::replay::ReplayReport, reanalysed: bool) {
+    println!(
+        "replayed {} frame sets ({} re-decided, {} without analysis kept as recorded)",
+        rep.records, rep.redecided, rep.without_analysis
+    );
+    if reanalysed {
+        println!(
+            "re-analysed {} frame sets with the profile's model: {} patches changed class",
+            rep.reanalysed, rep.patches_changed
+        );
+    } else if rep.other_model > 0 {
+        println!(
+            "note: {} frame sets were logged with another model than the profile's: they are \
+             re-decided on that model's analyses; --reanalyse runs the profile's model on their frames",
+            rep.other_model
+        );
+    }
+    println!(
+        "deploy decisions: {} recorded, {} replayed; {} changed deploy, {} not bit-identical",
+        rep.deploys_recorded, rep.deploys_replayed, rep.deploy_changed, rep.not_identical
+    );
+    if !rep.changed.is_empty() {
+        println!("changed decisions ({}):", rep.changed.len());
+        for d in &rep.changed {
+            print_difference(d);
+        }
+    }
+    let rest: Vec<_> = rep
+        .differences
+        .iter()
+        .filter(|d| d.recorded.0 == d.replayed.0)
+        .collect();
+    if !rest.is_empty() {
+        println!("same decision, other score, reason or sides (of the first 50 differences):");
+        for d in rest {
+            print_difference(d);
+        }
+    }
+}
+
+fn print_difference(d: &rgs_engine::replay::Difference) {
+    let word = |deploy: bool| if deploy { "deploy   " } else { "no-deploy" };
+    let patches = d
+        .patches_changed
+        .map(|n| format!(", {n} patches changed class"))
+        .unwrap_or_default();
+    println!(
+        "  seq {:>6}: {} {:.4} -> {} {:.4}  ({}{})  {}",
+        d.seq,
+        word(d.recorded.0),
+        d.recorded.1,
+        word(d.replayed.0),
+        d.replayed.1,
+        d.reason,
+        patches,
+        d.frames.join(", ")
+    );
 }
