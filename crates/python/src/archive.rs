@@ -197,3 +197,17 @@ pub fn survey_folder(id: &str) -> PyResult<String> {
     rgs_engine::batch::survey_folder(id)
         .map_err(|e| pyo3::exceptions::PyValueError::new_err(format!("{e} ({id:?})")))
 }
+
+/// What the runtime's EXIF reader finds in a frame's bytes (only the first 256 KiB are
+/// looked at): the capture time and position `rgs run` lists a frame file by, as
+/// `{"timestamp_ms", "lat", "lon"}`, each `None` when absent. `rgs-batch` reads a synced
+/// survey's frame copies from object storage and times them by this.
+#[pyfunction]
+pub fn frame_exif(py: Python<'_>, data: &[u8]) -> PyResult<Py<pyo3::types::PyDict>> {
+    let exif = rgs_exif::parse(data);
+    let d = pyo3::types::PyDict::new(py);
+    d.set_item("timestamp_ms", exif.timestamp_ms)?;
+    d.set_item("lat", exif.gps.map(|g| g.latitude))?;
+    d.set_item("lon", exif.gps.map(|g| g.longitude))?;
+    Ok(d.unbind())
+}

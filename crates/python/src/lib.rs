@@ -38,5 +38,6 @@ fn _rgs(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(log::replay, m)?)?;
     m.add_function(wrap_pyfunction!(log::eval_decisions, m)?)?;
     m.add_function(wrap_pyfunction!(archive::survey_folder, m)?)?;
+    m.add_function(wrap_pyfunction!(archive::frame_exif, m)?)?;
     Ok(())
 }

@@ -39,6 +39,7 @@ from ._rgs import (  # noqa: F401  (re-exported)
     RgsError,
     __version__,
     eval_decisions,
+    frame_exif,
     survey_folder,
 )
 
@@ -56,6 +57,7 @@ __all__ = [
     "onnxruntime_library",
     "read_log",
     "replay",
+    "frame_exif",
     "survey_folder",
 ]
 
@@ -292,7 +294,10 @@ def replay(
 
     Returns the report: ``records``, ``redecided``, ``without_analysis``,
     ``deploy_changed``, ``not_identical``, ``identical``, ``deploys_recorded``,
-    ``deploys_replayed``, ``differences`` (the first 50), and what ran: ``override``
+    ``deploys_replayed``, ``differences`` (the first 50), ``changed`` (every record whose
+    deploy flag changed), ``other_model`` (records logged with another model than the plan's;
+    ``reanalysed`` and ``patches_changed`` are 0 here: ``rgs replay --reanalyse`` runs the
+    plan's model again), and what ran: ``override``
     (``{"alpha": ..., "settings": ...}`` as given, None without), ``alpha`` and
     ``settings`` (the actuating policy's, override applied) and ``profile``."""
     return _rgs.replay(

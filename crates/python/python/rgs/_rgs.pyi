@@ -309,6 +309,12 @@ def eval_decisions(plan: Plan, logs: Sequence[Union[str, os.PathLike[str]]], lab
     labels CSV (``image,label``): ``frames``, ``metrics``, ``deploy``, ``sweep`` (the α
     sweep), in the shape of ``rgs eval decisions --format json``."""
 
+def frame_exif(data: bytes) -> dict[str, Any]:
+    """What the runtime's EXIF reader finds in a frame's bytes (the first 256 KiB): the
+    capture time and position ``rgs run`` lists a frame file by, as ``{"timestamp_ms",
+    "lat", "lon"}``, each None when absent."""
+    ...
+
 def survey_folder(id: str) -> str:
     """The folder name of a survey id under ``--out/surveys/``: one path component,
     injective, never ``.``, ``..`` or empty; raises ``ValueError`` for an empty id."""

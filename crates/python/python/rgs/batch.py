@@ -3,9 +3,10 @@
     rgs-batch PROFILE INPUT --out DIR [--address ADDR] [--actors N] [--labels CSV]
 
 INPUT is a manifest (CSV or Parquet; columns ``uri``, ``survey``, ``camera``, ``timestamp``
-and optionally ``lat``, ``lon``, ``label``) or a folder of survey folders (each listed as
+and optionally ``lat``, ``lon``, ``label``), a folder of survey folders (each listed as
 ``rgs run`` lists a camera's folder: one sub-folder per camera id, or the frames themselves
-for a one-camera profile). URIs are local paths or anything pyarrow's filesystems open
+for a one-camera profile), or a survey ``rgs sync`` put in object storage, by its URI (its
+frame copies, checked against its manifest: ``rgs.synced``). URIs are local paths or anything pyarrow's filesystems open
 (``s3://``, ``gs://`` with the credentials of the environment).
 
 The job: read each frame's bytes (Ray tasks) -> analyse them in an actor pool, each actor
@@ -51,12 +52,14 @@ import uuid
 from typing import Any, Optional
 
 import rgs
+from rgs import synced
 
 SURVEYS_DIR = "surveys"
 
 # Columns the job carries from reading to deciding.
 # `root`: the folder a local entry is judged in (a manifest's folder), or None for a listed file.
-META = ["survey", "camera", "source", "uri", "root", "timestamp_ms", "lat", "lon", "refused", "error"]
+# `sha256`: a synced survey's frame, checked against its manifest when read (else None).
+META = ["survey", "camera", "source", "uri", "root", "timestamp_ms", "lat", "lon", "refused", "error", "sha256"]
 
 
 class InputError(Exception):
@@ -350,8 +353,9 @@ def read_bytes(batch, profile: str):
     of ``rgs run``), an object-store entry checked from its metadata first by the same rules."""
     plan = _plan(profile)
     data, errors, refused = [], [], []
-    for uri, source, camera, root, err, ref in zip(
-        batch["uri"], batch["source"], batch["camera"], batch["root"], batch["error"], batch["refused"]
+    times, lats, lons = list(batch["timestamp_ms"]), list(batch["lat"]), list(batch["lon"])
+    for i, (uri, source, camera, root, err, ref, sha) in enumerate(
+        zip(batch["uri"], batch["source"], batch["camera"], batch["root"], batch["error"], batch["refused"], batch["sha256"])
     ):
         if isinstance(err, str):
             data.append(b"")
@@ -359,7 +363,20 @@ def read_bytes(batch, profile: str):
             refused.append(bool(ref))
             continue
         try:
-            data.append(read_one(plan, uri, source, camera, root if isinstance(root, str) else None))
+            b = read_one(plan, uri, source, camera, root if isinstance(root, str) else None)
+            if isinstance(sha, str):
+                # a synced survey's frame: the manifest's bytes, timed by its EXIF
+                bad = synced.check(source, b, sha)
+                if bad:
+                    # refused as a frame source refuses an entry: not analysed, matched
+                    # into its set as `rgs run` matches a refused entry
+                    data.append(b"")
+                    errors.append(bad)
+                    refused.append(True)
+                    continue
+                ex = rgs.frame_exif(b)
+                times[i], lats[i], lons[i] = ex["timestamp_ms"], ex["lat"], ex["lon"]
+            data.append(b)
             errors.append(None)
             refused.append(False)
         except rgs.FrameError as e:  # the frame gets its error record; the job goes on
@@ -374,7 +391,16 @@ def read_bytes(batch, profile: str):
     batch["bytes"] = data
     batch["error"] = errors
     batch["refused"] = refused
+    if any(isinstance(sha, str) for sha in batch["sha256"]):
+        batch["timestamp_ms"] = pd_object(times)
+        batch["lat"] = pd_object(lats)
+        batch["lon"] = pd_object(lons)
     return batch
+
+
+def pd_object(values: list) -> list:
+    """A column whose missing values stay None (not NaN) through pandas."""
+    return [None if v is None or (isinstance(v, float) and v != v) else v for v in values]
 
 
 def read_one(plan: rgs.Plan, uri: str, source: str, camera: str, root: Optional[str]) -> bytes:
@@ -400,7 +426,8 @@ _PLANS: dict[str, rgs.Plan] = {}
 
 
 def _plan(profile: str) -> rgs.Plan:
-    """One loaded plan per worker process for the read stage (the model is not loaded)."""
+    """One loaded plan per worker process for the read and decide stages (neither loads the
+    model)."""
     if profile not in _PLANS:
         _PLANS[profile] = rgs.load(profile)
     return _PLANS[profile]
@@ -467,7 +494,8 @@ def decide_group(group, profile: str, out: str):
     import pyarrow.parquet as pq
 
     survey = str(group["survey"].iloc[0])
-    plan = rgs.load(profile)
+    # The worker's one plan (policies are loaded afresh for each survey by decide_survey).
+    plan = _plan(profile)
     final = survey_dir(out, survey)
     # This run's own folder (os.mkdir fails rather than take one that exists); renamed
     # into place when complete, so a folder at `final` is always a whole survey.
@@ -547,12 +575,21 @@ def run(args) -> dict[str, Any]:
     inp = args.input
     # The input is read whole before anything is written or Ray is started: a bad manifest
     # is one message, and leaves --out as it was.
-    if os.path.isdir(inp):
+    if synced.is_remote(inp):
+        import pandas as pd
+
+        try:
+            df = pd.DataFrame(synced.rows(inp, list(plan.cameras), args.frames_dir))
+        except synced.SyncedError as e:
+            raise InputError(str(e))
+    elif os.path.isdir(inp):
         df = scan_folders(inp, plan)
     elif os.path.lexists(inp):
         df = read_manifest(inp, plan)
     else:
         raise InputError(f"{inp}: no such manifest or folder")
+    if "sha256" not in df:
+        df["sha256"] = None
     os.makedirs(surveys_root(out), exist_ok=True)
     surveys = sorted(df["survey"].unique())
     todo = [s for s in surveys if args.force or not complete(out, s)]
@@ -689,7 +726,16 @@ def parser() -> argparse.ArgumentParser:
         description="Re-analyse and re-decide survey archives on Ray Data, with the same code as `rgs run`.",
     )
     p.add_argument("profile", help="the operational profile (YAML)")
-    p.add_argument("input", help="a manifest (CSV or Parquet) or a folder of survey folders")
+    p.add_argument(
+        "input",
+        help="a manifest (CSV or Parquet), a folder of survey folders, or a survey synced by `rgs sync` "
+        "(its URI, or a prefix of synced surveys)",
+    )
+    p.add_argument(
+        "--frames-dir",
+        help="a synced survey's frame copies folder, relative to the survey (default: the one folder "
+        "of its manifest holding CAMERA/CAMERA-SEQ.jpg copies)",
+    )
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument(
         "--address",
