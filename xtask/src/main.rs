@@ -20,6 +20,7 @@ mod plugins;
 mod python;
 mod registry;
 mod rings;
+mod rtsp_server;
 mod util;
 
 use anyhow::{Result, bail};
@@ -38,7 +39,25 @@ fn main() -> Result<()> {
             examples::ensure_python_examples(&root)
         }
         "test" => {
-            setup(&root)?;
+            // The aarch64 release build (its own target folders) runs beside the rest of the
+            // setup and the test build: on 2 cores it fills what they leave idle (apt, pip,
+            // the serial tail of the workspace's crates, linking).
+            setup_toolchains(&root)?;
+            let arm = {
+                let root = root.clone();
+                std::thread::spawn(move || {
+                    util::timed(
+                        "test: the aarch64 package (beside the setup and the test build)",
+                        || dist::command(&root, &["--target".into(), cross::AARCH64.into()]),
+                    )
+                })
+            };
+            let built = setup_rest(&root).and_then(|()| build_tests(&root, &rest));
+            let arm = arm
+                .join()
+                .map_err(|_| anyhow::anyhow!("the aarch64 package's thread panicked"))?;
+            built?;
+            arm?;
             test(&root, &rest)
         }
         "dist" => dist::command(&root, &rest),
@@ -90,9 +109,21 @@ fn workspace_root() -> PathBuf {
 }
 
 fn setup(root: &std::path::Path) -> Result<()> {
+    setup_toolchains(root)?;
+    setup_rest(root)
+}
+
+/// What the builds need: the venv (zig, cargo-zigbuild, maturin), ONNX Runtime and the
+/// aarch64 toolchain.
+fn setup_toolchains(root: &std::path::Path) -> Result<()> {
     util::timed("setup: the project venv", || python::ensure_venv(root))?;
     util::timed("setup: ONNX Runtime", || ort::ensure_onnxruntime(root))?;
-    util::timed("setup: the aarch64 toolchain", || cross::ensure_cross(root))?;
+    util::timed("setup: the aarch64 toolchain", || cross::ensure_cross(root))
+}
+
+/// The rest of the setup: plugins, the Python examples, Chromium, the OCI registry, the
+/// test RTSP server (GStreamer) and the `rgs` Python package.
+fn setup_rest(root: &std::path::Path) -> Result<()> {
     util::timed("setup: the policy plugins", || {
         plugins::ensure_plugins(root)
     })?;
@@ -103,46 +134,63 @@ fn setup(root: &std::path::Path) -> Result<()> {
     util::timed("setup: the OCI registry", || {
         registry::ensure_docker_registry(root)
     })?;
+    util::timed("setup: the test RTSP server", || {
+        rtsp_server::ensure_rtsp_server(root)
+    })?;
     util::timed("setup: the rgs Python package", || {
         python::ensure_rgs_package(root)
     })?;
     Ok(())
 }
 
-fn test(root: &std::path::Path, extra: &[String]) -> Result<()> {
+/// `cargo test --workspace` and the extra arguments given to `cargo xtask test`.
+fn test_args(extra: &[String]) -> Vec<&str> {
+    let mut args = vec!["test", "--workspace"];
+    args.extend(extra.iter().map(String::as_str));
+    args
+}
+
+/// The environment of the test build and run. Clippy lints the workspace's crates as they
+/// are built for the tests (clippy-driver as cargo's workspace wrapper, warnings denied: what
+/// `cargo clippy --workspace --all-targets -- -D warnings` checks), so the dependencies are
+/// compiled once, not once more in check mode; the test run keeps the same wrapper and
+/// reuses the build.
+fn test_env(root: &std::path::Path) -> Result<Vec<(String, String)>> {
+    Ok([
+        python::test_env(root),
+        ort::test_env(root),
+        lint::clippy_env()?,
+    ]
+    .concat())
+}
+
+/// cargo fmt --check, the import-ring check, and the tests built and linted.
+fn build_tests(root: &std::path::Path, extra: &[String]) -> Result<()> {
     let cargo = util::cargo();
     util::timed("test: cargo fmt --check", || {
         util::run(root, &cargo, &["fmt", "--all", "--", "--check"])
     })?;
     util::timed("test: import rings", || rings::command(root, &[]))?;
+    let mut no_run = test_args(extra);
+    no_run.extend(["--all-targets", "--no-run"]);
+    let env = test_env(root)?;
+    util::timed("test: build and lint the tests", || {
+        util::run_with_env(root, &cargo, &no_run, &env)
+    })
+}
+
+/// Once the tests and the aarch64 package are built: the x86_64 package of the test build
+/// itself (`--profile dev`: no second full x86_64 build; the packages are what
+/// tests/aarch64.rs and tests/ci_hooks.rs install and compare), every Rust test, pytest.
+fn test(root: &std::path::Path, extra: &[String]) -> Result<()> {
+    let cargo = util::cargo();
     if std::env::var_os("RGS_REQUIRE_DATA").is_none_or(|v| v != "1") {
         eprintln!(
             "xtask: RGS_REQUIRE_DATA is not 1: a test whose data (../shared/data), Chromium or Python plugin is absent skips with a SKIPPED line (.ci/run makes that a failure)"
         );
     }
-    let mut args = vec!["test", "--workspace"];
-    args.extend(extra.iter().map(String::as_str));
-    // Clippy lints the workspace's crates as they are built for the tests (clippy-driver as
-    // cargo's workspace wrapper, warnings denied: what `cargo clippy --workspace
-    // --all-targets -- -D warnings` checks), so the dependencies are compiled once, not
-    // once more in check mode; the test run keeps the same wrapper and reuses the build.
-    let env = [
-        python::test_env(root),
-        ort::test_env(root),
-        lint::clippy_env()?,
-    ]
-    .concat();
-    // The packages the tests install and compare (tests/aarch64.rs, tests/ci_hooks.rs): the
-    // aarch64 release build (zigbuild, glibc 2.35), and the x86_64 package of the test build
-    // itself (`--profile dev`: no second full x86_64 build), made once the tests are built.
-    let mut no_run = args.clone();
-    no_run.extend(["--all-targets", "--no-run"]);
-    util::timed("test: build and lint the tests", || {
-        util::run_with_env(root, &cargo, &no_run, &env)
-    })?;
-    util::timed("test: the aarch64 package", || {
-        dist::command(root, &["--target".into(), cross::AARCH64.into()])
-    })?;
+    let args = test_args(extra);
+    let env = test_env(root)?;
     util::timed("test: the x86_64 package of the test build", || {
         let host = dist_args::host_triple();
         dist::command(
@@ -153,22 +201,46 @@ fn test(root: &std::path::Path, extra: &[String]) -> Result<()> {
     util::timed("test: cargo test --workspace", || {
         util::run_with_env(root, &cargo, &args, &env)
     })?;
-    // training/ (Python): pytest, torch-only tests skip with their reason printed (-rs)
+    // The two pytest suites run side by side (neither shares files or ports with the
+    // other): training/ (Python; torch-only tests skip with their reason printed, -rs),
+    // whose output is kept in a file and printed when it ends, and crates/python (the `rgs`
+    // package and rgs-batch on local Ray clusters), which waits on Ray and `rgs` processes
+    // more than it computes. The package finds ONNX Runtime in the venv's `onnxruntime`
+    // itself, so ORT_DYLIB_PATH is not set.
     let py = python::venv_python(root).to_string_lossy().to_string();
-    let pytest = ["-m", "pytest", "training/tests", "-q", "-rs"];
-    let training = root.join("training").display().to_string();
-    let train_env = [("PYTHONPATH".to_string(), training)];
-    util::timed("test: pytest training/tests", || {
-        util::run_with_env(root, &py, &pytest, &train_env)
-    })?;
-    // crates/python (the `rgs` package and rgs-batch on a local Ray cluster): the package
-    // finds ONNX Runtime in the venv's `onnxruntime` itself, so ORT_DYLIB_PATH is not set.
+    let training = {
+        let root = root.to_path_buf();
+        let py = py.clone();
+        std::thread::spawn(move || {
+            util::timed("test: pytest training/tests", || {
+                let pytest = ["-m", "pytest", "training/tests", "-q", "-rs"];
+                let env = [(
+                    "PYTHONPATH".to_string(),
+                    root.join("training").display().to_string(),
+                )];
+                let log = root.join("target").join("pytest-training.log");
+                let ran = util::run_logged(&root, &py, &pytest, &env, &log);
+                if let Ok(text) = std::fs::read_to_string(&log) {
+                    eprintln!(
+                        "xtask: pytest training/tests said ({}):\n{text}",
+                        log.display()
+                    );
+                }
+                ran
+            })
+        })
+    };
     let rgs_bin = root.join("target").join("debug").join("rgs");
     let pkg_env = [("RGS_BIN".to_string(), rgs_bin.display().to_string())];
     let pkg = ["-m", "pytest", "crates/python/tests", "-q", "-rs"];
-    util::timed("test: pytest crates/python/tests", || {
+    let package = util::timed("test: pytest crates/python/tests", || {
         util::run_with_env(root, &py, &pkg, &pkg_env)
-    })?;
+    });
+    let training = training
+        .join()
+        .map_err(|_| anyhow::anyhow!("the training pytest thread panicked"))?;
+    package?;
+    training?;
     Ok(())
 }
 

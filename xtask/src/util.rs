@@ -34,6 +34,42 @@ pub fn run_with_env(
     Ok(())
 }
 
+/// Like [`run_with_env`], with stdout and stderr written to `log` (for a command that runs
+/// beside another, so that their outputs do not interleave).
+pub fn run_logged(
+    dir: &Path,
+    program: &str,
+    args: &[&str],
+    env: &[(String, String)],
+    log: &Path,
+) -> Result<()> {
+    eprintln!(
+        "xtask: $ {program} {} (output in {})",
+        args.join(" "),
+        log.display()
+    );
+    if let Some(parent) = log.parent() {
+        std::fs::create_dir_all(parent)
+            .with_context(|| format!("creating {}", parent.display()))?;
+    }
+    let out = std::fs::File::create(log).with_context(|| format!("creating {}", log.display()))?;
+    let err = out
+        .try_clone()
+        .with_context(|| format!("opening {} twice", log.display()))?;
+    let status = Command::new(program)
+        .args(args)
+        .current_dir(dir)
+        .envs(env.iter().map(|(k, v)| (k.as_str(), v.as_str())))
+        .stdout(out)
+        .stderr(err)
+        .status()
+        .with_context(|| format!("could not start `{program}`"))?;
+    if !status.success() {
+        bail!("`{program} {}` failed with {status}", args.join(" "));
+    }
+    Ok(())
+}
+
 /// True when `cmd --version` runs and exits 0.
 pub fn found(cmd: &str) -> bool {
     Command::new(cmd)

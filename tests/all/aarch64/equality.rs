@@ -334,11 +334,14 @@ fn aarch64_under_qemu_decides_as_x86_64_on_every_profile_kind() {
 
     // Frames: two demo frames and an unreadable one (the drop and fail-safe path), and three
     // real Moorea photos (every 6th of the sorted folder: sand, rubble and coral). Emulation
-    // takes about 50 s a frame for spatial aggregation, so the frames are few.
+    // takes about 40 s a frame for spatial aggregation and 70 s for the first frame of the
+    // Python plugin (CPython compiled for aarch64 under TCG), so the patch-level runs see one
+    // real photo or one demo frame (and the unreadable one); the image-level run sees all six.
     let demo = tmp.path().join("demo");
     std::fs::create_dir_all(&demo).unwrap();
     demo_frames(&demo, 2, 20);
-    std::fs::write(demo.join("frame-0002.jpg"), b"\xff\xd8\xff\xe0 cut short").unwrap();
+    let bad = b"\xff\xd8\xff\xe0 cut short";
+    std::fs::write(demo.join("frame-0002.jpg"), bad).unwrap();
     let mut photos: Vec<PathBuf> = std::fs::read_dir(&moorea)
         .unwrap()
         .flatten()
@@ -353,34 +356,54 @@ fn aarch64_under_qemu_decides_as_x86_64_on_every_profile_kind() {
         "three Moorea photos in {}",
         moorea.display()
     );
-    let real = tmp.path().join("moorea");
-    std::fs::create_dir_all(&real).unwrap();
-    for p in &three {
-        std::fs::copy(p, real.join(p.file_name().unwrap())).unwrap();
-    }
-    let both = tmp.path().join("both");
-    std::fs::create_dir_all(&both).unwrap();
-    for d in [&demo, &real] {
-        for e in std::fs::read_dir(d).unwrap().flatten() {
-            std::fs::copy(e.path(), both.join(e.file_name())).unwrap();
+    let folder = |name: &str, files: &[(&Path, &str)]| {
+        let dir = tmp.path().join(name);
+        std::fs::create_dir_all(&dir).unwrap();
+        for (src, to) in files {
+            std::fs::copy(src, dir.join(to)).unwrap();
         }
-    }
+        dir
+    };
+    let name = |p: &Path| p.file_name().unwrap().to_string_lossy().to_string();
+    let demo_files: Vec<PathBuf> = {
+        let mut v: Vec<PathBuf> = std::fs::read_dir(&demo)
+            .unwrap()
+            .flatten()
+            .map(|e| e.path())
+            .collect();
+        v.sort();
+        v
+    };
+    let bad_frame = demo.join("frame-0002.jpg");
+    // one real photo (the coral one) and the unreadable frame
+    let real = folder(
+        "moorea",
+        &[(three[2], &name(three[2])), (&bad_frame, "frame-0002.jpg")],
+    );
+    // one demo frame and the unreadable one
+    let first = demo_files
+        .iter()
+        .find(|p| **p != bad_frame)
+        .expect("a demo frame");
+    let one_demo = folder(
+        "demo-one",
+        &[(first, &name(first)), (&bad_frame, "frame-0002.jpg")],
+    );
+    let mut all_files: Vec<(&Path, String)> =
+        demo_files.iter().map(|p| (p.as_path(), name(p))).collect();
+    all_files.extend(three.iter().map(|p| (p.as_path(), name(p))));
+    let all_refs: Vec<(&Path, &str)> = all_files.iter().map(|(p, n)| (*p, n.as_str())).collect();
+    let both = folder("both", &all_refs);
 
     let py_sha = sha256_hex(&py_plugin);
     let cases = [
         // the paper's best pipeline, its threshold shadow beside it: both built-in patch
-        // policies on the real photos
+        // policies (patch thresholding decides as the shadow, compared like the policy) on a
+        // real photo and the unreadable frame
         Case {
             name: "spatial-aggregation",
             profile: profile(&share, "spatial-aggregation.yaml", |_| {}),
             frames: real.clone(),
-            tolerance: TOLERANCE,
-        },
-        // patch thresholding as the actuating policy, on the demo frames and the bad one
-        Case {
-            name: "patch-threshold",
-            profile: profile(&share, "patch-threshold.yaml", |_| {}),
-            frames: demo.clone(),
             tolerance: TOLERANCE,
         },
         // image level: one inference per frame, so every frame
@@ -390,7 +413,7 @@ fn aarch64_under_qemu_decides_as_x86_64_on_every_profile_kind() {
             frames: both.clone(),
             tolerance: IMAGE_LEVEL_TOLERANCE,
         },
-        // the Python example plugin (CPython in the sandbox) on the demo frames
+        // the Python example plugin (CPython in the sandbox) on a demo frame
         Case {
             name: "python-plugin",
             profile: profile(&share, "patch-threshold.yaml", |p| {
@@ -406,7 +429,7 @@ fn aarch64_under_qemu_decides_as_x86_64_on_every_profile_kind() {
                     "fuel": 20_000_000_000u64,
                 });
             }),
-            frames: demo.clone(),
+            frames: one_demo.clone(),
             tolerance: TOLERANCE,
         },
     ];
