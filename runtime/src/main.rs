@@ -29,6 +29,7 @@ const VERSION_LINE: &str = concat!(
                   python.md     the Python package and rgs-batch\n  \
                   deploy.md     the Jetson, the package, the systemd service, rgs doctor\n  \
                   models.md     the models and rgs eval\n  \
+                  review.md     rgs review: verdicts, labels, agreement\n  \
                   performance.md  every figure with its machine and command"
 )]
 struct Cli {
@@ -87,6 +88,10 @@ enum Command {
     /// Inspect ONNX models.
     #[command(after_help = "More: docs/models.md (the model contract).")]
     Model(commands::model::ModelArgs),
+    /// Review a recorded survey: verdicts on its decisions, cell and image labels for
+    /// `rgs eval` and `rgs-train`; `rgs review agreement`: reviewers' Cohen's kappa.
+    #[command(after_help = "More: docs/review.md.")]
+    Review(commands::review::ReviewArgs),
     /// Offload a survey folder to object storage (S3) or a folder, verified by sha256.
     #[command(after_help = "More: docs/operators.md (after the survey).")]
     Sync(commands::sync::SyncArgs),
@@ -137,6 +142,7 @@ fn main() -> ExitCode {
         Command::Model(a) => commands::model::run(a, None),
         Command::Plugin(c) => commands::plugin::run(c),
         Command::Sync(a) => commands::sync::run(a),
+        Command::Review(a) => commands::review::run(a),
     };
     match result {
         Ok(code) => code,

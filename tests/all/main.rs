@@ -6,6 +6,7 @@
 mod common;
 
 mod aarch64;
+mod after_survey;
 mod ci_hooks;
 mod cli;
 mod console;
@@ -19,6 +20,8 @@ mod plugin_build;
 mod plugin_limits;
 mod python_plugins;
 mod registry;
+mod review;
+mod rtsp;
 mod sandbox;
 mod schema;
 mod serial_trigger;

@@ -9,6 +9,7 @@ pub mod model_pin;
 pub mod plugin;
 pub mod plugin_registry;
 pub mod replay;
+pub mod review;
 pub mod run;
 pub mod schema;
 pub mod sync;
