@@ -106,18 +106,7 @@ fn the_crew_watches_each_side_and_pauses_and_resumes_drops_from_the_page() {
         .spawn()
         .expect("rgs runs");
     let (rx, reader) = common::stderr_lines(&mut child);
-    let addr: SocketAddr = loop {
-        let line = rx
-            .recv_timeout(Duration::from_secs(60))
-            .expect("rgs run prints the console's address");
-        if let Some(rest) = line.split("live console http://").nth(1) {
-            break rest
-                .split('/')
-                .next()
-                .and_then(|a| a.parse().ok())
-                .expect("address");
-        }
-    };
+    let addr: SocketAddr = common::printed_address(&rx, "live console http://");
     assert!(addr.ip().is_loopback());
 
     let mut page = Chromium::launch(chromium, 1280, 2500);
@@ -552,18 +541,7 @@ fn the_console_answers_only_its_address_localhost_and_the_serve_host_names() {
         .spawn()
         .expect("rgs runs");
     let (rx, reader) = common::stderr_lines(&mut child);
-    let addr: SocketAddr = loop {
-        let line = rx
-            .recv_timeout(Duration::from_secs(60))
-            .expect("rgs run prints the console's address");
-        if let Some(rest) = line.split("live console http://").nth(1) {
-            break rest
-                .split('/')
-                .next()
-                .and_then(|a| a.parse().ok())
-                .expect("address");
-        }
-    };
+    let addr: SocketAddr = common::printed_address(&rx, "live console http://");
     feed(&made, &frames, 0);
     let port = addr.port();
     // A page elsewhere, rebinding its own name to the boat: refused on every route asked.

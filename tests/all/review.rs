@@ -46,18 +46,7 @@ impl ReviewServer {
             .spawn()
             .expect("rgs review runs");
         let (rx, reader) = common::stderr_lines(&mut child);
-        let addr = loop {
-            let line = rx
-                .recv_timeout(Duration::from_secs(60))
-                .expect("rgs review prints its page's address");
-            if let Some(rest) = line.split("review page http://").nth(1) {
-                break rest
-                    .split('/')
-                    .next()
-                    .and_then(|a| a.parse().ok())
-                    .expect("address");
-            }
-        };
+        let addr = common::printed_address(&rx, "review page http://");
         ReviewServer {
             child,
             addr,

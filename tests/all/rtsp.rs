@@ -250,18 +250,7 @@ fn a_stream_survey_agrees_with_its_frames_as_files_and_outlives_a_server_restart
         .spawn()
         .expect("rgs runs");
     let (said, all) = common::stderr_lines(&mut child);
-    let console: SocketAddr = loop {
-        let line = said
-            .recv_timeout(Duration::from_secs(60))
-            .expect("rgs prints the console's address");
-        if let Some(rest) = line.split("live console http://").nth(1) {
-            break rest
-                .split('/')
-                .next()
-                .and_then(|a| a.parse().ok())
-                .expect("an address");
-        }
-    };
+    let console: SocketAddr = common::printed_address(&said, "live console http://");
     let sessions = |s: u64| {
         records(&log)
             .iter()

@@ -170,3 +170,23 @@ pub fn stderr_lines(
     });
     (rx, all)
 }
+
+/// The address a running child prints on standard error after `marker` (the `host:port` of
+/// `... live console http://HOST:PORT/`), waiting up to 60 s for the line.
+pub fn printed_address(
+    lines: &std::sync::mpsc::Receiver<String>,
+    marker: &str,
+) -> std::net::SocketAddr {
+    loop {
+        let line = lines
+            .recv_timeout(std::time::Duration::from_secs(60))
+            .unwrap_or_else(|_| panic!("no line with `{marker}` within 60 s"));
+        if let Some(rest) = line.split(marker).nth(1) {
+            return rest
+                .split('/')
+                .next()
+                .and_then(|a| a.parse().ok())
+                .unwrap_or_else(|| panic!("not an address after `{marker}`: {line}"));
+        }
+    }
+}
